@@ -1,0 +1,62 @@
+"""Engines: advance the plant by one physics step under a held, saturated voltage.
+
+An engine owns the plant state x = [q, q̇, q_m, q̇_m, i_q] and knows nothing of the
+controller or the disturbance; :mod:`twin.simulate` runs the loop. Engines:
+
+- ``reference`` (:class:`twin.engines.reference.ReferenceEngine`): the analytic reference,
+  exact for the linear part of (4) over each step, any plant variant;
+- ``mujoco`` and ``dcmotor`` (:mod:`twin.engines.mujoco`): MuJoCo holds the mechanics
+  (physical variants only); imported lazily so ``import twin`` never loads MuJoCo.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+__all__ = ["Engine", "make_engine"]
+
+
+class Engine(ABC):
+    """Interface every engine implements.
+
+    Attributes
+    ----------
+    name
+        Engine name as given on the command line.
+    dt
+        Physics step. [s]
+    """
+
+    name: str = "engine"
+    dt: float
+
+    @abstractmethod
+    def reset(self, x0: Sequence[float]) -> None:
+        """Set the plant state to ``x0`` (5 floats) and the time to zero."""
+
+    @abstractmethod
+    def step(self, v: float) -> None:
+        """Advance one physics step with the applied (saturated) voltage ``v`` held. [V]"""
+
+    @abstractmethod
+    def state(self) -> list[float]:
+        """The current plant state as 5 Python floats."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default
+        """Release resources (callbacks, native handles)."""
+
+
+def make_engine(name: str, plant, dt: float, **options) -> Engine:
+    """Build the engine called ``name`` for ``plant`` with physics step ``dt``."""
+    from twin.errors import ConfigError
+
+    if name == "reference":
+        from twin.engines.reference import ReferenceEngine
+
+        return ReferenceEngine(plant, dt, **options)
+    if name in ("mujoco", "dcmotor"):
+        from twin.engines.mujoco import make_mujoco_engine
+
+        return make_mujoco_engine(name, plant, dt, **options)
+    raise ConfigError(f"engine must be one of reference, mujoco, dcmotor; got {name!r}")

@@ -1,0 +1,237 @@
+"""The closed loop: engine + disturbance + sampled DOBC controller -> Trajectory. No I/O.
+
+Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): plant (4), disturbance (5),
+observer (9), controller (10), adaptive law (17).
+
+Timing (zero-order hold everywhere): at physics step k (t_k = k·dt) the controller samples
+when k is a multiple of the control period, the plant receives v_k = sat(u + σ2(t_k)) held
+over [t_k, t_k + dt), and every ``record_period`` the state and signals at t_k are recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.controller import DobcController, dobc_coefficients
+from twin.disturbance import realize
+from twin.engines import Engine, make_engine
+from twin.errors import SimulationError
+from twin.gains import Gains, resolve_gains
+from twin.model import make_plant
+from twin.params import Scenario
+
+__all__ = ["Trajectory", "simulate"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Trajectory:
+    """Recorded closed-loop run; time series are shaped (n_samples, ...).
+
+    Attributes
+    ----------
+    t : (n,)
+        Time. [s]
+    x : (n, 5)
+        Plant state [q, q̇, q_m, q̇_m, i_q]. [rad, rad/s, rad, rad/s, A]
+    integral : (n,)
+        ∫e, the 6th component of χ̄. [rad·s]
+    u : (n,)
+        Controller output u_q of (10) (before saturation). [V]
+    applied : (n,)
+        Voltage the plant receives, sat(u + σ2). [V]
+    sigma, sigma_hat : (n,)
+        Disturbance σ2 and its estimate σ̂2. [V]
+    eps : (n, n_ε)
+        Middle state ε of the true exogenous model (n_ε = 0 for plain signals).
+    eps_hat : (n, n_ε̂)
+        Observer estimate ε̂.
+    aleph_hat : (n, n_ε̂, n_ε̂)
+        Adaptive weight ℵ̂ of (17).
+    y_d : (n,)
+        Reference. [rad]
+    scenario, gains, engine
+        What was run.
+    wall_time
+        Wall-clock time of the loop. [s]
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    integral: np.ndarray
+    u: np.ndarray
+    applied: np.ndarray
+    sigma: np.ndarray
+    sigma_hat: np.ndarray
+    eps: np.ndarray
+    eps_hat: np.ndarray
+    aleph_hat: np.ndarray
+    y_d: np.ndarray
+    scenario: Scenario
+    gains: Gains
+    engine: str
+    wall_time: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def y(self) -> np.ndarray:
+        """Output y = x1 = q. [rad]"""
+        return self.x[:, 0]
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error e = y - y_d. [rad]"""
+        return self.x[:, 0] - self.y_d
+
+    @property
+    def duration(self) -> float:
+        """Simulated time covered. [s]"""
+        return float(self.t[-1] - self.t[0]) if self.t.size else 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second of the loop."""
+        return self.duration / self.wall_time if self.wall_time > 0 else math.inf
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The time series by name (what ``trajectory.npz`` holds)."""
+        return {name: getattr(self, name) for name in (
+            "t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
+            "aleph_hat", "y_d")}
+
+
+ProgressFn = Callable[[float], None]
+
+
+def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
+             progress: ProgressFn | None = None) -> Trajectory:
+    """Run one closed-loop scenario.
+
+    Parameters
+    ----------
+    scenario
+        What to run.
+    gains
+        Gains to use; default: resolved from ``scenario.controller.gains``.
+    engine
+        A ready engine; default: built from ``scenario.simulation.engine``.
+    progress
+        Called with the completed fraction (0..1) about a hundred times per run.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationError
+        The state left ``divergence_limit`` or became non-finite; ``.trajectory`` holds the
+        finite part recorded before.
+    """
+    sim = scenario.simulation
+    plant = make_plant(scenario.plant)
+    if gains is None:
+        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+    n_steps = sim.n_steps
+    dt = sim.dt
+    t_grid = np.arange(n_steps + 1) * dt
+    dist = realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+    co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
+                           sim.control_period)
+    ctl = DobcController(co, gains.design_model.order)
+    own_engine = engine is None
+    if engine is None:
+        engine = make_engine(sim.engine, plant, dt)
+    try:
+        return _loop(scenario, gains, plant.voltage_limit, engine, ctl, dist, progress)
+    finally:
+        if own_engine:
+            engine.close()
+
+
+def _loop(scenario, gains, limit, engine, ctl, dist, progress) -> Trajectory:
+    sim = scenario.simulation
+    n_steps, dt = sim.n_steps, sim.dt
+    c_steps, r_steps = sim.control_steps, sim.record_steps
+    bound = sim.divergence_limit
+    sig = dist.sigma.tolist()
+    eps_true = dist.eps
+    rec: list[tuple] = []
+    rec_eps_hat: list[list[float]] = []
+    rec_aleph: list[list[list[float]]] = []
+    engine.reset(sim.x0)
+    sample = ctl.sample
+    step = engine.step
+    state = engine.state
+    every = max(1, n_steps // 100)
+    u = 0.0
+    c_count = 0
+    r_count = 0
+    start = time.perf_counter()
+    for k in range(n_steps + 1):
+        if c_count == 0:
+            x = state()
+            u = sample(x)
+            c_count = c_steps
+        c_count -= 1
+        v = u + sig[k]
+        if v > limit:
+            v = limit
+        elif v < -limit:
+            v = -limit
+        if r_count == 0:
+            if c_count != c_steps - 1:
+                x = state()
+            if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
+                    and abs(x[3]) < bound and abs(x[4]) < bound):
+                wall = time.perf_counter() - start
+                partial = _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
+                                    gains, engine, wall)
+                raise SimulationError(
+                    f"simulation diverged at t = {k * dt:.6g} s: a state component left "
+                    f"simulation.divergence_limit = {bound:g} or became non-finite; "
+                    f"x = [{', '.join(f'{xi:.6g}' for xi in x)}]",
+                    time=k * dt, state=list(x), trajectory=partial,
+                )
+            rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat))
+            rec_eps_hat.append(list(ctl.eps_hat))
+            rec_aleph.append([list(r) for r in ctl.aleph_hat])
+            r_count = r_steps
+        r_count -= 1
+        if k < n_steps:
+            step(v)
+        if progress is not None and k % every == 0:
+            progress(k / n_steps)
+    wall = time.perf_counter() - start
+    if progress is not None:
+        progress(1.0)
+    return _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
+                     wall)
+
+
+def _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
+              wall) -> Trajectory:
+    n_obs = gains.design_model.order
+    data = np.array(rec, dtype=float).reshape(len(rec), 11)
+    idx = np.arange(len(rec)) * r_steps
+    return Trajectory(
+        t=data[:, 0],
+        x=data[:, 1:6],
+        integral=data[:, 6],
+        u=data[:, 7],
+        applied=data[:, 8],
+        sigma=data[:, 9],
+        sigma_hat=data[:, 10],
+        eps=eps_true[idx] if eps_true.shape[1] else np.zeros((len(rec), 0)),
+        eps_hat=np.array(rec_eps_hat, dtype=float).reshape(len(rec), n_obs),
+        aleph_hat=np.array(rec_aleph, dtype=float).reshape(len(rec), n_obs, n_obs),
+        y_d=np.full(len(rec), scenario.reference.y_d),
+        scenario=scenario,
+        gains=gains,
+        engine=engine.name,
+        wall_time=wall,
+    )
