@@ -57,13 +57,15 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scenario")
     g.add_argument("--scenario", default="paper-ah",
                    help="shipped scenario name (paper-ah, paper-itw, paper-wn) [paper-ah]")
-    g.add_argument("--config", metavar="FILE.toml", help="scenario TOML file (overrides --scenario)")
+    g.add_argument("--config", metavar="FILE.toml",
+                   help="scenario TOML file (overrides --scenario)")
     g.add_argument("--plant", help="plant variant: paper, table1, consistent")
     g.add_argument("--no-gravity", action="store_true", help="switch the gravity term off")
     g.add_argument("--disturbance",
                    help="ah, itw, wn, none, step, sine, triangle, noise (signals use the "
                         "defaults of twin.params.default_disturbance)")
-    g.add_argument("--gains", help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")
+    g.add_argument("--gains",
+                   help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
     g.add_argument("--engine", help="reference, mujoco, dcmotor")

@@ -157,7 +157,8 @@ def simulate_exogenous(p: ExogenousParams, t: np.ndarray) -> np.ndarray:
         hit = [j for j, te in enumerate(sol.t_events) if te.size]
         t_end = sol.t_events[hit[0]][0] if hit else t[-1]
         i_end = t.size if not hit else int(np.searchsorted(t, t_end, side="left"))
-        out[i_now:i_end] = sol.sol(t[i_now:i_end]).T
+        if i_end > i_now:
+            out[i_now:i_end] = sol.sol(t[i_now:i_end]).T
         i_now = i_end
         if not hit:
             break
@@ -203,8 +204,8 @@ def _noise(p: NoiseParams, t: np.ndarray, rng: np.random.Generator) -> np.ndarra
     """
     fs = 20.0 * p.bandwidth_hz
     sos = butter(4, p.bandwidth_hz, fs=fs, output="sos")
-    warmup = int(math.ceil(20.0 * fs / p.bandwidth_hz))
-    n = warmup + int(math.ceil((t[-1] - t[0]) * fs)) + 2
+    warmup = math.ceil(20.0 * fs / p.bandwidth_hz)
+    n = warmup + math.ceil((t[-1] - t[0]) * fs) + 2
     impulse = np.zeros(warmup)
     impulse[0] = 1.0
     gain = math.sqrt(float(np.sum(sosfilt(sos, impulse) ** 2)))

@@ -679,7 +679,8 @@ def _read_toml(source: str | Path) -> tuple[dict[str, Any], str]:
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
-            raise ConfigError(f"config file must be readable; got {str(path)!r} ({e.strerror})") from e
+            raise ConfigError(
+                f"config file must be readable; got {str(path)!r} ({e.strerror})") from e
         label = str(path)
     else:
         name = str(source)

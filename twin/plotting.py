@@ -138,7 +138,7 @@ def figure_set(traj) -> dict[str, Figure]:
 
 def overlay_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, labels: tuple[str, ...],
                    title: str) -> Figure:
-    """Overlay of several runs' channels: ``series[run] = (t, Y)`` with Y shaped (n, len(labels))."""
+    """Overlay several runs' channels: ``series[run] = (t, Y)``, Y shaped (n, len(labels))."""
     fig = Figure(figsize=(10, 2.0 * len(labels) + 1), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(labels), 1, sharex=True))
     for k, (run, (t, Y)) in enumerate(series.items()):

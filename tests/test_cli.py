@@ -1,0 +1,116 @@
+"""CLI: files promised are written; every bad input is one line and a documented exit code."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from twin.cli import main
+from twin.io import atomic_path, write_json
+
+QUICK = ["--gains", "paper", "--duration", "0.2", "--quiet"]
+
+
+def test_simulate_writes_the_promised_files(tmp_path):
+    assert main(["simulate", *QUICK, "--out", str(tmp_path)]) == 0
+    for name in ("summary.json", "trajectory.npz", "gains.json", "scenario.json", "states.png",
+                 "disturbance.png", "input.png", "output.png", "weights.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("final_abs_error", "max_abs_x2", "max_abs_u_applied", "saturated_fraction",
+                "settling_time", "iae", "ise", "itae", "sigma_est_rms_error", "diverged",
+                "plant", "disturbance", "gains", "engine", "wall_time_s", "real_time_factor"):
+        assert key in summary, key
+    assert summary["gains"] == "paper-ah"
+    assert summary["diverged"] is False
+    data = np.load(tmp_path / "trajectory.npz")
+    for key in ("t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
+                "aleph_hat", "y_d"):
+        assert key in data.files
+    assert data["x"].shape == (201, 5)
+    assert abs(data["t"][-1] - 0.2) < 1e-12
+
+
+def test_simulate_flags_override_the_scenario(tmp_path):
+    assert main(["simulate", *QUICK, "--plant", "table1", "--no-gravity", "--disturbance",
+                 "itw", "--no-plots", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert (s["plant"], s["gravity"], s["disturbance"], s["gains"]) == (
+        "table1", False, "itw", "paper-itw")
+
+
+def _bad(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text('extends = "paper-ah"\n' + text, encoding="utf-8")
+    return ["simulate", "--config", str(p), *QUICK, "--out", str(tmp_path / "out")]
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["simulate", "--scenario", "nope"], "scenario must be one of"),
+    (["simulate", "--plant", "rigid"], "plant.variant must be one of"),
+    (["simulate", "--disturbance", "gust"], "disturbance.kind must be one of"),
+    (["simulate", "--dt", "1e-3"], "simulation.dt must be <= simulation.control_period"),
+    (["simulate", "--duration", "nan"], "simulation.duration must be finite"),
+    (["simulate", "--seed", "-3"], "simulation.seed must be an integer >= 0"),
+    (["simulate", "--gains", "nofile.json"], "gains file must be readable"),
+    (["simulate", "--frobnicate"], "unrecognized arguments"),
+])
+def test_bad_flags_give_one_line_and_exit_2(capsys, args, match):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert match in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ('[plant]\nvariant = "consistent"\nlink_inertia = -0.023\n',
+     "plant.link_inertia must be positive; got -0.023 kg·m²"),
+    ('[plant]\nvariant = "consistent"\ninductance = 0.0\n', "plant.inductance must be positive"),
+    ('[plant]\nvariant = "consistent"\nresistance = nan\n', "plant.resistance must be finite"),
+    ('[plant\n', "must be valid TOML"),
+])
+def test_bad_config_gives_one_line_and_exit_2(tmp_path, capsys, text, match):
+    assert main(_bad(tmp_path, text)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert match in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_field_is_named(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text('name = "x"\n[plant]\nvariant = "consistent"\n', encoding="utf-8")
+    assert main(["simulate", "--config", str(p)]) == 2
+    assert "disturbance must be given; it is missing" in capsys.readouterr().err
+
+
+def test_diverging_run_exits_4_and_marks_the_summary(tmp_path, capsys):
+    p = tmp_path / "div.toml"
+    p.write_text('extends = "paper-ah"\n[simulation]\ndivergence_limit = 5.0\n', encoding="utf-8")
+    code = main(["simulate", "--config", str(p), *QUICK, "--no-plots", "--out", str(tmp_path)])
+    assert code == 4
+    err = capsys.readouterr().err
+    assert "diverged at t =" in err
+    assert "Traceback" not in err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["diverged"] is True
+    assert "diverged" in summary["error"]
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path):
+    target = tmp_path / "out.json"
+
+    def interrupted_write():
+        with atomic_path(target) as tmp:
+            tmp.write_text("{ half a fi")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        interrupted_write()
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []
+    write_json(target, {"a": 1})
+    assert json.loads(target.read_text()) == {"a": 1}
