@@ -97,3 +97,13 @@ def test_settling_time_and_integral_metrics_on_known_signals():
     assert m["ise"] == pytest.approx((1 - np.exp(-20)) / 2, rel=1e-6)
     assert m["itae"] == pytest.approx(1 - 11 * np.exp(-10), rel=1e-5)
     assert m["settling_time"] == pytest.approx(-np.log(0.5), abs=1e-3)  # |e| < 2 % of 25
+
+
+def test_streamed_chunks_concatenate_to_the_trajectory(short_scenario):
+    chunks = []
+    traj = simulate(short_scenario, gains=lqr_observer_gains(short_scenario.plant,
+                                                             short_scenario.disturbance),
+                    on_chunk=chunks.append, chunk_size=300)
+    assert [c["t"].size for c in chunks] == [300, 300, 300, 101]
+    for name, full in traj.arrays().items():
+        np.testing.assert_array_equal(np.concatenate([c[name] for c in chunks]), full)

@@ -105,10 +105,14 @@ class Trajectory:
 
 
 ProgressFn = Callable[[float], None]
+#: ``on_chunk(arrays)`` receives the newly recorded samples as a dict shaped like
+#: :meth:`Trajectory.arrays` (time series of the chunk only).
+ChunkFn = Callable[[dict[str, np.ndarray]], None]
 
 
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
-             progress: ProgressFn | None = None) -> Trajectory:
+             progress: ProgressFn | None = None, on_chunk: ChunkFn | None = None,
+             chunk_size: int = 2000) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -121,6 +125,9 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         A ready engine; default: built from ``scenario.simulation.engine``.
     progress
         Called with the completed fraction (0..1) about a hundred times per run.
+    on_chunk
+        Called with every ``chunk_size`` newly recorded samples (and the remainder at the
+        end), e.g. to stream a live recording; see :data:`ChunkFn`.
 
     Returns
     -------
@@ -147,13 +154,14 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     if engine is None:
         engine = make_engine(sim.engine, plant, dt)
     try:
-        return _loop(scenario, gains, plant.voltage_limit, engine, ctl, dist, progress)
+        return _loop(scenario, gains, plant.voltage_limit, engine, ctl, dist, progress,
+                     on_chunk, max(1, int(chunk_size)))
     finally:
         if own_engine:
             engine.close()
 
 
-def _loop(scenario, gains, limit, engine, ctl, dist, progress) -> Trajectory:
+def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_size):
     sim = scenario.simulation
     n_steps, dt = sim.n_steps, sim.dt
     c_steps, r_steps = sim.control_steps, sim.record_steps
@@ -169,6 +177,7 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress) -> Trajectory:
     state = engine.state
     every = max(1, n_steps // 100)
     u = 0.0
+    sent = 0
     c_count = 0
     r_count = 0
     start = time.perf_counter()
@@ -201,37 +210,49 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress) -> Trajectory:
             rec_eps_hat.append(list(ctl.eps_hat))
             rec_aleph.append([list(r) for r in ctl.aleph_hat])
             r_count = r_steps
+            if on_chunk is not None and len(rec) - sent >= chunk_size:
+                on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
+                                  gains, sent))
+                sent = len(rec)
         r_count -= 1
         if k < n_steps:
             step(v)
         if progress is not None and k % every == 0:
             progress(k / n_steps)
     wall = time.perf_counter() - start
+    if on_chunk is not None and len(rec) > sent:
+        on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, sent))
     if progress is not None:
         progress(1.0)
     return _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
                      wall)
 
 
+def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains,
+             start: int = 0) -> dict[str, np.ndarray]:
+    """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`)."""
+    n_obs = gains.design_model.order
+    rec = rec[start:]
+    n = len(rec)
+    data = np.array(rec, dtype=float).reshape(n, 11)
+    idx = (start + np.arange(n)) * r_steps
+    return {
+        "t": data[:, 0],
+        "x": data[:, 1:6],
+        "integral": data[:, 6],
+        "u": data[:, 7],
+        "applied": data[:, 8],
+        "sigma": data[:, 9],
+        "sigma_hat": data[:, 10],
+        "eps": eps_true[idx] if eps_true.shape[1] else np.zeros((n, 0)),
+        "eps_hat": np.array(rec_eps_hat[start:], dtype=float).reshape(n, n_obs),
+        "aleph_hat": np.array(rec_aleph[start:], dtype=float).reshape(n, n_obs, n_obs),
+        "y_d": np.full(n, scenario.reference.y_d),
+    }
+
+
 def _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
               wall) -> Trajectory:
-    n_obs = gains.design_model.order
-    data = np.array(rec, dtype=float).reshape(len(rec), 11)
-    idx = np.arange(len(rec)) * r_steps
-    return Trajectory(
-        t=data[:, 0],
-        x=data[:, 1:6],
-        integral=data[:, 6],
-        u=data[:, 7],
-        applied=data[:, 8],
-        sigma=data[:, 9],
-        sigma_hat=data[:, 10],
-        eps=eps_true[idx] if eps_true.shape[1] else np.zeros((len(rec), 0)),
-        eps_hat=np.array(rec_eps_hat, dtype=float).reshape(len(rec), n_obs),
-        aleph_hat=np.array(rec_aleph, dtype=float).reshape(len(rec), n_obs, n_obs),
-        y_d=np.full(len(rec), scenario.reference.y_d),
-        scenario=scenario,
-        gains=gains,
-        engine=engine.name,
-        wall_time=wall,
-    )
+    cols = _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains)
+    return Trajectory(**cols, scenario=scenario, gains=gains, engine=engine.name,
+                      wall_time=wall)
