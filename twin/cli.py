@@ -137,9 +137,10 @@ def write_run(out: Path, traj, summary: dict[str, Any], *, plots: bool = True) -
     written = [
         write_json(out / "summary.json", summary),
         write_npz(out / "trajectory.npz", traj.arrays()),
-        write_json(out / "gains.json", gains_to_dict(traj.gains)),
         write_json(out / "scenario.json", _scenario_record(traj.scenario)),
     ]
+    if traj.gains is not None:
+        written.append(write_json(out / "gains.json", gains_to_dict(traj.gains)))
     if plots and traj.t.size > 1:
         from twin.plotting import figure_set
 
@@ -165,7 +166,8 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "plant": s.plant.variant,
         "gravity": s.plant.gravity,
         "disturbance": s.disturbance.name,
-        "gains": traj.gains.name,
+        "gains": None if traj.gains is None else traj.gains.name,
+        "controller": traj.controller,
         "observer": s.controller.observer.variant,
         "engine": traj.engine,
         "duration_s": s.simulation.duration,

@@ -19,6 +19,7 @@ either as plain Python (the oracle) or compiled (:func:`build_dobc_sample`).
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -31,6 +32,7 @@ from twin.params import ObserverParams, ReferenceParams
 
 __all__ = [
     "MEM_SIZE",
+    "Controller",
     "DobcCoefficients",
     "DobcController",
     "build_dobc_sample",
@@ -209,7 +211,49 @@ def build_dobc_sample(jit=None):
 dobc_sample = build_dobc_sample()
 
 
-class DobcController:
+class Controller(ABC):
+    """Interface of every controller the closed loop runs (the DOBC and the baselines).
+
+    ``sample(x)`` is called at each control sample with the measured state (5 floats) and
+    returns the voltage command u, held until the next sample; the plant receives
+    sat(u + σ2). The properties are recorded after each sample.
+    """
+
+    #: Label used in summaries and plots.
+    name: str = "controller"
+    #: Length of :attr:`eps_hat` (0 for controllers without an exogenous-model observer).
+    n_eps: int = 0
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Return to the initial controller state."""
+
+    @abstractmethod
+    def sample(self, x) -> float:
+        """One control sample at the measured state ``x``; returns u. [V]"""
+
+    @property
+    def integral(self) -> float:
+        """∫e at the last sample, if the controller integrates the error. [rad·s]"""
+        return 0.0
+
+    @property
+    def sigma_hat(self) -> float:
+        """Disturbance estimate σ̂2 at the last sample (0 without an observer). [V]"""
+        return 0.0
+
+    @property
+    def eps_hat(self) -> list[float]:
+        """Observer state ε̂ (empty without one)."""
+        return []
+
+    @property
+    def aleph_hat(self) -> list[list[float]]:
+        """Adaptive weight ℵ̂ (empty without one)."""
+        return []
+
+
+class DobcController(Controller):
     """Thin stateful wrapper around :func:`dobc_sample` (plain Python floats).
 
     Parameters
@@ -222,10 +266,12 @@ class DobcController:
         Initial ∫e. [rad·s]
     """
 
-    def __init__(self, co: DobcCoefficients, n_eps: int, *, z0: float = 0.0):
+    def __init__(self, co: DobcCoefficients, n_eps: int, *, z0: float = 0.0,
+                 name: str = "dobc"):
         self.co = co
         self.n_eps = n_eps
         self.z0 = float(z0)
+        self.name = name
         self.reset()
 
     def reset(self) -> None:
@@ -234,14 +280,24 @@ class DobcController:
         self.mem = [0.0] * MEM_SIZE
         self.mem[MEM_Z] = self.z0
         self.chi = [0.0] * 6
-        self.eps_hat = [0.0] * n
-        self.aleph_hat = [[0.0] * n for _ in range(n)]
+        self._eps_hat = [0.0] * n
+        self._aleph_hat = [[0.0] * n for _ in range(n)]
         self.work = [0.0] * (2 * n)
 
     def sample(self, x) -> float:
         """One control sample at the measured state ``x`` (5 floats); returns u. [V]"""
-        return dobc_sample(x, self.mem, self.chi, self.eps_hat, self.aleph_hat, self.work,
+        return dobc_sample(x, self.mem, self.chi, self._eps_hat, self._aleph_hat, self.work,
                            self.co)
+
+    @property
+    def eps_hat(self) -> list[float]:
+        """ε̂ at the last sample."""
+        return self._eps_hat
+
+    @property
+    def aleph_hat(self) -> list[list[float]]:
+        """ℵ̂ at the last sample."""
+        return self._aleph_hat
 
     @property
     def sigma_hat(self) -> float:

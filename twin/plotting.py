@@ -29,7 +29,7 @@ _STATE_LABELS = ("q = x1 [rad]", "q̇ = x2 [rad/s]", "q_m = x3 [rad]", "q̇_m = 
 def _title(traj, what: str) -> str:
     s = traj.scenario
     return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name}, "
-            f"gains {traj.gains.name}, engine {traj.engine}")
+            f"controller {traj.controller}, engine {traj.engine}")
 
 
 def states_figure(traj) -> Figure:
@@ -116,7 +116,11 @@ def weights_figure(traj) -> Figure:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("ℵ̂")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", ncols=min(4, n * n))
+    if n:
+        ax.legend(loc="upper right", ncols=min(4, n * n))
+    else:
+        ax.text(0.5, 0.5, "this controller has no adaptive weight", transform=ax.transAxes,
+                ha="center")
     fig.suptitle(_title(traj, "DNN weight"), fontsize=9)
     return fig
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from twin.controller import DobcController, dobc_coefficients
+from twin.controller import Controller, DobcController, dobc_coefficients
 from twin.disturbance import realize
 from twin.engines import Engine, make_engine
 from twin.errors import SimulationError
@@ -54,8 +54,8 @@ class Trajectory:
         Adaptive weight ℵ̂ of (17).
     y_d : (n,)
         Reference. [rad]
-    scenario, gains, engine
-        What was run.
+    scenario, gains, engine, controller
+        What was run (``gains`` is None for controllers that use none).
     wall_time
         Wall-clock time of the loop. [s]
     """
@@ -72,8 +72,9 @@ class Trajectory:
     aleph_hat: np.ndarray
     y_d: np.ndarray
     scenario: Scenario
-    gains: Gains
+    gains: Gains | None
     engine: str
+    controller: str = "dobc"
     wall_time: float = 0.0
     extras: dict = field(default_factory=dict)
 
@@ -111,8 +112,8 @@ ChunkFn = Callable[[dict[str, np.ndarray]], None]
 
 
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
-             progress: ProgressFn | None = None, on_chunk: ChunkFn | None = None,
-             chunk_size: int = 2000) -> Trajectory:
+             controller: Controller | None = None, progress: ProgressFn | None = None,
+             on_chunk: ChunkFn | None = None, chunk_size: int = 2000) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -120,7 +121,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     scenario
         What to run.
     gains
-        Gains to use; default: resolved from ``scenario.controller.gains``.
+        Gains of the DOBC; default: resolved from ``scenario.controller.gains``.
+    controller
+        Another controller to run instead of the DOBC (e.g. a baseline); ``gains`` is then
+        only recorded.
     engine
         A ready engine; default: built from ``scenario.simulation.engine``.
     progress
@@ -141,20 +145,23 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     """
     sim = scenario.simulation
     plant = make_plant(scenario.plant)
-    if gains is None:
+    if gains is None and controller is None:
         gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
     n_steps = sim.n_steps
     dt = sim.dt
     t_grid = np.arange(n_steps + 1) * dt
     dist = realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
-    co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
-                           sim.control_period)
-    ctl = DobcController(co, gains.design_model.order)
+    if controller is None:
+        co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
+                               sim.control_period)
+        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}")
+    else:
+        controller.reset()
     own_engine = engine is None
     if engine is None:
         engine = make_engine(sim.engine, plant, dt)
     try:
-        return _loop(scenario, gains, plant.voltage_limit, engine, ctl, dist, progress,
+        return _loop(scenario, gains, plant.voltage_limit, engine, controller, dist, progress,
                      on_chunk, max(1, int(chunk_size)))
     finally:
         if own_engine:
@@ -199,7 +206,7 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
                     and abs(x[3]) < bound and abs(x[4]) < bound):
                 wall = time.perf_counter() - start
                 partial = _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
-                                    gains, engine, wall)
+                                    gains, engine, ctl, wall)
                 raise SimulationError(
                     f"simulation diverged at t = {k * dt:.6g} s: a state component left "
                     f"simulation.divergence_limit = {bound:g} or became non-finite; "
@@ -212,7 +219,7 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
             r_count = r_steps
             if on_chunk is not None and len(rec) - sent >= chunk_size:
                 on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
-                                  gains, sent))
+                                  ctl.n_eps, sent))
                 sent = len(rec)
         r_count -= 1
         if k < n_steps:
@@ -221,17 +228,17 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
             progress(k / n_steps)
     wall = time.perf_counter() - start
     if on_chunk is not None and len(rec) > sent:
-        on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, sent))
+        on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, ctl.n_eps,
+                          sent))
     if progress is not None:
         progress(1.0)
     return _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
-                     wall)
+                     ctl, wall)
 
 
-def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains,
+def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, n_obs,
              start: int = 0) -> dict[str, np.ndarray]:
     """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`)."""
-    n_obs = gains.design_model.order
     rec = rec[start:]
     n = len(rec)
     data = np.array(rec, dtype=float).reshape(n, 11)
@@ -251,8 +258,8 @@ def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains,
     }
 
 
-def _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
+def _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine, ctl,
               wall) -> Trajectory:
-    cols = _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains)
+    cols = _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, ctl.n_eps)
     return Trajectory(**cols, scenario=scenario, gains=gains, engine=engine.name,
-                      wall_time=wall)
+                      controller=ctl.name, wall_time=wall)
