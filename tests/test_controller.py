@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains
 
-from twin.controller import MEM_W, DobcController, dobc_coefficients
+from twin.controller import MEM_W, DobcController, dobc_coefficients, reference_value
 from twin.gains import paper_gains
 from twin.model import make_plant
 from twin.params import ObserverParams, PlantParams, ReferenceParams, paper_exogenous
@@ -16,10 +16,10 @@ from twin.params import ObserverParams, PlantParams, ReferenceParams, paper_exog
 X0 = [2.0, -2.0, -3.0, 0.0, 0.0]
 
 
-def _controller(gains, variant="saturation-aware", y_d=25.0, T=1e-4):
+def _controller(gains, variant="saturation-aware", y_d=25.0, T=1e-4, ramp_rate=0.0):
     plant = make_plant(PlantParams())
     co = dobc_coefficients(plant, gains, ObserverParams(variant=variant),
-                           ReferenceParams(y_d=y_d), T)
+                           ReferenceParams(y_d=y_d, ramp_rate=ramp_rate), T)
     return DobcController(co, gains.design_model.order)
 
 
@@ -69,3 +69,23 @@ def test_reset_restores_the_initial_state():
         c.sample([2.1, -1.9, -2.9, 0.1, 0.3])
     c.reset()
     assert c.sample(X0) == first
+
+
+def test_reference_ramps_to_the_target_then_holds():
+    assert reference_value(0.0, 2.0, 25.0, 1.0) == 2.0
+    assert reference_value(10.0, 2.0, 25.0, 1.0) == pytest.approx(12.0)
+    assert reference_value(30.0, 2.0, 25.0, 1.0) == 25.0
+    assert reference_value(3.0, 5.0, -1.0, 1.0) == pytest.approx(2.0)  # downwards
+    assert reference_value(0.0, 2.0, 25.0, 0.0) == 25.0  # rate 0: the printed step
+
+
+def test_ramp_reference_starts_at_the_measured_angle_in_error_coordinates():
+    g = lqr_observer_gains(PlantParams(), paper_exogenous("ah"))
+    c = _controller(g, ramp_rate=1.0, T=1e-3)
+    u0 = c.sample(X0)
+    assert c.reference == X0[0]
+    # at r = x1 (and x3 = -3 vs r = 2) only the x3, x2 terms act: u = K2 x2 + K3 (x3 - r)
+    assert u0 == pytest.approx(g.K_P[1] * X0[1] + g.K_P[2] * (X0[2] - X0[0]), rel=1e-12)
+    for _ in range(1000):
+        c.sample(X0)
+    assert c.reference == pytest.approx(X0[0] + 1.0)  # 1000 samples of 1 ms at 1 rad/s

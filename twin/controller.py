@@ -9,8 +9,13 @@ At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid)
     u_k = K (χ̄_k - χ̄_ref) - σ̂2_k,    σ̂2 = M2 ε̂,                        eq. (10)
 
 held until the next sample; χ̄_ref = 0 for the printed ``raw`` coordinates and
-[y_d, 0, y_d, 0, 0, 0] for ``error`` coordinates (see :data:`twin.gains.COORDINATES`).
-The plant receives sat(u + σ2) (saturation in :func:`twin.model.saturate`).
+[r, 0, r, 0, 0, 0] for ``error`` coordinates (see :data:`twin.gains.COORDINATES`). The plant
+receives sat(u + σ2) (saturation in :func:`twin.model.saturate`).
+
+The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
+from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
+the loop out of long saturated transients in which ∫e winds up; see the synthesis notes).
+∫e integrates e = y - r.
 
 Like the observer, the sample function is written once in a restricted style and built
 either as plain Python (the oracle) or compiled (:func:`build_dobc_sample`).
@@ -48,7 +53,24 @@ MEM_W = 3  # observer model input w held since the last sample [V]
 MEM_U = 4  # u at the last sample [V]
 MEM_SIGMA_HAT = 5  # σ̂2 at the last sample [V]
 MEM_STARTED = 6  # 0 before the first sample, 1 after
-MEM_SIZE = 7
+MEM_R = 7  # reference r at the last sample [rad]
+MEM_R0 = 8  # start of the reference ramp: x1 at the first sample [rad]
+MEM_K = 9  # samples taken so far
+MEM_SIZE = 10
+
+
+def reference_value(t: float, start: float, target: float, rate: float) -> float:
+    """Reference r(t): ``target`` for ``rate`` <= 0, else a ramp from ``start`` at ``rate``.
+
+    The ramp moves towards ``target`` at ``rate`` [rad/s] and stays there once reached.
+    """
+    if rate <= 0.0:
+        return target
+    distance = target - start
+    travelled = rate * t
+    if travelled >= abs(distance):
+        return target
+    return start + math.copysign(travelled, distance)
 
 
 class DobcCoefficients(NamedTuple):
@@ -61,7 +83,7 @@ class DobcCoefficients(NamedTuple):
     K : (6,)
         [K_P, K_I].
     chi_ref : (6,)
-        χ̄_ref of the coordinates.
+        Multipliers of r in χ̄_ref: zeros (raw) or [1, 0, 1, 0, 0, 0] (error coordinates).
     M2 : (n,)
     Fo : (n, n)
         M1 + L B* M2.
@@ -71,8 +93,8 @@ class DobcCoefficients(NamedTuple):
         T/2·L A* - L and T/2·L A* + L.
     LCh : (n,)
         T/2·L C*.
-    lcy : (n,)
-        L C̄ y_d.
+    LCbar : (n,)
+        L C̄ (multiplies the reference r in (9)).
     P2 : (n, n)
         Weight of the adaptive law (17).
     zeta
@@ -88,7 +110,9 @@ class DobcCoefficients(NamedTuple):
     T
         Control period. [s]
     y_d
-        Reference. [rad]
+        Target of the reference. [rad]
+    ramp_rate
+        Rate of the reference ramp; 0 for the printed step. [rad/s]
     gravity_torque
         M g l of the model's h(x). [N·m]
     """
@@ -101,7 +125,7 @@ class DobcCoefficients(NamedTuple):
     Lm: Any
     Lp: Any
     LCh: Any
-    lcy: Any
+    LCbar: Any
     P2: Any
     zeta: float
     aleph_sign: float
@@ -110,6 +134,7 @@ class DobcCoefficients(NamedTuple):
     limit: float
     T: float
     y_d: float
+    ramp_rate: float
     gravity_torque: float
 
 
@@ -127,8 +152,7 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
         P2 = np.asarray(gains.P2)
     else:
         P2 = np.eye(model.order)
-    y_d = reference.y_d
-    chi_ref = [0.0] * 6 if gains.coordinates == "raw" else [y_d, 0.0, y_d, 0.0, 0.0, 0.0]
+    chi_ref = [0.0] * 6 if gains.coordinates == "raw" else [1.0, 0.0, 1.0, 0.0, 0.0, 0.0]
     return DobcCoefficients(
         K=gains.K.tolist(),
         chi_ref=chi_ref,
@@ -138,7 +162,7 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
         Lm=(0.5 * T * LA - L).tolist(),
         Lp=(0.5 * T * LA + L).tolist(),
         LCh=(0.5 * T * (L @ ext.C)).tolist(),
-        lcy=(L @ ext.Cbar * y_d).tolist(),
+        LCbar=(L @ ext.Cbar).tolist(),
         P2=P2.tolist(),
         zeta=float(observer.adaptation_rate),
         aleph_sign=-1.0 if observer.aleph_sign == "printed" else 1.0,
@@ -146,7 +170,8 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
         aware=1.0 if observer.variant == "saturation-aware" else 0.0,
         limit=float(plant.voltage_limit),
         T=T,
-        y_d=float(y_d),
+        y_d=float(reference.y_d),
+        ramp_rate=float(reference.ramp_rate),
         gravity_torque=float(plant.gravity_torque),
     )
 
@@ -160,18 +185,24 @@ def build_dobc_sample(jit=None):
     ``aleph_hat`` (n × n) and ``work`` (2n).
     """
     observer_step = build_observer_step(jit)
+    ref = reference_value if jit is None else jit(reference_value)
 
     def dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co):
         x0 = x[0]
-        e_new = x0 - co.y_d  # e = y - y_d, eq. (6)
+        if mem[MEM_STARTED] == 0.0:
+            mem[MEM_R0] = x0
+        r_new = ref(mem[MEM_K] * co.T, mem[MEM_R0], co.y_d, co.ramp_rate)
+        e_new = x0 - r_new  # e = y - r (r = y_d as printed), eq. (6)
         h_new = -co.gravity_torque * math.sin(x0)  # h = -M g l sin(x1), eq. (4)
         if mem[MEM_STARTED] > 0.0:
             z_new = mem[MEM_Z] + 0.5 * co.T * (mem[MEM_E] + e_new)  # ∫e, trapezoid
             observer_step(eps_hat, aleph_hat, work, chi, x, z_new, mem[MEM_W],
-                          mem[MEM_H] + h_new, co)
+                          mem[MEM_H] + h_new, 0.5 * (mem[MEM_R] + r_new), co)
         else:
             z_new = mem[MEM_Z]
             mem[MEM_STARTED] = 1.0
+        mem[MEM_K] += 1.0
+        mem[MEM_R] = r_new
         chi[0] = x0
         chi[1] = x[1]
         chi[2] = x[2]
@@ -187,8 +218,9 @@ def build_dobc_sample(jit=None):
             sigma_hat += M2[j] * eps_hat[j]  # σ̂2 = M2 ε̂, eq. (9)
         K, r = co.K, co.chi_ref
         # u = K (χ̄ - χ̄_ref) - σ̂2, eq. (10)
-        u = (K[0] * (x0 - r[0]) + K[1] * (x[1] - r[1]) + K[2] * (x[2] - r[2])
-             + K[3] * (x[3] - r[3]) + K[4] * (x[4] - r[4]) + K[5] * (z_new - r[5]) - sigma_hat)
+        u = (K[0] * (x0 - r[0] * r_new) + K[1] * (x[1] - r[1] * r_new)
+             + K[2] * (x[2] - r[2] * r_new) + K[3] * (x[3] - r[3] * r_new)
+             + K[4] * (x[4] - r[4] * r_new) + K[5] * (z_new - r[5] * r_new) - sigma_hat)
         w = u
         if co.aware > 0.0:
             # Departs from (9) as printed: the model input is the input the plant receives,
@@ -241,6 +273,11 @@ class Controller(ABC):
     def sigma_hat(self) -> float:
         """Disturbance estimate σ̂2 at the last sample (0 without an observer). [V]"""
         return 0.0
+
+    @property
+    def reference(self) -> float:
+        """Reference r the controller tracked at the last sample. [rad]"""
+        return math.nan
 
     @property
     def eps_hat(self) -> list[float]:
@@ -308,3 +345,8 @@ class DobcController(Controller):
     def integral(self) -> float:
         """∫e at the last sample. [rad·s]"""
         return self.mem[MEM_Z]
+
+    @property
+    def reference(self) -> float:
+        """Reference r at the last sample. [rad]"""
+        return self.mem[MEM_R]

@@ -42,20 +42,22 @@ def build_observer_step(jit=None):
     """Return the observer step function, compiled with ``jit`` if given (e.g. numba.njit).
 
     The returned ``observer_step(eps_hat, aleph_hat, work, chi_prev, x_new, z_new, w_prev,
-    h_sum, co)`` advances ε̂ and ℵ̂ in place by one control period ``co.T``:
+    h_sum, r_mid, co)`` advances ε̂ and ℵ̂ in place by one control period ``co.T``:
 
     - ``eps_hat`` (n) ε̂ at the previous sample, ``aleph_hat`` (n × n) ℵ̂, ``work`` (2n)
       scratch;
     - ``chi_prev`` (6) χ̄ at the previous sample; ``x_new`` (5) and ``z_new`` the new χ̄;
     - ``w_prev`` the observer's model input held over the period;
     - ``h_sum`` h(χ̄_prev) + h(χ̄_new) [N·m];
+    - ``r_mid`` the reference at the middle of the period, (r_prev + r_new)/2 [rad];
     - ``co`` the coefficients (:class:`twin.controller.DobcCoefficients`).
     """
     from twin.disturbance import activation_scalar
 
     act = activation_scalar if jit is None else jit(activation_scalar)
 
-    def observer_step(eps_hat, aleph_hat, work, chi_prev, x_new, z_new, w_prev, h_sum, co):
+    def observer_step(eps_hat, aleph_hat, work, chi_prev, x_new, z_new, w_prev, h_sum, r_mid,
+                      co):
         n = len(eps_hat)
         T, Fo, Lm, Lp, LCh, P2 = co.T, co.Fo, co.Lm, co.Lp, co.LCh, co.P2
         sign, zeta, code = co.aleph_sign, co.zeta, co.act_code
@@ -69,7 +71,7 @@ def build_observer_step(jit=None):
         c0, c1, c2, c3, c4, c5 = (chi_prev[0], chi_prev[1], chi_prev[2], chi_prev[3],
                                   chi_prev[4], chi_prev[5])
         for i in range(n):
-            rate = co.LB[i] * w_prev + co.lcy[i]  # L B* w + L C̄ y_d, eq. (9)
+            rate = co.LB[i] * w_prev + co.LCbar[i] * r_mid  # L B* w + L C̄ y_d, eq. (9)
             Fo_i = Fo[i]
             al_i = aleph_hat[i]
             for j in range(n):

@@ -550,14 +550,20 @@ class ReferenceParams:
         Desired link angle. [rad]
     x2d
         Bound on |x2| = |q̇| the design should respect. [rad/s]
+    ramp_rate
+        0: the reference is the step y_d, as printed. > 0 (default 1): the controller tracks
+        a ramp from the initial link angle to y_d at this rate (departure; it must stay below
+        the no-load speed u_max/(l_p ψ) = 2.06 rad/s to be followable). [rad/s]
     """
 
     y_d: float = 25.0
     x2d: float = 30.0
+    ramp_rate: float = 1.0
 
     def __post_init__(self) -> None:
         _set(self, "y_d", _finite("reference.y_d", self.y_d, "rad"))
         _set(self, "x2d", _positive("reference.x2d", self.x2d, "rad/s"))
+        _set(self, "ramp_rate", _nonnegative("reference.ramp_rate", self.ramp_rate, "rad/s"))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -816,7 +822,8 @@ def scenario_from_mapping(data: Mapping[str, Any], *, label: str = "<mapping>") 
     c.finish()
 
     r = top.table("reference")
-    reference = ReferenceParams(y_d=r.required("y_d"), x2d=r.required("x2d"))
+    reference = ReferenceParams(y_d=r.required("y_d"), x2d=r.required("x2d"),
+                                ramp_rate=r.required("ramp_rate"))
     r.finish()
 
     s = top.table("simulation")

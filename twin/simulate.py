@@ -53,7 +53,9 @@ class Trajectory:
     aleph_hat : (n, n_ε̂, n_ε̂)
         Adaptive weight ℵ̂ of (17).
     y_d : (n,)
-        Reference. [rad]
+        Target y_d. [rad]
+    reference : (n,)
+        Reference r(t) the controller tracks (y_d for a step; a ramp to y_d otherwise). [rad]
     scenario, gains, engine, controller
         What was run (``gains`` is None for controllers that use none).
     wall_time
@@ -71,6 +73,7 @@ class Trajectory:
     eps_hat: np.ndarray
     aleph_hat: np.ndarray
     y_d: np.ndarray
+    reference: np.ndarray
     scenario: Scenario
     gains: Gains | None
     engine: str
@@ -102,7 +105,7 @@ class Trajectory:
         """The time series by name (what ``trajectory.npz`` holds)."""
         return {name: getattr(self, name) for name in (
             "t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
-            "aleph_hat", "y_d")}
+            "aleph_hat", "y_d", "reference")}
 
 
 ProgressFn = Callable[[float], None]
@@ -213,7 +216,8 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
                     f"x = [{', '.join(f'{xi:.6g}' for xi in x)}]",
                     time=k * dt, state=list(x), trajectory=partial,
                 )
-            rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat))
+            rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
+                        ctl.reference))
             rec_eps_hat.append(list(ctl.eps_hat))
             rec_aleph.append([list(r) for r in ctl.aleph_hat])
             r_count = r_steps
@@ -241,7 +245,7 @@ def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, n_obs,
     """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`)."""
     rec = rec[start:]
     n = len(rec)
-    data = np.array(rec, dtype=float).reshape(n, 11)
+    data = np.array(rec, dtype=float).reshape(n, 12)
     idx = (start + np.arange(n)) * r_steps
     return {
         "t": data[:, 0],
@@ -255,6 +259,7 @@ def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, n_obs,
         "eps_hat": np.array(rec_eps_hat[start:], dtype=float).reshape(n, n_obs),
         "aleph_hat": np.array(rec_aleph[start:], dtype=float).reshape(n, n_obs, n_obs),
         "y_d": np.full(n, scenario.reference.y_d),
+        "reference": data[:, 11],
     }
 
 
