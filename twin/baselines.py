@@ -1,0 +1,254 @@
+"""Baseline controllers to compare the DOBC with, behind the same :class:`Controller` interface.
+
+All of them command the q-axis voltage u, which the plant receives as sat(u + σ2), and track
+the same reference r(t) as the DOBC (a step to y_d, or the ramp of ``reference.ramp_rate``).
+Every tuning below is derived from the plant parameters, not fitted to a scenario:
+
+``k-only``
+    The composite law (10) without its observer: u = K (χ̄ - χ̄_ref), the synthesized K with
+    L = 0 (σ̂2 ≡ 0). Shows what the disturbance observer adds.
+``lqr``
+    u = K_lqr (χ̄ - χ̄_ref) with K_lqr from the continuous LQR of the extended system (7)
+    (weights :data:`LQR_Q`, :data:`LQR_R`), no observer.
+``pid``
+    PID on the link angle with derivative on the measured q̇ and back-calculation anti-windup.
+    Tuned on the rigid-body model q/u = (l_p ψ/R_s) / (s ((F+J) s + H + (l_p ψ)²/R_s)) for a
+    crossover :data:`PID_CROSSOVER` well below the link anti-resonance sqrt(K/F) = 7.1 rad/s
+    (the non-collocated link loses phase fast above it).
+``adrc``
+    Linear active-disturbance-rejection control (Gao's bandwidth parametrisation) on the same
+    rigid-body model q̈ = b0 u + f: a third-order extended-state observer estimates q, q̇ and
+    the total disturbance f (which includes b0·σ2 when unsaturated) from q and the applied
+    command; u = (k_p (r - ẑ1) - k_d ẑ2 - ẑ3)/b0. Bandwidths :data:`ADRC_CONTROL_BANDWIDTH`
+    and :data:`ADRC_OBSERVER_BANDWIDTH`, limited by the same anti-resonance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg as sl
+
+from twin.controller import Controller, DobcController, dobc_coefficients, reference_value
+from twin.errors import ConfigError
+from twin.gains import Gains
+from twin.model import extended_system, make_plant, saturate
+from twin.params import ExogenousParams, ObserverParams, PlantParams, Scenario
+
+__all__ = [
+    "BASELINES",
+    "AdrcController",
+    "PidController",
+    "lqr_gains",
+    "make_controller",
+    "without_observer",
+]
+
+#: Controllers :func:`make_controller` builds.
+BASELINES = ("dobc", "k-only", "lqr", "pid", "adrc")
+
+#: LQR weights on [q - r, q̇, q_m - r, q̇_m, i_q, ∫e]: position and integral dominate, the
+#: current is nearly free; R large so that |u| stays near the 1 V limit for errors of ~1 rad.
+LQR_Q = np.diag([10.0, 1.0, 1.0, 0.1, 0.01, 1.0])
+LQR_R = 1e3
+
+#: PID crossover: a fifth of the link anti-resonance sqrt(K/F) = 7.07 rad/s. [rad/s]
+PID_CROSSOVER = 1.5
+#: PID integral time, 8 crossover periods / 2π (a slow integral that does not eat margin). [s]
+PID_INTEGRAL_TIME = 8.0
+#: PID derivative time (phase lead near crossover). [s]
+PID_DERIVATIVE_TIME = 0.1
+
+#: ADRC controller bandwidth (closed-loop poles at -ω_c, double). [rad/s]
+ADRC_CONTROL_BANDWIDTH = 1.5
+#: ADRC observer bandwidth (ESO poles at -ω_o, triple), 4x the controller's. [rad/s]
+ADRC_OBSERVER_BANDWIDTH = 6.0
+
+
+def _rigid_body(p: PlantParams) -> tuple[float, float]:
+    """Rigid-body model q̈ = -a q̇ + b0 u of the link+rotor at steady current.
+
+    Returns b0 = l_p ψ/(R_s (F+J)) [rad/(s²·V)] and a = (H + (l_p ψ)²/R_s)/(F+J) [1/s].
+    """
+    inertia = p.link_inertia + p.rotor_inertia
+    kt = p.torque_constant
+    return kt / (p.resistance * inertia), (p.link_friction + kt**2 / p.resistance) / inertia
+
+
+class PidController(Controller):
+    """PID on the link angle with back-calculation anti-windup (see the module docstring).
+
+    u = -(k_p e + k_i ∫e + k_d q̇), e = q - r, with ∫e driven by e + (sat(u) - u)/(k_i T_t),
+    T_t = sqrt(T_i T_d) (the usual tracking time).
+
+    Parameters
+    ----------
+    kp, ki, kd
+        Gains on e [V/rad], ∫e [V/(rad·s)], q̇ [V·s/rad].
+    y_d, ramp_rate
+        Reference target [rad] and ramp rate [rad/s] (0: step).
+    limit
+        Voltage limit the anti-windup assumes. [V]
+    period
+        Sample period. [s]
+    """
+
+    name = "pid"
+
+    def __init__(self, *, kp: float, ki: float, kd: float, y_d: float, ramp_rate: float,
+                 limit: float, period: float):
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.limit, self.period = float(limit), float(period)
+        self.tracking_time = math.sqrt((kp / ki) * (kd / kp)) if ki > 0 and kd > 0 else 1.0
+        self.reset()
+
+    @classmethod
+    def tuned(cls, scenario: Scenario) -> PidController:
+        """Gains from the rigid-body model at :data:`PID_CROSSOVER` (module docstring)."""
+        b0, a = _rigid_body(scenario.plant)
+        w = PID_CROSSOVER
+        kp = w * math.hypot(w, a) / b0  # |k_p G(jω_c)| = 1 for G = b0 / (s (s + a))
+        return cls(kp=kp, ki=kp / PID_INTEGRAL_TIME, kd=kp * PID_DERIVATIVE_TIME,
+                   y_d=scenario.reference.y_d, ramp_rate=scenario.reference.ramp_rate,
+                   limit=scenario.plant.voltage_limit,
+                   period=scenario.simulation.control_period)
+
+    def reset(self) -> None:
+        self._z = 0.0
+        self._k = 0
+        self._start = math.nan
+        self._r = math.nan
+        self._aw = 0.0
+
+    def sample(self, x) -> float:
+        if self._k == 0:
+            self._start = x[0]
+        else:
+            self._z += self.period * self._aw
+        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        self._k += 1
+        self._r = r
+        e = x[0] - r
+        u = -(self.kp * e + self.ki * self._z + self.kd * x[1])
+        windup = (saturate(u, self.limit) - u) / (self.ki * self.tracking_time) if self.ki else 0
+        self._aw = e - windup  # integrand held until the next sample
+        return u
+
+    @property
+    def integral(self) -> float:
+        return self._z
+
+    @property
+    def reference(self) -> float:
+        return self._r
+
+
+class AdrcController(Controller):
+    """Linear ADRC on the link angle (see the module docstring).
+
+    ESO: ẑ1' = ẑ2 + β1 (q - ẑ1), ẑ2' = ẑ3 + b0 ū + β2 (q - ẑ1), ẑ3' = β3 (q - ẑ1), with
+    (β1, β2, β3) = (3ω_o, 3ω_o², ω_o³) and ū = sat(u) the command as the controller knows it;
+    u = (ω_c² (r - ẑ1) - 2ω_c ẑ2 - ẑ3)/b0. The ESO is advanced by forward Euler.
+
+    The recorded ``sigma_hat`` is ẑ3/b0: the total disturbance expressed as an input voltage.
+    """
+
+    name = "adrc"
+
+    def __init__(self, *, b0: float, control_bandwidth: float, observer_bandwidth: float,
+                 y_d: float, ramp_rate: float, limit: float, period: float):
+        self.b0 = float(b0)
+        self.wc, self.wo = float(control_bandwidth), float(observer_bandwidth)
+        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.limit, self.period = float(limit), float(period)
+        self.reset()
+
+    @classmethod
+    def tuned(cls, scenario: Scenario) -> AdrcController:
+        """b0 from the rigid-body model; bandwidths as documented in the module."""
+        b0, _ = _rigid_body(scenario.plant)
+        return cls(b0=b0, control_bandwidth=ADRC_CONTROL_BANDWIDTH,
+                   observer_bandwidth=ADRC_OBSERVER_BANDWIDTH, y_d=scenario.reference.y_d,
+                   ramp_rate=scenario.reference.ramp_rate, limit=scenario.plant.voltage_limit,
+                   period=scenario.simulation.control_period)
+
+    def reset(self) -> None:
+        self._z = [0.0, 0.0, 0.0]
+        self._k = 0
+        self._start = math.nan
+        self._r = math.nan
+        self._u = 0.0
+
+    def sample(self, x) -> float:
+        z1, z2, z3 = self._z
+        if self._k == 0:
+            self._start = x[0]
+            z1, z2 = x[0], x[1]
+        else:
+            T, wo, y = self.period, self.wo, x[0]
+            err = y - z1
+            z1, z2, z3 = (z1 + T * (z2 + 3.0 * wo * err),
+                          z2 + T * (z3 + self.b0 * saturate(self._u, self.limit)
+                                    + 3.0 * wo * wo * err),
+                          z3 + T * wo**3 * err)
+        self._z = [z1, z2, z3]
+        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        self._k += 1
+        self._r = r
+        u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
+        self._u = u
+        return u
+
+    @property
+    def sigma_hat(self) -> float:
+        return self._z[2] / self.b0
+
+    @property
+    def reference(self) -> float:
+        return self._r
+
+
+def without_observer(gains: Gains) -> Gains:
+    """The same K with L = 0: the composite law (10) without disturbance estimation."""
+    n = gains.design_model.order
+    return Gains(name=f"{gains.name}-k-only", K_P=gains.K_P, K_I=gains.K_I,
+                 L=[[0.0] * 6 for _ in range(n)], G1=gains.G1, design_model=gains.design_model,
+                 coordinates=gains.coordinates, info={"derived_from": gains.name,
+                                                      "observer": "removed (L = 0)"})
+
+
+def lqr_gains(plant_params: PlantParams, model: ExogenousParams, *, Q: np.ndarray = LQR_Q,
+              R: float = LQR_R) -> Gains:
+    """Continuous LQR of the extended system (7) in error coordinates, without observer."""
+    ext = extended_system(make_plant(plant_params))
+    B = ext.B[:, None]
+    P = sl.solve_continuous_are(ext.A, B, Q, np.array([[R]]))
+    K = -(B.T @ P).ravel() / R
+    n = model.order
+    return Gains(name="lqr", K_P=tuple(K[:5]), K_I=float(K[5]),
+                 L=[[0.0] * 6 for _ in range(n)], design_model=model, coordinates="error",
+                 info={"design": "continuous LQR on (7)", "Q_diag": np.diag(Q).tolist(), "R": R})
+
+
+def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
+    """Build controller ``name`` (one of :data:`BASELINES`) for ``scenario``.
+
+    ``gains`` are the DOBC's (``dobc`` uses them, ``k-only`` drops their observer, the others
+    only read the exogenous design model for shape).
+    """
+    plant = make_plant(scenario.plant)
+    sim = scenario.simulation
+    observer: ObserverParams = scenario.controller.observer
+    if name in ("dobc", "k-only", "lqr"):
+        g = {"dobc": gains, "k-only": without_observer(gains),
+             "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
+        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period)
+        ctl = DobcController(co, g.design_model.order, name=name)
+        return ctl
+    if name == "pid":
+        return PidController.tuned(scenario)
+    if name == "adrc":
+        return AdrcController.tuned(scenario)
+    raise ConfigError(f"controller must be one of {', '.join(BASELINES)}; got {name!r}")
