@@ -1,0 +1,412 @@
+"""Cross-check of the engines: reference vs MuJoCo vs MuJoCo's dcmotor, open and closed loop.
+
+Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): plant (1)-(4), controller
+(9), (10), (17). The reference engine (:mod:`twin.engines.reference`) is exact for the linear
+part of (4), so it is the oracle; the MuJoCo engines (:mod:`twin.engines.mujoco`) must agree
+with it within tolerances that each have a stated reason (:func:`tolerances`).
+
+Cases (all from the scenario's x0, on its physics and record grids):
+
+``open-chirp``
+    Applied voltage v(t) = u_max sin(2π (f0 t + (f1 - f0) t² / (2 T))), f0 = 0.2 Hz to
+    f1 = 5 Hz over the run: sweeps the mechanical resonance (~1.6 Hz) and beyond.
+``open-step``
+    v = 0, then u_max from t = T/20 on.
+``closed``
+    The scenario's closed loop (disturbance, DOBC, saturation) via :func:`twin.simulate.simulate`.
+    In its first seconds the default scenario saturates the input all the time, so this case
+    mostly exercises the controller's arithmetic, not the feedback.
+``closed-regulation``
+    The same controller without disturbance from x0 = [y_d + 0.5, 0, y_d + 0.5, 0, 0]: the
+    feedback is active and (for a reasonable design) unsaturated.
+
+Engines: ``reference``, ``mujoco`` (:class:`~twin.engines.mujoco.MujocoEngine`, reduced q-axis
+model), ``dcmotor`` (:class:`~twin.engines.mujoco.DcMotorEngine`) and ``mujoco-dq`` (the
+MuJoCo engine with the full dq model of eq. (1), which checks the reduction i_d = 0). No I/O
+here; :mod:`twin.cli` writes the report and figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.engines import Engine, make_engine
+from twin.gains import Gains
+from twin.metrics import saturated_mask
+from twin.model import Plant, make_plant
+from twin.params import NoDisturbanceParams, Scenario
+from twin.simulate import simulate
+
+__all__ = [
+    "CASES",
+    "CHANNELS",
+    "ENGINES",
+    "PAIRS",
+    "CrosscheckResult",
+    "Run",
+    "chirp_voltage",
+    "compare",
+    "crosscheck",
+    "drive",
+    "mechanical_frequency",
+    "step_voltage",
+    "tolerances",
+]
+
+CASES = ("open-chirp", "open-step", "closed", "closed-regulation")
+ENGINES = ("reference", "mujoco", "dcmotor", "mujoco-dq")
+#: Compared channels: the state, then the controller output u (the applied voltage in open loop).
+CHANNELS = ("q", "q_dot", "q_m", "q_m_dot", "i_q", "u")
+CHANNEL_LABELS = ("q [rad]", "q̇ [rad/s]", "q_m [rad]", "q̇_m [rad/s]", "i_q [A]", "u [V]")
+#: Engine pairs compared and the kind of tolerance each gets (see :func:`tolerances`).
+PAIRS = (
+    ("reference", "mujoco", "acceptance"),
+    ("reference", "dcmotor", "dcmotor"),
+    ("mujoco", "dcmotor", "dcmotor"),
+    ("mujoco", "mujoco-dq", "reduction"),
+)
+
+#: Issue 4 acceptance: max |Δq| at dt = 1e-4 s. [rad]
+POSITION_TOLERANCE = 1e-3
+#: Issue 4 acceptance: max |Δi_q| as a fraction of max |i_q| (also used for u). [-]
+RELATIVE_TOLERANCE = 0.01
+#: Chirp band of the open-loop case. [Hz]
+CHIRP_BAND = (0.2, 5.0)
+#: The open-loop step starts at this fraction of the run. [-]
+STEP_START_FRACTION = 0.05
+#: Initial offset from y_d of the closed-regulation case (link and rotor). [rad]
+REGULATION_OFFSET = 0.5
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Run:
+    """One engine's recorded run of a case.
+
+    Attributes
+    ----------
+    t : (n,)
+        Time. [s]
+    x : (n, 5)
+        State [q, q̇, q_m, q̇_m, i_q].
+    u : (n,)
+        Controller output u (closed loop) or applied voltage (open loop). [V]
+    applied : (n,)
+        Voltage the plant received, sat(u + σ2). [V]
+    engine
+        Engine key (one of :data:`ENGINES`).
+    wall_time
+        Wall-clock time of the loop. [s]
+    info
+        Extra per-run numbers, e.g. ``max_abs_i_d`` for ``mujoco-dq``.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    applied: np.ndarray
+    engine: str
+    wall_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    def channels(self) -> np.ndarray:
+        """[x, u] shaped (n, 6), in the order of :data:`CHANNELS`."""
+        return np.column_stack([self.x, self.u])
+
+
+def chirp_voltage(t: np.ndarray, amplitude: float, duration: float,
+                  band: tuple[float, float] = CHIRP_BAND) -> np.ndarray:
+    """Linear chirp amplitude·sin(2π (f0 t + (f1 - f0) t² / (2 T))) on the grid ``t``. [V]"""
+    f0, f1 = band
+    return amplitude * np.sin(2.0 * np.pi * (f0 * t + 0.5 * (f1 - f0) / duration * t * t))
+
+
+def step_voltage(t: np.ndarray, amplitude: float, start: float) -> np.ndarray:
+    """0 before ``start``, ``amplitude`` from then on. [V]"""
+    return np.where(t >= start, amplitude, 0.0)
+
+
+def drive(engine: Engine, x0, voltage: np.ndarray, record_steps: int) -> tuple[np.ndarray, ...]:
+    """Open-loop run: hold ``voltage[k]`` over physics step k, record every ``record_steps``.
+
+    The timing is that of :func:`twin.simulate.simulate` (record at t_k before stepping),
+    without controller or disturbance: the voltage is already the applied one.
+
+    Parameters
+    ----------
+    voltage : (n + 1,)
+        Applied voltage on the grid t_k = k dt, k = 0..n (the last sample is only recorded).
+
+    Returns
+    -------
+    t_index : (m,)
+        Recorded step indices k.
+    x : (m, 5)
+        Recorded states.
+    wall : float
+        Wall-clock time of the loop. [s]
+    """
+    n = voltage.size - 1
+    v = voltage.tolist()
+    engine.reset(x0)
+    state, step = engine.state, engine.step
+    rows = []
+    ks = []
+    start = time.perf_counter()
+    for k in range(n + 1):
+        if k % record_steps == 0:
+            rows.append(state())
+            ks.append(k)
+        if k < n:
+            step(v[k])
+    wall = time.perf_counter() - start
+    return np.asarray(ks), np.asarray(rows, dtype=float).reshape(len(rows), 5), wall
+
+
+def compare(a: Run, b: Run) -> dict[str, dict[str, float]]:
+    """Max and RMS of b - a per channel (same grid required)."""
+    if a.t.shape != b.t.shape or not np.allclose(a.t, b.t, rtol=0.0, atol=1e-12):
+        raise ValueError(f"runs {a.engine} and {b.engine} must share a time grid")
+    d = b.channels() - a.channels()
+    return {ch: {"max": float(np.max(np.abs(d[:, i]))),
+                 "rms": float(np.sqrt(np.mean(d[:, i] ** 2)))}
+            for i, ch in enumerate(CHANNELS)}
+
+
+def mechanical_frequency(plant: Plant) -> float:
+    """Largest natural frequency of the linearised mechanics, gravity at its stiffest. [rad/s]
+
+    sqrt of the largest eigenvalue of [[(K + M g l)/F, -K/F], [-K/J, K/J]] (eq. (3) rows 2 and
+    4 without friction and motor, sin q ≈ q at cos q = 1).
+    """
+    p = plant.params
+    K, F, J = p.spring_stiffness, p.link_inertia, p.rotor_inertia
+    S = np.array([[(K + plant.gravity_torque) / F, -K / F], [-K / J, K / J]])
+    return float(math.sqrt(max(np.linalg.eigvals(S).real)))
+
+
+def rotor_acceleration(plant: Plant, x: np.ndarray) -> np.ndarray:
+    """q̈_m = (K (q - q_m) + l_p ψ i_q) / J on recorded states, eq. (3) row 4. [rad/s²]"""
+    p = plant.params
+    return (p.spring_stiffness * (x[:, 0] - x[:, 2]) + p.torque_constant * x[:, 4]) / (
+        p.rotor_inertia)
+
+
+def tolerances(kind: str, plant: Plant, dt: float, base: Run) -> dict[str, dict[str, Any]]:
+    """Tolerance of each channel for a pair of engines, with the reason for its size.
+
+    ``acceptance`` (reference vs mujoco): issue 4's numbers, max |Δq|, |Δq_m| <= 1e-3 rad and
+    max |Δi_q| <= 1 % of max |i_q|; velocities ω_max·1e-3 rad/s (a position error δ on a mode
+    of frequency ω is a velocity error ω δ; ω_max from :func:`mechanical_frequency`); u 1 % of
+    max |u| (u is a linear map of the measured states, the same relative standard as i_q).
+
+    ``dcmotor`` (a pair with the dcmotor engine): as ``acceptance``, but i_q gets the
+    dcmotor's documented first-order error: its back-EMF uses the rotor speed one step early,
+    a speed error h·q̈_m, which the first-order current lag (positive impulse response, DC
+    gain l_p ψ / R_s) passes at most as l_p ψ h max|q̈_m| / R_s; times (1 + h/τ) for the next
+    order (the expansion parameter is h/τ = 0.24 at the default dt). q̈_m from ``base``'s
+    states via eq. (3) row 4.
+
+    ``reduction`` (mujoco vs mujoco-dq): the acceptance tolerances (the reduction i_d = 0 of
+    eq. (2) is valid if it changes nothing at the twin's accuracy), plus max |i_d| <= 1 % of
+    max |i_q|.
+    """
+    p = plant.params
+    omega = mechanical_frequency(plant)
+    i_max = float(np.max(np.abs(base.x[:, 4])))
+    u_max = float(np.max(np.abs(base.u)))
+    pos = f"issue 4 acceptance, {POSITION_TOLERANCE:g} rad"
+    vel = (f"omega_max·{POSITION_TOLERANCE:g} rad with omega_max = {omega:.4g} rad/s, the "
+           "fastest mechanical mode")
+    out = {
+        "q": {"value": POSITION_TOLERANCE, "reason": pos},
+        "q_dot": {"value": omega * POSITION_TOLERANCE, "reason": vel},
+        "q_m": {"value": POSITION_TOLERANCE, "reason": pos},
+        "q_m_dot": {"value": omega * POSITION_TOLERANCE, "reason": vel},
+        "i_q": {"value": RELATIVE_TOLERANCE * i_max,
+                "reason": f"issue 4 acceptance, 1 % of max |i_q| = {i_max:.4g} A"},
+        "u": {"value": RELATIVE_TOLERANCE * u_max,
+              "reason": f"1 % of max |u| = {u_max:.4g} V (u is linear in the states)"},
+    }
+    if kind == "dcmotor":
+        tau = p.inductance / p.resistance
+        acc = float(np.max(np.abs(rotor_acceleration(plant, base.x))))
+        bound = p.torque_constant * dt * acc / p.resistance * (1.0 + dt / tau)
+        out["i_q"] = {"value": bound, "reason": (
+            f"dcmotor first-order error l_p ψ h max|q̈_m| / R_s · (1 + h/τ) with max|q̈_m| = "
+            f"{acc:.4g} rad/s², h = {dt:g} s, τ = {tau:.4g} s")}
+    elif kind == "reduction":
+        out["i_d"] = {"value": RELATIVE_TOLERANCE * i_max,
+                      "reason": f"1 % of max |i_q| = {i_max:.4g} A: i_d negligible next to i_q"}
+    elif kind != "acceptance":
+        raise ValueError(f"tolerance kind must be acceptance, dcmotor or reduction; got {kind!r}")
+    return out
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class CrosscheckResult:
+    """Outcome of :func:`crosscheck`.
+
+    Attributes
+    ----------
+    report
+        JSON-able: setup, per case and pair the max/RMS differences with tolerance and
+        pass/fail, the dq reduction numbers, ``passed`` and ``failures``.
+    runs
+        ``runs[case][engine]`` the recorded :class:`Run`.
+    """
+
+    report: dict[str, Any]
+    runs: dict[str, dict[str, Run]]
+
+    @property
+    def passed(self) -> bool:
+        """True if every tolerance held."""
+        return bool(self.report["passed"])
+
+
+def _engine(key: str, plant: Plant, dt: float, integrator: str) -> Engine:
+    if key == "reference":
+        return make_engine("reference", plant, dt)
+    if key == "mujoco-dq":
+        return make_engine("mujoco", plant, dt, integrator=integrator, electrical="dq")
+    return make_engine(key, plant, dt, integrator=integrator)
+
+
+def _run_info(engine: Engine) -> dict[str, float]:
+    d = getattr(engine, "max_abs_d_current", None)
+    return {} if d is None or getattr(engine, "electrical", "q") != "dq" else {
+        "max_abs_i_d": float(d)}
+
+
+def _closed_scenario(scenario: Scenario, case: str, duration: float) -> Scenario:
+    sim = dataclasses.replace(scenario.simulation, duration=duration)
+    if case == "closed":
+        return dataclasses.replace(scenario, simulation=sim)
+    y = scenario.reference.y_d + REGULATION_OFFSET
+    sim = dataclasses.replace(sim, x0=(y, 0.0, y, 0.0, 0.0))
+    return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), simulation=sim)
+
+
+def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
+               closed_duration: float = 10.0, integrator: str = "euler",
+               cases: tuple[str, ...] = CASES,
+               progress: Callable[[str], None] | None = None) -> CrosscheckResult:
+    """Run every case on every engine and compare the pairs of :data:`PAIRS`.
+
+    Parameters
+    ----------
+    scenario
+        Plant, disturbance, controller, reference and time grid (dt, record period, x0).
+    gains
+        Controller gains of the closed-loop cases.
+    open_duration, closed_duration
+        Lengths of the open-loop and closed-loop runs. [s]
+    integrator
+        MuJoCo integrator of the MuJoCo engines.
+    cases
+        Subset of :data:`CASES` to run.
+    progress
+        Called with a short label before each run.
+    """
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        raise ValueError(f"cases must be among {', '.join(CASES)}; got {unknown[0]!r}")
+    plant = make_plant(scenario.plant)
+    sim = scenario.simulation
+    dt, r_steps = sim.dt, sim.record_steps
+    runs: dict[str, dict[str, Run]] = {}
+    report_cases: dict[str, Any] = {}
+    failures: list[str] = []
+    for case in cases:
+        runs[case] = {}
+        if case.startswith("open"):
+            n = round(open_duration / dt)
+            t_grid = np.arange(n + 1) * dt
+            limit = plant.voltage_limit
+            if case == "open-chirp":
+                volt = chirp_voltage(t_grid, limit, open_duration)
+                signal = {"kind": "chirp", "amplitude_V": limit, "band_Hz": list(CHIRP_BAND)}
+            else:
+                start = STEP_START_FRACTION * open_duration
+                volt = step_voltage(t_grid, limit, start)
+                signal = {"kind": "step", "amplitude_V": limit, "start_s": start}
+            for key in ENGINES:
+                if progress is not None:
+                    progress(f"{case} {key}")
+                engine = _engine(key, plant, dt, integrator)
+                try:
+                    ks, x, wall = drive(engine, sim.x0, volt, r_steps)
+                    info = _run_info(engine)
+                finally:
+                    engine.close()
+                runs[case][key] = Run(t=ks * dt, x=x, u=volt[ks], applied=volt[ks],
+                                      engine=key, wall_time=wall, info=info)
+            setup = {"duration_s": open_duration, "signal": signal, "x0": list(sim.x0)}
+        else:
+            s = _closed_scenario(scenario, case, closed_duration)
+            for key in ENGINES:
+                if progress is not None:
+                    progress(f"{case} {key}")
+                engine = _engine(key, plant, dt, integrator)
+                try:
+                    traj = simulate(s, gains=gains, engine=engine)
+                    info = _run_info(engine)
+                finally:
+                    engine.close()
+                runs[case][key] = Run(t=traj.t, x=traj.x, u=traj.u, applied=traj.applied,
+                                      engine=key, wall_time=traj.wall_time, info=info)
+            applied = runs[case]["reference"].applied
+            setup = {"duration_s": closed_duration, "x0": list(s.simulation.x0),
+                     "disturbance": s.disturbance.name, "gains": gains.name,
+                     "saturated_fraction": float(np.mean(
+                         saturated_mask(applied, plant.voltage_limit)))}
+        pairs = {}
+        for a, b, kind in PAIRS:
+            diff = compare(runs[case][a], runs[case][b])
+            tol = tolerances(kind, plant, dt, runs[case][a])
+            if kind == "reduction":
+                diff["i_d"] = {"max": runs[case][b].info["max_abs_i_d"], "rms": None}
+            entry = {}
+            for ch, d in diff.items():
+                ok = d["max"] <= tol[ch]["value"]
+                entry[ch] = {**d, "tolerance": tol[ch]["value"], "pass": ok,
+                             "reason": tol[ch]["reason"]}
+                if not ok:
+                    failures.append(f"{case}/{a}-vs-{b}/{ch}")
+            pairs[f"{a}-vs-{b}"] = {"kind": kind, "channels": entry}
+        report_cases[case] = {**setup, "wall_time_s": {k: r.wall_time
+                                                       for k, r in runs[case].items()},
+                              "pairs": pairs}
+    report = {
+        "scenario": scenario.name,
+        "plant": scenario.plant.variant,
+        "gravity": scenario.plant.gravity,
+        "dt_s": dt,
+        "record_period_s": sim.record_period,
+        "control_period_s": sim.control_period,
+        "integrator": integrator,
+        "engines": list(ENGINES),
+        "mechanical_frequency_rad_s": mechanical_frequency(plant),
+        "cases": report_cases,
+        "passed": not failures,
+        "failures": failures,
+    }
+    return CrosscheckResult(report=report, runs=runs)
+
+
+def overlay_series(runs: Mapping[str, Run]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{engine: (t, [x, u])}`` for :func:`twin.plotting.overlay_figure`."""
+    return {k: (r.t, r.channels()) for k, r in runs.items()}
+
+
+def difference_series(runs: Mapping[str, Run]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{"b - a": (t, [x, u]_b - [x, u]_a)}`` for each pair of :data:`PAIRS`."""
+    return {f"{b} - {a}": (runs[a].t, runs[b].channels() - runs[a].channels())
+            for a, b, _ in PAIRS if a in runs and b in runs}
