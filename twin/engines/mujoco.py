@@ -386,12 +386,13 @@ class _MujocoMechanics(Engine):
         counts = self._warnings.tolist()
         if not any(counts):
             return
-        names = [w.name.removeprefix("mjWARN_") for w in mujoco.mjtWarning
-                 if w.name != "mjNWARNING" and counts[int(w)]]
+        names = [name.removeprefix("mjWARN_") for name, w in mujoco.mjtWarning.__members__.items()
+                 if name != "mjNWARNING" and counts[int(w)]]
         raise PhysicsError(
             f"MuJoCo warned {', '.join(names)} by t = {self.data.time:.6g} s (integrator "
-            f"{self.integrator}, dt = {self.dt:g} s): the simulation is unstable or the state "
-            "non-finite; MuJoCo reset its data, so the run cannot continue",
+            f"{self.integrator}, dt = {self.dt:g} s): a non-finite or huge position, velocity, "
+            "acceleration or control, i.e. an unstable simulation; MuJoCo has reset or zeroed "
+            "that part of its data, so the run cannot continue",
             time=float(self.data.time),
         )
 

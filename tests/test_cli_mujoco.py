@@ -1,0 +1,99 @@
+"""CLI: `twin simulate --engine mujoco|dcmotor` and `twin crosscheck` (short runs)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from _designs import lqr_dobc_gains
+
+from twin.cli import EXIT_CHECK_FAILED, main
+from twin.crosscheck import CASES, mechanical_frequency
+from twin.gains import gains_to_dict
+from twin.model import make_plant
+from twin.params import PlantParams
+
+pytestmark = pytest.mark.mujoco
+
+
+@pytest.fixture(scope="module")
+def gains_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("gains") / "lqr.json"
+    path.write_text(json.dumps(gains_to_dict(lqr_dobc_gains(make_plant(PlantParams())))))
+    return str(path)
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "dcmotor"])
+def test_simulate_with_mujoco_engines_writes_the_reference_files(tmp_path, gains_file, engine):
+    common = ["simulate", "--duration", "0.3", "--gains", gains_file, "--quiet"]
+    assert main([*common, "--out", str(tmp_path / "ref")]) == 0
+    assert main([*common, "--engine", engine, "--out", str(tmp_path / engine)]) == 0
+    names = sorted(p.name for p in (tmp_path / "ref").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / engine).iterdir())
+    assert "trajectory.npz" in names
+    assert "states.png" in names
+    summary = json.loads((tmp_path / engine / "summary.json").read_text())
+    assert summary["engine"] == engine
+    ref = np.load(tmp_path / "ref" / "trajectory.npz")
+    got = np.load(tmp_path / engine / "trajectory.npz")
+    assert set(ref.files) == set(got.files)
+    # same physics: the acceptance position tolerance (1e-3 rad) holds over the short run
+    assert np.max(np.abs(got["x"][:, 0] - ref["x"][:, 0])) <= 1e-3
+
+
+def test_mujoco_engine_refuses_the_paper_plant_with_one_line(capsys):
+    assert main(["simulate", "--engine", "mujoco", "--plant", "paper", "--duration", "0.01",
+                 "--gains", "paper", "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "physical plant" in err[0]
+    assert "ERRATA 5" in err[0]
+
+
+def test_crosscheck_writes_its_files_and_passes(tmp_path, gains_file):
+    out = tmp_path / "cc"
+    assert main(["crosscheck", "--gains", gains_file, "--open-duration", "0.2",
+                 "--closed-duration", "0.3", "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "crosscheck.json").read_text())
+    assert report["passed"] is True
+    assert report["failures"] == []
+    assert set(report["cases"]) == set(CASES)
+    pair = report["cases"]["open-chirp"]["pairs"]["reference-vs-mujoco"]["channels"]
+    assert set(pair) == {"q", "q_dot", "q_m", "q_m_dot", "i_q", "u"}
+    for entry in pair.values():
+        assert {"max", "rms", "tolerance", "pass", "reason"} <= set(entry)
+    # velocity tolerance = ω_max · 1e-3 rad, ω_max the fastest mechanical mode
+    assert pair["q_dot"]["tolerance"] == pytest.approx(
+        mechanical_frequency(make_plant(PlantParams())) * 1e-3)
+    dq = report["cases"]["open-step"]["pairs"]["mujoco-vs-mujoco-dq"]["channels"]
+    assert 0.0 < dq["i_d"]["max"] <= dq["i_d"]["tolerance"]
+    for case in CASES:
+        assert (out / f"crosscheck-{case}.png").stat().st_size > 0
+        assert (out / f"crosscheck-{case}-diff.png").stat().st_size > 0
+    arrays = np.load(out / "crosscheck.npz")
+    assert arrays["closed/mujoco/x"].shape == arrays["closed/reference/x"].shape
+
+
+def test_crosscheck_fails_with_exit_5_when_dt_is_too_coarse(tmp_path, gains_file, capsys):
+    """Negative control: at dt = 1e-3 the Euler engine's first-order error is ~10x larger."""
+    out = tmp_path / "coarse"
+    code = main(["crosscheck", "--gains", gains_file, "--dt", "1e-3", "--control-period",
+                 "1e-3", "--open-duration", "0.5", "--cases", "open-step", "--out", str(out),
+                 "--quiet", "--no-plots"])
+    assert code == EXIT_CHECK_FAILED
+    report = json.loads((out / "crosscheck.json").read_text())
+    assert report["passed"] is False
+    assert "open-step/reference-vs-mujoco/q" in report["failures"]
+    assert "crosscheck failed" in capsys.readouterr().err
+
+
+def test_crosscheck_rejects_engine_and_duration_flags(capsys):
+    assert main(["crosscheck", "--engine", "mujoco"]) == 2
+    assert "--engine must not be given" in capsys.readouterr().err
+    assert main(["crosscheck", "--plant", "paper", "--gains", "paper", "--cases",
+                 "open-step"]) == 2
+    assert "physical plant" in capsys.readouterr().err
