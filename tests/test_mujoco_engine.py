@@ -284,3 +284,24 @@ def test_paper_plant_and_bad_options_are_refused():
         make_engine("mujoco", plant, DT, electrical="abc")
     with pytest.raises(ConfigError, match="integrator must be one of"):
         make_engine("mujoco", plant, DT, integrator="discrete")
+
+
+def test_dcmotor_under_rk4_stretches_the_electrical_time_constant():
+    """The documented reason not to use the dcmotor engine with RK4 (DcMotorEngine doc)."""
+    mujoco = pytest.importorskip("mujoco")
+    from twin.engines.mujoco import MOTOR_ACTUATOR, compile_model
+
+    p = PlantParams(gravity=False)
+    tau = p.inductance / p.resistance
+    ratio = {}
+    for integrator in ("euler", "rk4"):
+        m = compile_model(make_plant(p), DT, integrator=integrator, actuator="dcmotor")
+        d = mujoco.MjData(m)
+        adr = m.actuator(MOTOR_ACTUATOR).actadr[0]
+        d.act[adr] = 1.0  # free decay at v = 0 from rest: i(h) = e^{-h/τ} exactly
+        mujoco.mj_step(m, d)
+        ratio[integrator] = -DT / math.log(d.act[adr]) / tau
+    # Euler: exact to round-off (the back-EMF of the ~1e-3 rad/s rotor speed is < 1e-9)
+    assert ratio["euler"] == pytest.approx(1.0, abs=1e-6)
+    # RK4: τ_eff/τ = 1.14, far outside anything the cross-check tolerances allow (1 %)
+    assert ratio["rk4"] > 1.1

@@ -580,17 +580,24 @@ class DcMotorEngine(_MujocoMechanics):
     the loop already saturates, so the clip is a no-op safeguard); activation = current i_q;
     motorconst = l_p ψ (both torque and back-EMF constant, so no 3/2 factor, as in (3)).
 
+    Under the staggered integrators (``euler`` default, ``implicit``, ``implicitfast``)
     MuJoCo integrates the current exactly over a step with the rotor speed held at its
     *stored* value and, the actuator being ``actearly``, applies the *end-of-step* current.
     Against :class:`MujocoEngine` (same mechanics) that gives two first-order errors:
 
-    - the back-EMF speed lags the mid-step speed by one step for the staggered integrators
-      (half a step for RK4): Δi_q ≈ l_p ψ h |q̈_m| / R_s in a transient, 0.03 A at the default
-      x0 (q̈_m ≈ 250 rad/s²), decaying with the electrical time constant once q̈_m does;
-    - the torque is the current one step late (half a step for RK4): a torque delay of h,
-      an impulse error l_p ψ h Δi_q per current change Δi_q.
+    - the back-EMF speed lags the mid-step speed by one step: Δi_q ≈ l_p ψ h |q̈_m| / R_s in
+      a transient, 0.02 A at the default x0 (q̈_m ≈ 250 rad/s²), decaying with the electrical
+      time constant once q̈_m does;
+    - the torque is the current one step late: an impulse error l_p ψ h Δi_q per current
+      change Δi_q.
 
-    Both halve when dt halves; the tests check that order and a bound from these terms.
+    Both halve when dt halves; the tests check that order and the Δi_q bound.
+
+    Under ``rk4`` the activation's derivative (the per-step exact secant, made for Euler) is
+    recombined by the RK4 stages, which stretches the electrical time constant: measured
+    τ_eff/τ = 1.14 at dt = 1e-4 s, 1.065 at 5e-5 s (first order in h/τ with a large
+    constant); the current then misses the 1 % tolerance in voltage transients. Use the
+    dcmotor engine with a staggered integrator.
     """
 
     name = "dcmotor"
