@@ -22,8 +22,11 @@ Cases (all from the scenario's x0, on its physics and record grids):
 
 Engines: ``reference``, ``mujoco`` (:class:`~twin.engines.mujoco.MujocoEngine`, reduced q-axis
 model), ``dcmotor`` (:class:`~twin.engines.mujoco.DcMotorEngine`) and ``mujoco-dq`` (the
-MuJoCo engine with the full dq model of eq. (1), which checks the reduction i_d = 0). No I/O
-here; :mod:`twin.cli` writes the report and figures.
+MuJoCo engine with the full dq model of eq. (1), which checks the reduction i_d = 0). The
+MuJoCo engines share the ``integrator``; with ``rk4`` the dcmotor pairs fail on i_q for a
+documented reason (MuJoCo's dcmotor under RK4 stretches the electrical time constant by 14 %
+at dt = 1e-4 s, see :class:`~twin.engines.mujoco.DcMotorEngine`). No I/O here; :mod:`twin.cli`
+writes the report and figures.
 """
 
 from __future__ import annotations

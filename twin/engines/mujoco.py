@@ -36,7 +36,8 @@ Timing and integrators
     h a(q_k, v_k), q_{k+1} = q_k + h v_{k+1}. That is the leapfrog (Störmer-Verlet) scheme with
     the stored velocity living half a step early, v_k ≈ v(t_k - h/2). The engine uses that
     reading throughout ("staggered" velocity): :meth:`reset` stores v(-h/2) = v_0 - (h/2) a_0,
-    :meth:`state` reports v(t_k) = v_k + (h/2) a, and the torque of a step is the current
+    :meth:`state` reports v(t_k) = v_k + (h/2) a (a: the acceleration MuJoCo computed for the
+    last step, an O(h²) stand-in for a(t_k)), and the torque of a step is the current
     averaged over the impulse window of the velocity update, [t_k - h/2, t_k + h/2]. Read
     naively, the Euler velocity is off by h a / 2 (0.013 rad/s at the default x0) and that
     initial-condition error leaves ~1e-3 rad of position error; read staggered, everything but
