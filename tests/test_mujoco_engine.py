@@ -262,7 +262,8 @@ def test_d_axis_pi_places_the_discrete_closed_loop_pole():
 # ----------------------------------------------------------------------------------------
 # error paths
 # ----------------------------------------------------------------------------------------
-def test_mujoco_warning_becomes_physics_error(plant):
+def test_mujoco_warning_becomes_physics_error(plant, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler appends to ./MUJOCO_LOG.TXT
     engine = make_engine("mujoco", plant, DT)
     engine.reset(X0)
     engine.step(1e12)  # absurd voltage -> control beyond MuJoCo's 1e10 limit: BADCTRL
