@@ -9,13 +9,13 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from _designs import lqr_dobc_gains
+from helpers import lqr_observer_gains
 
 from twin.cli import EXIT_CHECK_FAILED, main
 from twin.crosscheck import CASES, mechanical_frequency
 from twin.gains import gains_to_dict
 from twin.model import make_plant
-from twin.params import PlantParams
+from twin.params import PlantParams, paper_exogenous
 
 pytestmark = pytest.mark.mujoco
 
@@ -23,7 +23,8 @@ pytestmark = pytest.mark.mujoco
 @pytest.fixture(scope="module")
 def gains_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("gains") / "lqr.json"
-    path.write_text(json.dumps(gains_to_dict(lqr_dobc_gains(make_plant(PlantParams())))))
+    gains = lqr_observer_gains(PlantParams(), paper_exogenous("ah"))
+    path.write_text(json.dumps(gains_to_dict(gains)))
     return str(path)
 
 
@@ -97,3 +98,11 @@ def test_crosscheck_rejects_engine_and_duration_flags(capsys):
     assert main(["crosscheck", "--plant", "paper", "--gains", "paper", "--cases",
                  "open-step"]) == 2
     assert "physical plant" in capsys.readouterr().err
+
+
+def test_first_order_verdict_rejects_a_difference_that_does_not_shrink_with_dt():
+    from twin.crosscheck import _first_order
+
+    assert _first_order(0.05, {"max": 0.025})["pass"] is True  # O(h): halves with dt
+    assert _first_order(0.05, {"max": 0.049})["pass"] is False  # O(1): refinement is useless
+    assert _first_order(0.05, {"max": 0.005})["pass"] is False  # faster than O(h): not the model

@@ -10,14 +10,14 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from _designs import lqr_dobc_gains
+from helpers import lqr_observer_gains
 
 from twin.crosscheck import chirp_voltage, drive, rotor_acceleration, step_voltage
 from twin.engines import make_engine
 from twin.engines.mujoco import INTEGRATORS, MujocoEngine, d_axis_pi_gains
 from twin.errors import ConfigError, PhysicsError
 from twin.model import make_plant
-from twin.params import PlantParams, load_scenario
+from twin.params import PlantParams, load_scenario, paper_exogenous
 from twin.simulate import simulate
 
 pytestmark = pytest.mark.mujoco
@@ -78,7 +78,7 @@ def test_open_loop_2s_mujoco_matches_reference_within_acceptance(plant, signal):
 def test_closed_loop_10s_default_scenario_mujoco_matches_reference(plant):
     s = load_scenario("paper-ah")
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=10.0))
-    gains = lqr_dobc_gains(plant)
+    gains = lqr_observer_gains(plant.params, paper_exogenous("ah"))
     ref = simulate(s, gains=gains, engine=make_engine("reference", plant, DT))
     muj = simulate(s, gains=gains, engine=make_engine("mujoco", plant, DT))
     i_max = np.max(np.abs(ref.x[:, 4]))

@@ -86,6 +86,11 @@ CHIRP_BAND = (0.2, 5.0)
 STEP_START_FRACTION = 0.05
 #: Initial offset from y_d of the closed-regulation case (link and rotor). [rad]
 REGULATION_OFFSET = 0.5
+#: First-order convergence test of the dcmotor's closed-loop u: the difference at h divided
+#: by the difference at h/2 (control period fixed) must lie in this band. An O(h) error
+#: gives 2; the band leaves room for the O(h²) remainder at h/τ = 0.24 and excludes an
+#: O(1) discrepancy (ratio ~1), which no refinement of h would remove.
+FIRST_ORDER_RATIO = (1.6, 2.5)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -288,6 +293,41 @@ def _run_info(engine: Engine) -> dict[str, float]:
         "max_abs_i_d": float(d)}
 
 
+def _half_step_runs(s: Scenario, gains: Gains, plant: Plant, dt: float, integrator: str,
+                    progress) -> dict[str, Run]:
+    """The closed-loop case again at physics step dt/2, same control period and recording."""
+    sim = s.simulation
+    half = dataclasses.replace(s, simulation=dataclasses.replace(
+        sim, dt=dt / 2, record_period=sim.record_period, control_period=sim.control_period))
+    out = {}
+    for key in ("reference", "mujoco", "dcmotor"):
+        if progress is not None:
+            progress(f"{s.name} {key} at dt/2")
+        engine = _engine(key, plant, dt / 2, integrator)
+        try:
+            traj = simulate(half, gains=gains, engine=engine)
+        finally:
+            engine.close()
+        out[key] = Run(t=traj.t, x=traj.x, u=traj.u, applied=traj.applied, engine=key,
+                       wall_time=traj.wall_time)
+    return out
+
+
+def _first_order(at_h: float, at_half: dict[str, float]) -> dict[str, Any]:
+    """Convergence verdict for a dcmotor closed-loop u difference beyond its 1 % tolerance."""
+    ratio = at_h / at_half["max"] if at_half["max"] > 0 else math.inf
+    lo, hi = FIRST_ORDER_RATIO
+    return {
+        "max_at_half_dt": at_half["max"],
+        "first_order_ratio": ratio,
+        "pass": bool(lo <= ratio <= hi),
+        "reason": (
+            "beyond 1 % of max |u|, so checked as the dcmotor's first-order error: the "
+            "controller turns its O(h) current error into an O(h) u error, so the difference "
+            f"must halve with dt (ratio {ratio:.3g}, required {lo:g}..{hi:g})"),
+    }
+
+
 def _closed_scenario(scenario: Scenario, case: str, duration: float) -> Scenario:
     sim = dataclasses.replace(scenario.simulation, duration=duration)
     if case == "closed":
@@ -370,6 +410,7 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
                      "disturbance": s.disturbance.name, "gains": gains.name,
                      "saturated_fraction": float(np.mean(
                          saturated_mask(applied, plant.voltage_limit)))}
+        half: dict[str, Run] | None = None  # the closed case at dt/2, run only when needed
         pairs = {}
         for a, b, kind in PAIRS:
             diff = compare(runs[case][a], runs[case][b])
@@ -381,6 +422,11 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
                 ok = d["max"] <= tol[ch]["value"]
                 entry[ch] = {**d, "tolerance": tol[ch]["value"], "pass": ok,
                              "reason": tol[ch]["reason"]}
+                if kind == "dcmotor" and ch == "u" and not ok and not case.startswith("open"):
+                    if half is None:
+                        half = _half_step_runs(s, gains, plant, dt, integrator, progress)
+                    entry[ch].update(_first_order(d["max"], compare(half[a], half[b])["u"]))
+                    ok = entry[ch]["pass"]
                 if not ok:
                     failures.append(f"{case}/{a}-vs-{b}/{ch}")
             pairs[f"{a}-vs-{b}"] = {"kind": kind, "channels": entry}
