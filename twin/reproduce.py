@@ -1,0 +1,637 @@
+"""Reproduction audit: every printed claim of the paper, with a verdict computed here.
+
+Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``) Table 1, eq. (4), (9), (16),
+(29)-(30), Sec. V; the readings of ``paper/ERRATA.md``.
+
+:func:`reproduce` runs the model audit (printed matrices vs Table 1, physical consistency),
+the gain audit (printed K, L, G1: eigenvalues, observer blindness, LMI (16)), and the
+simulation audit (the paper's scenarios with the printed gains on the printed and Table-1
+plants, gravity as printed and off; then the synthesized gains on the default plant on the
+reference and MuJoCo engines). Each :class:`Claim` carries the paper's statement, the
+measured value, a verdict and the reason; nothing is typed by hand. Rendering (markdown,
+HTML) is here too; writing files is the CLI's job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.errors import SimulationError, TwinError
+from twin.gains import Gains, paper_gains
+from twin.metrics import summarize
+from twin.model import derived_matrices, extended_system, make_plant, paper_matrices
+from twin.params import PAPER_PRESETS, ObserverParams, PlantParams, Scenario, load_scenario
+from twin.simulate import Trajectory, simulate
+
+__all__ = [
+    "NOT_CHECKABLE",
+    "NOT_REPRODUCED",
+    "REPRODUCED",
+    "Claim",
+    "Reproduction",
+    "RunSpec",
+    "gain_audit",
+    "model_audit",
+    "readme_section",
+    "render_html",
+    "render_markdown",
+    "reproduce",
+    "simulation_audit",
+]
+
+REPRODUCED = "reproduced"
+NOT_REPRODUCED = "not reproduced"
+NOT_CHECKABLE = "not checkable"
+
+#: Relative agreement at which a printed number counts as equal to a derived one: the paper
+#: prints 3-5 significant digits.
+PRINT_RTOL = 1e-3
+#: Tracking criterion: |y - y_d| <= 1 % of y_d over the last 20 % of the run.
+TRACKING_BAND = 0.01
+#: Estimation criterion: RMS(σ2 - σ̂2) over the last 20 % below 10 % of RMS(σ2).
+ESTIMATION_RATIO = 0.1
+#: Below this RMS(σ2) [V] the disturbance has died out and estimation is judged absolutely.
+DECAYED_SIGMA_RMS = 1e-2
+#: Absolute estimation criterion for a decayed disturbance. [V]
+ESTIMATION_ABSOLUTE = 1e-3
+#: Real part below which an eigenvalue counts as stable (round-off of eig on 6x6 matrices).
+STABLE_TOL = 1e-9
+#: Sec. V, Model 2: "the system input signal fluctuates from the range of -0.4 to 0.4". [V]
+ITW_INPUT_RANGE = 0.4
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Claim:
+    """One statement of the paper and what `twin` measured.
+
+    Attributes
+    ----------
+    id
+        Stable identifier, e.g. ``"gain/ah/closed-loop-stable"``.
+    section
+        ``model``, ``gains``, ``synthesis`` or ``simulation``.
+    statement
+        What the paper says (or implies), with its location.
+    measured
+        What the computation gave, as text.
+    verdict
+        :data:`REPRODUCED`, :data:`NOT_REPRODUCED` or :data:`NOT_CHECKABLE`.
+    reason
+        Why that verdict.
+    data
+        The numbers behind ``measured`` (JSON-able).
+    """
+
+    id: str
+    section: str
+    statement: str
+    measured: str
+    verdict: str
+    reason: str
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (a row of ``verdicts.json``)."""
+        return {"id": self.id, "section": self.section, "statement": self.statement,
+                "measured": self.measured, "verdict": self.verdict, "reason": self.reason,
+                "data": _jsonable(self.data)}
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, Mapping):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+def _verdict(ok: bool) -> str:
+    return REPRODUCED if ok else NOT_REPRODUCED
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+# ----------------------------------------------------------------------------------------
+# model audit
+# ----------------------------------------------------------------------------------------
+_ENTRY_NAMES = {"A": "A", "B": "B", "C": "C"}
+
+
+def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                table1: PlantParams | None = None, y_d: float = 25.0) -> list[Claim]:
+    """Printed A, B, C vs eq. (3) with Table 1, and Table 1's physical consistency (ERRATA 5-6)."""
+    printed = paper_matrices() if printed is None else printed
+    p = PlantParams.table1() if table1 is None else table1
+    derived = derived_matrices(p)
+    mismatches = []
+    for name, P, D in zip("ABC", printed, derived, strict=True):
+        P, D = np.atleast_2d(P), np.atleast_2d(D)
+        for idx in np.ndindex(P.shape):
+            a, b = float(P[idx]), float(D[idx])
+            if not math.isclose(a, b, rel_tol=PRINT_RTOL, abs_tol=1e-12):
+                where = f"({idx[-1] + 1})" if name != "A" else f"({idx[0] + 1},{idx[1] + 1})"
+                mismatches.append({"matrix": name, "entry": where, "printed": a, "derived": b})
+    listing = "; ".join(f"{m['matrix']}{m['entry']}: printed {_fmt(m['printed'])}, "
+                        f"(3) gives {_fmt(m['derived'])}" for m in mismatches)
+    claims = [Claim(
+        id="model/printed-matrices", section="model",
+        statement="Sec. V: the numeric A, B, C 'are easy to be inferred' from (4) with Table 1.",
+        measured=(f"{len(mismatches)} entries differ: {listing}" if mismatches
+                  else "all entries agree"),
+        verdict=_verdict(not mismatches),
+        reason=("printed matrices are not eq. (3) with Table 1 (ERRATA 5)" if mismatches
+                else f"every entry within {PRINT_RTOL:g} relative"),
+        data={"mismatches": mismatches},
+    )]
+
+    A = np.asarray(printed[0])
+    coupling_link = A[1, 2] * p.link_inertia  # spring torque per rad seen by the link
+    coupling_rotor = -A[3, 2] * p.rotor_inertia  # ... and by the rotor
+    restoring = A[1, 0] < 0 and A[3, 2] < 0
+    symmetric = math.isclose(coupling_link, coupling_rotor, rel_tol=PRINT_RTOL)
+    claims.append(Claim(
+        id="model/printed-is-mechanical", section="model",
+        statement="Sec. V: the printed A describes the spring-coupled link and rotor of (1).",
+        measured=(f"spring constant seen by the link A(2,3)·F = {_fmt(coupling_link)} N·m/rad, "
+                  f"by the rotor -A(4,3)·J = {_fmt(coupling_rotor)} N·m/rad; link-side "
+                  f"spring {'restoring' if A[1, 0] < 0 else 'anti-restoring'} "
+                  f"(A(2,1) = {_fmt(A[1, 0])})"),
+        verdict=_verdict(restoring and symmetric),
+        reason=("one spring must act with the same K on both bodies and restore both"
+                if not (restoring and symmetric) else "consistent two-inertia spring system"),
+        data={"link_side": coupling_link, "rotor_side": coupling_rotor,
+              "restoring": bool(restoring)},
+    ))
+
+    point = p.link_mass * p.link_com**2
+    claims.append(Claim(
+        id="model/table1-inertia", section="model",
+        statement="Table 1: a link of M = 19.39 kg, l = 1.56 m has moment of inertia F = 0.023 kg·m².",
+        measured=f"M·l² = {_fmt(point)} kg·m² against F = {_fmt(p.link_inertia)} kg·m²",
+        verdict=_verdict(point <= p.link_inertia * (1 + PRINT_RTOL)),
+        reason="the parallel-axis theorem needs F >= M·l² (ERRATA 6)",
+        data={"M_l2": point, "F": p.link_inertia},
+    ))
+    hold = p.link_mass * p.gravity_accel * p.link_com * abs(math.sin(y_d))
+    stall = p.stall_torque
+    claims.append(Claim(
+        id="model/table1-holdable", section="model",
+        statement=(f"Sec. V: the link can be held at y_d = {y_d:g} under the input saturation "
+                   "|u| <= 1."),
+        measured=(f"gravity torque at y_d M·g·l·|sin y_d| = {_fmt(hold)} N·m, largest steady "
+                  f"motor torque l_p·ψ·u_max/R_s = {_fmt(stall)} N·m (amplitude M·g·l = "
+                  f"{_fmt(p.link_mass * p.gravity_accel * p.link_com)} N·m)"),
+        verdict=_verdict(hold <= stall),
+        reason="the motor must supply the gravity torque at the target (ERRATA 6)",
+        data={"hold_torque": hold, "stall_torque": stall},
+    ))
+    return claims
+
+
+# ----------------------------------------------------------------------------------------
+# gain audit
+# ----------------------------------------------------------------------------------------
+def _max_real(M: np.ndarray) -> float:
+    return float(np.max(np.linalg.eigvals(M).real))
+
+
+def gain_audit(case: str, gains: Gains | None = None,
+               synthesis_checks: Callable[[str, Gains], list[Claim]] | None = None
+               ) -> list[Claim]:
+    """Printed gains of ``case``: closed-loop and observer eigenvalues, L·B*, and (16).
+
+    ``synthesis_checks(case, gains)`` adds the LMI claims when the synthesis module is
+    available (see :func:`reproduce`).
+    """
+    g = paper_gains(case) if gains is None else gains
+    K = g.K
+    G1 = np.asarray(g.G1) if g.G1 is not None else None
+    M1, M2 = np.asarray(g.design_model.M1), np.asarray(g.design_model.M2)
+    rows = {}
+    for variant in ("paper", "table1"):
+        ext = extended_system(make_plant(PlantParams.for_variant(variant)))
+        LB = g.L_matrix @ ext.B
+        rows[variant] = {
+            "max_re_AK": _max_real(ext.A + np.outer(ext.B, K)),
+            "max_re_AG1": None if G1 is None else _max_real(ext.A + np.outer(ext.B, G1)),
+            "LB": LB.tolist(),
+            "max_re_observer": _max_real(M1 + np.outer(LB, M2)),
+        }
+    pa, tb = rows["paper"], rows["table1"]
+    claims = [
+        Claim(id=f"gains/{case}/closed-loop-stable", section="gains",
+              statement=(f"Sec. V, {case.upper()}: the printed K_P, K_I give 'favorable "
+                         "stability' (A* + B*K Hurwitz in the linear region)."),
+              measured=(f"max Re eig(A*+B*K) = {_fmt(pa['max_re_AK'])} on the printed "
+                        f"matrices, {_fmt(tb['max_re_AK'])} on Table 1's"),
+              verdict=_verdict(pa["max_re_AK"] < -STABLE_TOL),
+              reason=("judged on the printed matrices (the paper's own model); Table 1's "
+                      "shown for reference"),
+              data=rows),
+        Claim(id=f"gains/{case}/observer-sees-disturbance", section="gains",
+              statement=(f"Sec. V, {case.upper()}: the DO (9) with the printed L estimates σ2 "
+                         "(Figs. 3, 8, 13)."),
+              measured=(f"L·B* = {np.round(pa['LB'], 12).tolist()} (printed matrices), "
+                        f"{np.round(tb['LB'], 12).tolist()} (Table 1)"),
+              verdict=_verdict(any(abs(v) > 0 for v in pa["LB"] + tb["LB"])),
+              reason=("with L·B* = 0 the estimate obeys ε̂' = M1 ε̂ - ℵ̂Ψ(ε̂) from ε̂(0) = 0: "
+                      "σ̂2 ≡ 0, the observer is blind (ERRATA 12)"
+                      if not any(abs(v) > 0 for v in pa["LB"] + tb["LB"])
+                      else "L·B* ≠ 0: the innovation reaches the estimate"),
+              data={"LB_paper": pa["LB"], "LB_table1": tb["LB"]}),
+    ]
+    if G1 is not None:
+        claims.append(Claim(
+            id=f"gains/{case}/auxiliary-feedback-stable", section="gains",
+            statement=(f"Sec. V, {case.upper()}: G1 from (16) (the polytopic auxiliary "
+                       "feedback, which (16) makes stabilising at its vertex)."),
+            measured=(f"max Re eig(A*+B*G1) = {_fmt(pa['max_re_AG1'])} (printed matrices), "
+                      f"{_fmt(tb['max_re_AG1'])} (Table 1)"),
+            verdict=_verdict(pa["max_re_AG1"] < -STABLE_TOL),
+            reason="vertex 2 of (16) contains sym(A* Q1 + B* V2) + Q1 < 0, i.e. A*+B*G1 Hurwitz",
+            data={"paper": pa["max_re_AG1"], "table1": tb["max_re_AG1"]}))
+    if synthesis_checks is not None:
+        claims.extend(synthesis_checks(case, g))
+    else:
+        claims.append(Claim(
+            id=f"gains/{case}/lmi16", section="synthesis",
+            statement=f"Sec. V, {case.upper()}: the printed gains solve BLMI (16).",
+            measured="the synthesis module is not installed", verdict=NOT_CHECKABLE,
+            reason="needs twin.synthesis (cvxpy)"))
+    return claims
+
+
+# ----------------------------------------------------------------------------------------
+# simulation audit
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RunSpec:
+    """One simulation of the audit."""
+
+    key: str
+    case: str
+    plant: str
+    gravity: bool
+    gains: str
+    engine: str
+    duration: float
+    printed_form: bool
+
+    def scenario(self) -> Scenario:
+        """The scenario this spec runs."""
+        s = load_scenario(f"paper-{self.case}")
+        plant = PlantParams.for_variant(self.plant, gravity=self.gravity)
+        controller = dataclasses.replace(s.controller, gains=self.gains)
+        reference = s.reference
+        if self.printed_form:
+            # as printed: step reference, observer input u, raw coordinates of the gains
+            reference = dataclasses.replace(reference, ramp_rate=0.0)
+            controller = dataclasses.replace(controller, observer=ObserverParams(
+                variant="printed", aleph_sign="printed",
+                adaptation_rate=s.controller.observer.adaptation_rate))
+        sim = dataclasses.replace(s.simulation, duration=self.duration, engine=self.engine)
+        return dataclasses.replace(s, name=self.key, plant=plant, controller=controller,
+                                   reference=reference, simulation=sim)
+
+
+def run_specs(*, quick: bool, engines: tuple[str, ...] = ("reference", "mujoco"),
+              cases: tuple[str, ...] = PAPER_PRESETS) -> list[RunSpec]:
+    """The audit's runs: printed gains × {paper, table1} × gravity {on, off}, then synthesized."""
+    printed_t = 5.0 if quick else 60.0
+    design_t = 30.0 if quick else 60.0
+    specs = []
+    for case in cases:
+        for plant in ("paper", "table1"):
+            for gravity in (True, False):
+                specs.append(RunSpec(
+                    key=f"{case}-printed-{plant}-{'gravity' if gravity else 'nogravity'}",
+                    case=case, plant=plant, gravity=gravity, gains=f"paper-{case}",
+                    engine="reference", duration=printed_t, printed_form=True))
+        for engine in engines:
+            specs.append(RunSpec(key=f"{case}-synthesized-consistent-{engine}", case=case,
+                                 plant="consistent", gravity=True, gains=f"default-{case}",
+                                 engine=engine, duration=design_t, printed_form=False))
+    return specs
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RunResult:
+    """Outcome of one audit run."""
+
+    spec: RunSpec
+    metrics: dict[str, Any]
+    diverged: bool
+    error: str | None
+    trajectory: Trajectory | None
+
+
+def _run(spec: RunSpec, gains_override: Mapping[str, Gains] | None) -> RunResult:
+    s = spec.scenario()
+    gains = None
+    if gains_override is not None and spec.gains in gains_override:
+        gains = gains_override[spec.gains]
+    try:
+        traj = simulate(s, gains=gains)
+    except SimulationError as e:
+        traj = e.trajectory
+        m = summarize(traj) if traj is not None and traj.t.size > 1 else {}
+        return RunResult(spec=spec, metrics=m, diverged=True, error=str(e), trajectory=traj)
+    return RunResult(spec=spec, metrics=summarize(traj), diverged=False, error=None,
+                     trajectory=traj)
+
+
+def _tracks(r: RunResult, y_d: float) -> bool:
+    return (not r.diverged and bool(r.metrics)
+            and r.metrics["tail_max_abs_error"] <= TRACKING_BAND * abs(y_d))
+
+
+def _estimates(r: RunResult) -> bool:
+    m = r.metrics
+    if r.diverged or not m:
+        return False
+    if m["tail_sigma_rms"] < DECAYED_SIGMA_RMS:
+        return m["tail_sigma_est_rms_error"] < ESTIMATION_ABSOLUTE
+    return m["tail_sigma_est_rms_error"] < ESTIMATION_RATIO * m["tail_sigma_rms"]
+
+
+def _run_line(r: RunResult) -> str:
+    s = r.spec
+    label = f"{s.plant}{'' if s.gravity else ' no-gravity'} {s.engine}"
+    if r.diverged:
+        return f"{label}: diverged ({r.error})"
+    m = r.metrics
+    return (f"{label}: tail max|e| {_fmt(m['tail_max_abs_error'])} rad, max|x2| "
+            f"{_fmt(m['max_abs_x2'])} rad/s, saturated {100 * m['saturated_fraction']:.1f} %, "
+            f"tail RMS(σ2-σ̂2) {_fmt(m['tail_sigma_est_rms_error'])} V")
+
+
+def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> list[Claim]:
+    """Claims about the simulated behaviour, from the finished runs."""
+    claims: list[Claim] = []
+    cases = sorted({r.spec.case for r in results}, key=PAPER_PRESETS.index)
+    for case in cases:
+        printed = [r for r in results if r.spec.case == case and r.spec.printed_form]
+        design = [r for r in results if r.spec.case == case and not r.spec.printed_form]
+        up = case.upper()
+        if printed:
+            n_track = sum(_tracks(r, y_d) for r in printed)
+            claims.append(Claim(
+                id=f"simulation/{case}/printed-gains-track", section="simulation",
+                statement=(f"Sec. V, {up}, Figs. 5/10/15: with the printed gains y(t) tracks "
+                           f"y_d = {y_d:g}."),
+                measured=f"{n_track} of {len(printed)} runs track: " + "; ".join(
+                    _run_line(r) for r in printed),
+                verdict=_verdict(n_track > 0),
+                reason=(f"criterion |y - y_d| <= {100 * TRACKING_BAND:g} % of y_d over the last "
+                        "20 %; runs as printed: step y_d, observer input u, printed plant "
+                        "and Table 1's, gravity as printed and off"),
+                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in printed}))
+            ok_x2 = [not r.diverged and r.metrics.get("max_abs_x2", math.inf) <= x2d
+                     for r in printed]
+            claims.append(Claim(
+                id=f"simulation/{case}/printed-gains-velocity-bound", section="simulation",
+                statement=f"Theorem 2 / Sec. V, {up}: |x2(t)| <= x_2d = {x2d:g} rad/s.",
+                measured="max|x2| = " + ", ".join(
+                    f"{_fmt(r.metrics.get('max_abs_x2', math.nan))} ({r.spec.plant}"
+                    f"{'' if r.spec.gravity else ' no-g'})" for r in printed),
+                verdict=_verdict(all(ok_x2)),
+                reason="every printed-gain run must respect the bound Theorem 2 guarantees",
+                data={r.spec.key: r.metrics.get("max_abs_x2") for r in printed}))
+            n_est = sum(_estimates(r) for r in printed)
+            claims.append(Claim(
+                id=f"simulation/{case}/printed-gains-estimate", section="simulation",
+                statement=(f"Sec. V, {up}, Figs. 3/8/13: the DO estimate σ̂2 follows σ2 "
+                           "'after a period of time'."),
+                measured=f"{n_est} of {len(printed)} runs estimate: " + ", ".join(
+                    f"{_fmt(r.metrics.get('tail_sigma_est_rms_error', math.nan))} V vs RMS(σ2) "
+                    f"{_fmt(r.metrics.get('tail_sigma_rms', math.nan))} V" for r in printed),
+                verdict=_verdict(n_est > 0),
+                reason=(f"criterion RMS(σ2-σ̂2) < {ESTIMATION_RATIO:g}·RMS(σ2) over the last "
+                        f"20 % (< {ESTIMATION_ABSOLUTE:g} V once RMS(σ2) < "
+                        f"{DECAYED_SIGMA_RMS:g} V)"),
+                data={}))
+            if case == "itw":
+                paper_runs = [r for r in printed if r.spec.plant == "paper" and r.spec.gravity]
+                if paper_runs and paper_runs[0].trajectory is not None:
+                    r = paper_runs[0]
+                    v = r.trajectory.applied
+                    tail = r.trajectory.t >= 0.8 * r.trajectory.t[-1]
+                    lo, hi = float(np.min(v[tail])), float(np.max(v[tail]))
+                    claims.append(Claim(
+                        id="simulation/itw/input-range", section="simulation",
+                        statement=("Sec. V, Model 2, Fig. 9: 'the system input signal "
+                                   f"fluctuates from the range of -{ITW_INPUT_RANGE:g} to "
+                                   f"{ITW_INPUT_RANGE:g}'."),
+                        measured=(f"applied input over the last 20 % in [{_fmt(lo)}, "
+                                  f"{_fmt(hi)}] V (printed matrices, gravity on)"),
+                        verdict=_verdict(lo >= -ITW_INPUT_RANGE and hi <= ITW_INPUT_RANGE),
+                        reason="range of sat(u + σ2) in the settled part of the printed run",
+                        data={"min": lo, "max": hi}))
+        if design:
+            n_track = sum(_tracks(r, y_d) and r.metrics["max_abs_x2"] <= x2d
+                          and _estimates(r) for r in design)
+            claims.append(Claim(
+                id=f"simulation/{case}/method-works-with-corrections", section="simulation",
+                statement=(f"Sec. V / VI, {up}: the DOBC method achieves tracking, |x2| <= "
+                           f"x_2d and disturbance estimation (here: gains synthesized by "
+                           f"`twin synthesize`, on the physically consistent plant)."),
+                measured=f"{n_track} of {len(design)} runs meet all three: " + "; ".join(
+                    _run_line(r) for r in design),
+                verdict=_verdict(n_track == len(design)),
+                reason=("with the documented departures: V3 free in (16), error "
+                        "coordinates, ramp reference, saturation-aware observer; on both "
+                        "engines"),
+                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in design}))
+    return claims
+
+
+# ----------------------------------------------------------------------------------------
+# orchestration and rendering
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Reproduction:
+    """Result of :func:`reproduce`."""
+
+    claims: list[Claim]
+    runs: list[RunResult]
+    quick: bool
+
+    def counts(self) -> dict[str, int]:
+        """Number of claims per verdict."""
+        out = {REPRODUCED: 0, NOT_REPRODUCED: 0, NOT_CHECKABLE: 0}
+        for c in self.claims:
+            out[c.verdict] += 1
+        return out
+
+    def verdicts(self) -> dict[str, Any]:
+        """``verdicts.json`` content."""
+        return {"quick": self.quick, "counts": self.counts(),
+                "claims": [c.to_dict() for c in self.claims]}
+
+
+def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
+    try:
+        from twin import synthesis
+    except ImportError:
+        return None
+    audit = getattr(synthesis, "audit_claims", None)
+    return audit
+
+
+def reproduce(*, quick: bool = False, printed_gains: Mapping[str, Gains] | None = None,
+              engines: tuple[str, ...] = ("reference", "mujoco"),
+              cases: tuple[str, ...] = PAPER_PRESETS,
+              progress: Callable[[str, float], None] | None = None) -> Reproduction:
+    """Run the whole audit.
+
+    Parameters
+    ----------
+    quick
+        Shorter runs (printed-gain runs 5 s, synthesized runs 30 s) so that the command is
+        usable in tests; verdicts keep their criteria.
+    printed_gains
+        Replacement for the printed gains by case (``{"ah": Gains}``), e.g. to show that a
+        verdict follows its input.
+    engines
+        Engines of the synthesized-gain runs.
+    cases
+        Paper cases to audit.
+    progress
+        ``progress(label, fraction)`` after each step.
+    """
+    printed_gains = dict(printed_gains or {})
+    claims = model_audit()
+    checks = _synthesis_checks()
+    for case in cases:
+        claims.extend(gain_audit(case, printed_gains.get(case), checks))
+    specs = run_specs(quick=quick, engines=engines, cases=cases)
+    override = {f"paper-{c}": g for c, g in printed_gains.items()}
+    results = []
+    for i, spec in enumerate(specs):
+        if progress is not None:
+            progress(spec.key, i / len(specs))
+        try:
+            results.append(_run(spec, override))
+        except TwinError as e:  # e.g. default gains missing, engine refused
+            results.append(RunResult(spec=spec, metrics={}, diverged=False, error=str(e),
+                                     trajectory=None))
+    if progress is not None:
+        progress("done", 1.0)
+    ref = load_scenario("paper-ah").reference
+    claims.extend(simulation_audit([r for r in results if r.trajectory is not None],
+                                   y_d=ref.y_d, x2d=ref.x2d))
+    failed = [r for r in results if r.trajectory is None]
+    for r in failed:
+        claims.append(Claim(
+            id=f"simulation/{r.spec.key}/run", section="simulation",
+            statement=f"run {r.spec.key}", measured=r.error or "no trajectory",
+            verdict=NOT_CHECKABLE, reason="the run could not be made"))
+    return Reproduction(claims=claims, runs=results, quick=quick)
+
+
+_BADGE = {REPRODUCED: "✅ reproduced", NOT_REPRODUCED: "❌ not reproduced",
+          NOT_CHECKABLE: "➖ not checkable"}
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(rep: Reproduction, figures: Mapping[str, list[str]] | None = None) -> str:
+    """``report.md``: the claims table, then per-run figure links."""
+    c = rep.counts()
+    lines = [
+        "# Does the paper reproduce?",
+        "",
+        "Zhou, Lin, Yi, *Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based "
+        "Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint*, "
+        "IEEE Access. Every verdict below was computed by `twin reproduce`"
+        + (" in --quick mode (shortened runs)." if rep.quick else "."),
+        "",
+        f"**{c[REPRODUCED]} reproduced, {c[NOT_REPRODUCED]} not reproduced, "
+        f"{c[NOT_CHECKABLE]} not checkable.**",
+        "",
+        "| claim | paper says | measured | verdict | reason |",
+        "|---|---|---|---|---|",
+    ]
+    for cl in rep.claims:
+        lines.append(f"| `{cl.id}` | {_md_cell(cl.statement)} | {_md_cell(cl.measured)} | "
+                     f"{_BADGE[cl.verdict]} | {_md_cell(cl.reason)} |")
+    if figures:
+        lines += ["", "## Figures", ""]
+        for key, files in figures.items():
+            lines.append(f"### {key}")
+            lines.append("")
+            lines.extend(f"![{f}]({f})" for f in files)
+            lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def render_html(rep: Reproduction, figures: Mapping[str, list[tuple[str, str]]] | None = None
+                ) -> str:
+    """``report.html``: the same table, figures embedded (``(name, base64 PNG)`` per run)."""
+    c = rep.counts()
+    rows = "\n".join(
+        f"<tr class='{cl.verdict.replace(' ', '-')}'><td><code>{html.escape(cl.id)}</code></td>"
+        f"<td>{html.escape(cl.statement)}</td><td>{html.escape(cl.measured)}</td>"
+        f"<td>{html.escape(_BADGE[cl.verdict])}</td><td>{html.escape(cl.reason)}</td></tr>"
+        for cl in rep.claims)
+    figs = ""
+    for key, items in (figures or {}).items():
+        imgs = "".join(f"<figure><img src='data:image/png;base64,{b64}' alt='{html.escape(n)}'>"
+                       f"<figcaption>{html.escape(n)}</figcaption></figure>" for n, b64 in items)
+        figs += f"<h3>{html.escape(key)}</h3>{imgs}"
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>twin: does the paper reproduce?</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; }} table {{ border-collapse: collapse; }}
+td, th {{ border: 1px solid #ccc; padding: 4px 6px; vertical-align: top; font-size: 13px; }}
+tr.reproduced td:nth-child(4) {{ background: #e6f4e6; }}
+tr.not-reproduced td:nth-child(4) {{ background: #fbe4e4; }}
+tr.not-checkable td:nth-child(4) {{ background: #eee; }}
+figure {{ display: inline-block; margin: 4px; }} img {{ max-width: 560px; }}
+</style></head><body>
+<h1>Does the paper reproduce?</h1>
+<p>{c[REPRODUCED]} reproduced, {c[NOT_REPRODUCED]} not reproduced, {c[NOT_CHECKABLE]} not
+checkable{' (--quick: shortened runs)' if rep.quick else ''}.</p>
+<table><tr><th>claim</th><th>paper says</th><th>measured</th><th>verdict</th><th>reason</th></tr>
+{rows}
+</table>
+<h2>Figures</h2>
+{figs}
+</body></html>
+"""
+
+
+def readme_section(verdicts: Mapping[str, Any]) -> str:
+    """The README's "Does the paper reproduce?" summary, generated from ``verdicts.json``."""
+    c = verdicts["counts"]
+    lines = [
+        f"{c[REPRODUCED]} claims reproduced, {c[NOT_REPRODUCED]} not reproduced, "
+        f"{c[NOT_CHECKABLE]} not checkable"
+        + (" (quick run)." if verdicts.get("quick") else "."),
+        "",
+        "| claim | verdict | measured |",
+        "|---|---|---|",
+    ]
+    for cl in verdicts["claims"]:
+        measured = cl["measured"]
+        if len(measured) > 160:
+            measured = measured[:157] + "..."
+        lines.append(f"| `{cl['id']}` | {_BADGE[cl['verdict']]} | {_md_cell(measured)} |")
+    return "\n".join(lines) + "\n"
