@@ -181,7 +181,8 @@ def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = N
     point = p.link_mass * p.link_com**2
     claims.append(Claim(
         id="model/table1-inertia", section="model",
-        statement="Table 1: a link of M = 19.39 kg, l = 1.56 m has moment of inertia F = 0.023 kg·m².",
+        statement=(f"Table 1: a link of M = {p.link_mass:g} kg, l = {p.link_com:g} m has moment "
+                   f"of inertia F = {p.link_inertia:g} kg·m²."),
         measured=f"M·l² = {_fmt(point)} kg·m² against F = {_fmt(p.link_inertia)} kg·m²",
         verdict=_verdict(point <= p.link_inertia * (1 + PRINT_RTOL)),
         reason="the parallel-axis theorem needs F >= M·l² (ERRATA 6)",
