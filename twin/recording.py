@@ -1,0 +1,561 @@
+"""Trajectory or live chunks -> Rerun recordings: ``.rrd`` files, a spawned or a running viewer.
+
+The only module importing ``rerun``; it does so inside the functions that need it, so
+``import twin.recording`` (and everything to its left) never loads the Rerun SDK.
+
+One run is one explicit :class:`rerun.RecordingStream` (application ``"twin"``) on a
+``sim_time`` timeline (a duration). Entity paths mirror the model of Zhou, Lin, Yi (IEEE
+Access, shared ``paper/paper.md``), plant (4), observer (9), controller (10), law (17):
+
+=================================  ===================================================
+``link/q``, ``link/q_dot``         x1, x2 [rad, rad/s]
+``motor/q_m``, ``motor/q_m_dot``   x3, x4 [rad, rad/s]
+``motor/i_q``                      x5 [A]
+``input/u``, ``input/applied``     u_q of (10) and sat(u_q + σ2) [V]
+``disturbance/sigma``, ``…/sigma_hat``, ``…/error``   σ2, σ̂2, σ2 - σ̂2 [V]
+``disturbance/eps/<i>``            ε_i of the true exogenous model (5), i = 1..n_ε
+``observer/eps_hat/<i>``           ε̂_i of (9), i = 1..n_ε̂
+``observer/aleph_hat/<i>_<j>``     ℵ̂_ij of (17), i, j = 1..n_ε̂
+``controller/integral``            ∫e, the 6th component of χ̄ [rad·s]
+``reference/y_d``, ``reference/error``   y_d and e = y - y_d [rad]
+``constraints/x2d``                ±x_2d, the bound on |x2| [rad/s] (two samples: t = 0, end)
+``constraints/voltage_limit``      ±the saturation limit [V] (two samples: t = 0, end)
+``world/link``, ``world/motor/rotor``   3-D boxes turned by q and q_m
+=================================  ===================================================
+
+Indices in entity paths are 1-based, as in the paper (ε̂1, ℵ̂11). Series names and colours,
+the 3-D geometry and a short run description are logged static; every time series goes in
+fixed-size chunks through ``send_columns`` (never one ``log`` per sample).
+
+Two entry points:
+
+- :func:`save_trajectory` writes a finished :class:`twin.simulate.Trajectory` to an ``.rrd``;
+- :func:`live_recording` opens a :class:`Recorder` that is a ``simulate(..., on_chunk=...)``
+  callback streaming to a file, a spawned viewer or a running one while the run goes on.
+
+Files are written atomically: to a temporary name in the same folder, renamed when the stream
+is flushed and closed (with its footer); an interrupted run leaves nothing under the final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import sys
+import uuid
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import numpy as np
+
+from twin.errors import ConfigError
+from twin.io import atomic_path
+
+__all__ = [
+    "APP_ID",
+    "DEFAULT_ADDRESS",
+    "MODES",
+    "RRD_NAME",
+    "SIGNALS",
+    "TIMELINE",
+    "Recorder",
+    "RecordingTarget",
+    "Signal",
+    "default_blueprint",
+    "live_recording",
+    "new_recording_id",
+    "save_trajectory",
+]
+
+#: Rerun application id of every recording.
+APP_ID = "twin"
+#: The timeline of simulated time (a duration).
+TIMELINE = "sim_time"
+#: File name of a run's recording inside its output folder.
+RRD_NAME = "run.rrd"
+#: ``twin simulate --rerun`` choices.
+MODES = ("off", "save", "spawn", "connect")
+#: Where a Rerun viewer listens by default.
+DEFAULT_ADDRESS = "rerun+http://127.0.0.1:9876/proxy"
+#: How long to wait for a viewer to accept a TCP connection before calling it absent. [s]
+#: Local viewers answer in microseconds; one second also covers a loaded machine.
+CONNECT_TIMEOUT = 1.0
+#: How long ``close`` may wait for buffered data to reach its sinks. [s]
+#: A 60 s run is ~2 MB; a file or a local viewer takes well under a second for that.
+FLUSH_TIMEOUT = 60.0
+
+_SCHEMES = ("rerun", "rerun+http", "rerun+https")
+
+# ----------------------------------------------------------------------------------------
+# what is logged
+# ----------------------------------------------------------------------------------------
+_Arrays = Mapping[str, np.ndarray]
+
+# Colours (RGB): matplotlib's default 'tab10' cycle, so the viewer matches the PNG figures of
+# :mod:`twin.plotting`.
+_BLUE, _ORANGE, _GREEN, _RED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
+_PURPLE, _GREY, _BLACK = (148, 103, 189), (127, 127, 127), (20, 20, 20)
+_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+            (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Signal:
+    """One scalar time series of a run and where it goes.
+
+    Attributes
+    ----------
+    path
+        Entity path, e.g. ``"link/q"``.
+    name
+        Legend name with its unit.
+    color
+        RGB colour, 0-255.
+    values
+        ``values(arrays)`` -> shape (n,) from a chunk shaped like ``Trajectory.arrays()``.
+    """
+
+    path: str
+    name: str
+    color: tuple[int, int, int]
+    values: Callable[[_Arrays], np.ndarray]
+
+
+def _state(i: int) -> Callable[[_Arrays], np.ndarray]:
+    return lambda a: a["x"][:, i]
+
+
+def _key(name: str) -> Callable[[_Arrays], np.ndarray]:
+    return lambda a: a[name]
+
+
+#: The fixed signals (the observer's and the exogenous model's depend on their order).
+SIGNALS: tuple[Signal, ...] = (
+    Signal(path="link/q", name="q = x1 [rad]", color=_BLUE, values=_state(0)),
+    Signal(path="link/q_dot", name="q̇ = x2 [rad/s]", color=_BLUE, values=_state(1)),
+    Signal(path="motor/q_m", name="q_m = x3 [rad]", color=_ORANGE, values=_state(2)),
+    Signal(path="motor/q_m_dot", name="q̇_m = x4 [rad/s]", color=_ORANGE, values=_state(3)),
+    Signal(path="motor/i_q", name="i_q = x5 [A]", color=_GREEN, values=_state(4)),
+    Signal(path="input/u", name="u [V]", color=_ORANGE, values=_key("u")),
+    Signal(path="input/applied", name="sat(u + σ2) [V]", color=_BLUE, values=_key("applied")),
+    Signal(path="disturbance/sigma", name="σ2 [V]", color=_BLUE, values=_key("sigma")),
+    Signal(path="disturbance/sigma_hat", name="σ̂2 [V]", color=_ORANGE,
+           values=_key("sigma_hat")),
+    Signal(path="disturbance/error", name="σ2 - σ̂2 [V]", color=_RED,
+           values=lambda a: a["sigma"] - a["sigma_hat"]),
+    Signal(path="controller/integral", name="∫e [rad·s]", color=_PURPLE,
+           values=_key("integral")),
+    Signal(path="reference/y_d", name="y_d [rad]", color=_BLACK, values=_key("y_d")),
+    Signal(path="reference/error", name="e = y - y_d [rad]", color=_RED,
+           values=lambda a: a["x"][:, 0] - a["y_d"]),
+)
+
+
+def _order_signals(n_eps: int, n_eps_hat: int) -> tuple[Signal, ...]:
+    """ε_i (true model), ε̂_i and ℵ̂_ij: entity paths use the paper's 1-based indices."""
+    out = [Signal(path=f"disturbance/eps/{i + 1}", name=f"ε{i + 1}",
+                  color=_PALETTE[i % len(_PALETTE)],
+                  values=lambda a, i=i: a["eps"][:, i]) for i in range(n_eps)]
+    out += [Signal(path=f"observer/eps_hat/{i + 1}", name=f"ε̂{i + 1}",
+                   color=_PALETTE[i % len(_PALETTE)],
+                   values=lambda a, i=i: a["eps_hat"][:, i]) for i in range(n_eps_hat)]
+    out += [Signal(path=f"observer/aleph_hat/{i + 1}_{j + 1}", name=f"ℵ̂{i + 1}{j + 1}",
+                   color=_PALETTE[(i * n_eps_hat + j) % len(_PALETTE)],
+                   values=lambda a, i=i, j=j: a["aleph_hat"][:, i, j])
+            for i in range(n_eps_hat) for j in range(n_eps_hat)]
+    return tuple(out)
+
+
+#: Bands drawn as two lines (+bound, -bound): entity path, legend names, colour.
+_BANDS = (
+    ("constraints/x2d", ("+x_2d [rad/s]", "-x_2d [rad/s]"), _RED),
+    ("constraints/voltage_limit", ("+limit [V]", "-limit [V]"), _RED),
+)
+
+# 3-D scene: z up, the joint axis along y, q = 0 with the link hanging down (-z), since
+# h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
+_JOINT_AXIS = (0.0, 1.0, 0.0)
+#: Rotor disc centre, behind the link on the joint axis (drawing only). [m]
+_ROTOR_OFFSET = (0.0, -0.15, 0.0)
+#: Link length drawn when the plant gives no centre of mass (the printed ``paper`` matrices
+#: have no geometry). [m]
+_FALLBACK_LINK_LENGTH = 0.8
+
+
+# ----------------------------------------------------------------------------------------
+# blueprint
+# ----------------------------------------------------------------------------------------
+def default_blueprint():
+    """The default viewer layout: the 3-D scene beside the paper's figure groups.
+
+    Groups (one column each, Sec. V): states (Figs. 2, 7, 12), disturbance + estimate + error
+    (Figs. 3, 8, 13), saturated input (Figs. 4, 9, 14), output vs y_d (Figs. 5, 10, 15) and
+    the DNN weights (Figs. 6, 11, 16).
+
+    Returns
+    -------
+    rerun.blueprint.Blueprint
+    """
+    import rerun.blueprint as rrb
+
+    def plot(name: str, *paths: str):
+        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}" for p in paths])
+
+    groups = rrb.Grid(
+        rrb.Vertical(
+            plot("States: q, q_m [rad]", "link/q", "motor/q_m"),
+            plot("States: q̇, q̇_m, ±x_2d [rad/s]", "link/q_dot", "motor/q_m_dot",
+                 "constraints/x2d"),
+            plot("States: i_q [A]", "motor/i_q"),
+            name="States",
+        ),
+        rrb.Vertical(
+            plot("Disturbance σ2 and estimate σ̂2 [V]", "disturbance/sigma",
+                 "disturbance/sigma_hat"),
+            plot("Estimation error σ2 - σ̂2 [V]", "disturbance/error"),
+            name="Disturbance",
+        ),
+        rrb.Vertical(
+            plot("Saturated input sat(u + σ2), ±limit [V]", "input/applied",
+                 "constraints/voltage_limit"),
+            plot("Controller output u [V]", "input/u"),
+            name="Saturated input",
+        ),
+        rrb.Vertical(
+            plot("Output y = q and reference y_d [rad]", "link/q", "reference/y_d"),
+            plot("Tracking error e = y - y_d [rad]", "reference/error"),
+            plot("Integral of the error ∫e [rad·s]", "controller/integral"),
+            name="Output",
+        ),
+        rrb.Vertical(
+            plot("DNN weight ℵ̂", "observer/aleph_hat/**"),
+            plot("Observer ε̂ and model ε", "observer/eps_hat/**", "disturbance/eps/**"),
+            name="DNN weights",
+        ),
+        grid_columns=3,
+        name="Figures",
+    )
+    scene = rrb.Spatial3DView(name="Link and rotor", origin="/world")
+    return rrb.Blueprint(rrb.Horizontal(scene, groups, column_shares=[1, 2]),
+                         collapse_panels=True)
+
+
+# ----------------------------------------------------------------------------------------
+# where a recording goes
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RecordingTarget:
+    """Where a live recording goes.
+
+    Attributes
+    ----------
+    mode
+        ``"save"`` (file only), ``"spawn"`` (start a viewer and stream to it) or
+        ``"connect"`` (stream to a running viewer).
+    path
+        ``.rrd`` file to write; required for ``save``, optional for the live modes (then the
+        stream goes to the viewer and the file).
+    address
+        Viewer URL ``rerun+http://HOST:PORT/proxy``: ``connect`` streams to it, ``spawn``
+        starts a local viewer listening on its port.
+    """
+
+    mode: str
+    path: Path | None = None
+    address: str = DEFAULT_ADDRESS
+
+    def __post_init__(self) -> None:
+        live = tuple(m for m in MODES if m != "off")
+        if self.mode not in live:
+            raise ConfigError(f"rerun mode must be one of {', '.join(live)}; got {self.mode!r}")
+        if self.path is not None:
+            object.__setattr__(self, "path", Path(self.path))
+        elif self.mode == "save":
+            raise ConfigError("rerun save needs a file path; got none")
+        if self.mode != "save":
+            _host_port(self.address)
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    """Host and port of a viewer URL ``rerun+http://HOST:PORT/proxy``."""
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError as e:
+        raise ConfigError(f"rerun address must be a URL rerun+http://HOST:PORT/proxy; "
+                          f"got {address!r} ({e})") from e
+    if parts.scheme not in _SCHEMES or not parts.hostname or parts.path != "/proxy":
+        raise ConfigError("rerun address must be a URL rerun+http://HOST:PORT/proxy (scheme "
+                          f"{', '.join(_SCHEMES)}); got {address!r}")
+    default_port = 443 if parts.scheme == "rerun+https" else 9876  # Rerun's standard ports
+    return parts.hostname, port if port is not None else default_port
+
+
+def _require_listener(host: str, port: int, what: str) -> None:
+    """Raise ConfigError unless something accepts TCP connections at ``host:port``.
+
+    Rerun's own gRPC sink connects in the background and only fails seconds later (at flush,
+    with log noise), so the viewer's presence is checked here, up front, in one line.
+    """
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{what} must accept connections at {host}:{port}; got "
+                          f"{e.strerror or e}") from e
+
+
+def _require_display() -> None:
+    """Raise ConfigError when a spawned native viewer could not open a window (Linux).
+
+    Without this check the viewer dies at once and Rerun only notices after a 5 s timeout.
+    """
+    if sys.platform.startswith("linux") and not any(
+            os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
+        raise ConfigError("rerun spawn needs a display (DISPLAY or WAYLAND_DISPLAY); got "
+                          "neither set; use --rerun save or connect instead")
+
+
+def new_recording_id(scenario) -> str:
+    """A fresh recording id naming the scenario, e.g. ``"paper-ah-3f2a9c1b0d4e"``."""
+    return f"{scenario.name}-{uuid.uuid4().hex[:12]}"
+
+
+# ----------------------------------------------------------------------------------------
+# the recorder
+# ----------------------------------------------------------------------------------------
+def _time_column(t: np.ndarray):
+    import rerun as rr
+
+    # Round to the nearest nanosecond ourselves: Rerun's float path truncates t·1e9, which
+    # turns t = 0.003 s into 2 999 999 ns and makes the grid irregular.
+    ns = np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
+def _axis_quaternions(angle: np.ndarray) -> np.ndarray:
+    """Unit quaternions [x, y, z, w] of rotations by ``angle`` about the joint axis, (n, 4).
+
+    The same rotation as ``rr.RotationAxisAngle(axis=_JOINT_AXIS, radians=angle)``, built
+    vectorised: a RotationAxisAngle column needs one Python object per sample (~16 µs each,
+    measured), a quaternion column is one array.
+    """
+    half = 0.5 * np.asarray(angle, dtype=float)
+    s, c = np.sin(half), np.cos(half)
+    ax = np.asarray(_JOINT_AXIS)
+    return np.column_stack([ax[0] * s, ax[1] * s, ax[2] * s, c])
+
+
+class Recorder:
+    """A run's recording stream: call it with chunks (usable as ``simulate``'s ``on_chunk``).
+
+    Build it with :func:`live_recording`, which opens the sinks and closes them; chunks are
+    dicts shaped like :meth:`twin.simulate.Trajectory.arrays` holding only new samples.
+
+    Attributes
+    ----------
+    stream
+        The ``rerun.RecordingStream`` of this run.
+    n_sent
+        Samples sent so far.
+    """
+
+    def __init__(self, stream, scenario):
+        self.stream = stream
+        self.scenario = scenario
+        self.n_sent = 0
+        self._order_signals: tuple[Signal, ...] | None = None
+        self._log_static()
+
+    # -- static content -------------------------------------------------------------------
+    def _static(self, path: str, archetype) -> None:
+        self.stream.log(path, archetype, static=True, strict=True)
+
+    def _log_static(self) -> None:
+        import rerun as rr
+
+        s = self.scenario
+        self.stream.send_recording_name(
+            f"{s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name}, "
+            f"gains {s.controller.gains}, engine {s.simulation.engine}")
+        self._static("run/description", rr.TextDocument(_describe(s), media_type="text/markdown"))
+        for sig in SIGNALS:
+            self._static(sig.path, rr.SeriesLines(names=sig.name, colors=[sig.color]))
+        bounds = (s.reference.x2d, s.plant.voltage_limit)
+        t_span = np.array([0.0, s.simulation.duration])
+        for (path, names, color), bound in zip(_BANDS, bounds, strict=True):
+            self._static(path, rr.SeriesLines(names=list(names), colors=[color, color]))
+            values = np.tile([bound, -bound], 2)  # rows at t = 0 and t = duration
+            self.stream.send_columns(
+                path, indexes=[_time_column(t_span)],
+                columns=rr.Scalars.columns(scalars=values).partition([2, 2]), strict=True)
+        self._log_scene()
+
+    def _log_scene(self) -> None:
+        import rerun as rr
+
+        p = self.scenario.plant
+        length = 2.0 * p.link_com if p.link_com > 0 else _FALLBACK_LINK_LENGTH
+        thick = 0.03 * length  # drawing proportions only
+        self._static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+        self._static("world/link", rr.Boxes3D(
+            centers=[[0.0, 0.0, -0.5 * length]], half_sizes=[[thick, thick, 0.5 * length]],
+            colors=[_BLUE], labels=["link q"], fill_mode="solid"))
+        self._static("world/motor", rr.Transform3D(translation=_ROTOR_OFFSET))
+        r = 0.15 * length
+        # a square plate and a tab on its rim, so that its turning is visible
+        self._static("world/motor/rotor", rr.Boxes3D(
+            centers=[[0.0, 0.0, 0.0], [0.0, 0.0, -r]],
+            half_sizes=[[r, 0.01, r], [0.2 * r, 0.015, 0.2 * r]],
+            colors=[_ORANGE, _BLACK], labels=["rotor q_m", ""], fill_mode="solid"))
+        self._static("world/shaft", rr.LineStrips3D(
+            [[[0.0, 0.0, 0.0], list(_ROTOR_OFFSET)]], colors=[_GREY], radii=[0.2 * thick]))
+
+    def _log_order_styles(self, arrays: _Arrays) -> None:
+        import rerun as rr
+
+        n_eps = arrays["eps"].shape[1]
+        n_hat = arrays["eps_hat"].shape[1]
+        self._order_signals = _order_signals(n_eps, n_hat)
+        for sig in self._order_signals:
+            self._static(sig.path, rr.SeriesLines(names=sig.name, colors=[sig.color]))
+
+    # -- time series ----------------------------------------------------------------------
+    def __call__(self, arrays: _Arrays) -> None:
+        """Send one chunk of samples (``simulate``'s ``on_chunk`` signature).
+
+        Parameters
+        ----------
+        arrays
+            New samples shaped like :meth:`Trajectory.arrays`: ``t`` (n,), ``x`` (n, 5), …
+        """
+        import rerun as rr
+
+        n = len(arrays["t"])
+        if n == 0:
+            return
+        if self._order_signals is None:
+            self._log_order_styles(arrays)
+        index = [_time_column(arrays["t"])]
+        for sig in (*SIGNALS, *self._order_signals):
+            self.stream.send_columns(sig.path, indexes=index, columns=rr.Scalars.columns(
+                scalars=np.ascontiguousarray(sig.values(arrays), dtype=np.float64)),
+                strict=True)
+        x = arrays["x"]
+        for path, angle in (("world/link", x[:, 0]), ("world/motor/rotor", x[:, 2])):
+            self.stream.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
+                quaternion=_axis_quaternions(angle)), strict=True)
+        self.n_sent += n
+
+    send = __call__
+
+    def send_rest(self, traj) -> None:
+        """Send the samples of ``traj`` after the first :attr:`n_sent` (e.g. of a diverged run)."""
+        arrays = traj.arrays()
+        if len(arrays["t"]) > self.n_sent:
+            self({k: v[self.n_sent:] for k, v in arrays.items()})
+
+
+def _describe(s) -> str:
+    sim = s.simulation
+    return "\n".join([
+        f"# {s.name}", "", s.description or "", "",
+        f"- plant: {s.plant.variant} (gravity {'on' if s.plant.gravity else 'off'})",
+        f"- disturbance: {s.disturbance.name}",
+        f"- gains: {s.controller.gains}; observer: {s.controller.observer.variant}",
+        f"- reference: y_d = {s.reference.y_d:g} rad, x_2d = {s.reference.x2d:g} rad/s",
+        f"- engine: {sim.engine}; dt = {sim.dt:g} s, control period {sim.control_period:g} s, "
+        f"record period {sim.record_period:g} s, duration {sim.duration:g} s, seed {sim.seed}",
+    ])
+
+
+@contextlib.contextmanager
+def live_recording(scenario, target: RecordingTarget, *,
+                   recording_id: str | None = None) -> Iterator[Recorder]:
+    """Open a run's recording, yield its :class:`Recorder`, and close it.
+
+    On normal exit the stream is flushed and disconnected (the file gets its footer) and the
+    file is renamed to ``target.path``. On any exception, KeyboardInterrupt included, the
+    stream is disconnected and the temporary file removed: nothing appears under
+    ``target.path``.
+
+    Parameters
+    ----------
+    scenario
+        The :class:`twin.params.Scenario` being run (names, bounds, geometry).
+    target
+        Where the recording goes.
+    recording_id
+        Rerun recording id; default :func:`new_recording_id`.
+
+    Yields
+    ------
+    Recorder
+
+    Raises
+    ------
+    ConfigError
+        ``connect``: no viewer at the address; ``spawn``: the viewer did not start.
+    """
+    import rerun as rr
+
+    if target.mode == "connect":
+        _require_listener(*_host_port(target.address), f"the Rerun viewer at {target.address}")
+    if target.mode == "spawn":
+        _require_display()
+    with contextlib.ExitStack() as files:
+        tmp = files.enter_context(atomic_path(target.path)) if target.path is not None else None
+        stream = rr.RecordingStream(APP_ID, recording_id=recording_id or
+                                    new_recording_id(scenario), send_properties=True)
+        try:
+            sinks = []
+            if target.mode == "spawn":
+                port = _host_port(target.address)[1]
+                stream.spawn(port=port, connect=False, hide_welcome_screen=True)
+                _require_listener("127.0.0.1", port, "the spawned Rerun viewer (needs a display)")
+                sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+            elif target.mode == "connect":
+                sinks.append(rr.GrpcSink(target.address))
+            if tmp is not None:
+                sinks.append(rr.FileSink(tmp))
+            stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+            yield Recorder(stream, scenario)
+            stream.flush(timeout_sec=FLUSH_TIMEOUT)
+        finally:
+            stream.disconnect()
+
+
+def save_trajectory(traj, path: str | Path, *, recording_id: str | None = None,
+                    chunk_size: int = 10_000) -> Path:
+    """Write a finished trajectory to an ``.rrd`` file (atomically, complete with footer).
+
+    Parameters
+    ----------
+    traj
+        A :class:`twin.simulate.Trajectory`.
+    path
+        The ``.rrd`` file.
+    recording_id
+        Rerun recording id; default :func:`new_recording_id`.
+    chunk_size
+        Samples per ``send_columns`` batch.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ConfigError(f"chunk_size must be a positive integer; got {chunk_size!r}")
+    path = Path(path)
+    arrays = traj.arrays()
+    n = len(arrays["t"])
+    with live_recording(traj.scenario, RecordingTarget(mode="save", path=path),
+                        recording_id=recording_id) as rec:
+        for start in range(0, n, chunk_size):
+            rec({k: v[start:start + chunk_size] for k, v in arrays.items()})
+    return path
+
