@@ -195,14 +195,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     out = Path(args.out) if args.out else _default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
-    try:
-        traj = simulate(scenario, progress=progress)
-    except SimulationError as e:
+    failure: SimulationError | None = None
+    with _rerun_recording(args, scenario, out) as recorder:
+        try:
+            traj = simulate(scenario, progress=progress, on_chunk=recorder)
+        except SimulationError as e:
+            failure = e
+            if recorder is not None and e.trajectory is not None:
+                recorder.send_rest(e.trajectory)
+    if failure is not None:
+        e = failure
         if e.trajectory is not None and e.trajectory.t.size:
             write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True, error=str(e)),
                       plots=not args.no_plots)
             print(f"partial results of the diverged run written to {out}", file=sys.stderr)
-        raise
+        raise failure
     summary = run_summary(traj, diverged=False)
     write_run(out, traj, summary, plots=not args.no_plots)
     if not args.quiet:
@@ -226,6 +233,42 @@ def _format_summary(s: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------------------
+# Rerun recording of a run (issue 5): --rerun off|save|spawn|connect, --rrd, --rerun-address
+# ----------------------------------------------------------------------------------------
+def _add_rerun_options(p: argparse.ArgumentParser) -> None:
+    from twin.recording import DEFAULT_ADDRESS, MODES  # does not load the Rerun SDK
+
+    g = p.add_argument_group("rerun")
+    g.add_argument("--rerun", choices=MODES,
+                   help="record the run with Rerun: save = run.rrd in the output folder, "
+                        "spawn = start a viewer and stream to it, connect = stream to a "
+                        "running viewer (--rerun-address) [off; save when --rrd is given]")
+    g.add_argument("--rrd", metavar="PATH",
+                   help="write the recording to PATH (with spawn/connect: as well as "
+                        "streaming) [<out>/run.rrd for save]")
+    g.add_argument("--rerun-address", metavar="URL", default=DEFAULT_ADDRESS,
+                   help="viewer to stream to with connect; spawn starts its viewer on this "
+                        f"URL's port [{DEFAULT_ADDRESS}]")
+
+
+def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
+    """Context manager yielding the live Recorder asked for on the command line, or None."""
+    import contextlib
+
+    mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
+    if mode == "off":
+        if args.rrd:
+            raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
+                              f"with --rrd {args.rrd}")
+        return contextlib.nullcontext(None)
+    from twin.recording import RRD_NAME, RecordingTarget, live_recording
+
+    path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
+    target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
+    return live_recording(scenario, target)
+
+
+# ----------------------------------------------------------------------------------------
 # entry point
 # ----------------------------------------------------------------------------------------
 Command = Callable[[argparse.Namespace], int]
@@ -243,6 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    _add_rerun_options(p)
     p.set_defaults(handler=_cmd_simulate)
 
     for register in _EXTRA_COMMANDS:
