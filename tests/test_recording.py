@@ -1,0 +1,427 @@
+"""Rerun recordings: read back with Rerun's own reader, they hold exactly the trajectory.
+
+Every check reads the ``.rrd`` with ``rerun.chunk.RrdReader`` (the catalog extra) or the
+``rerun`` CLI that ships with rerun-sdk; none looks at our own bookkeeping.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import with_sim
+
+import twin
+from twin.cli import main
+from twin.errors import ConfigError, SimulationError
+from twin.params import load_scenario
+from twin.recording import (
+    SIGNALS,
+    RecordingTarget,
+    default_blueprint,
+    live_recording,
+    save_trajectory,
+)
+from twin.simulate import simulate
+
+pytest.importorskip("rerun.chunk", reason="reading .rrd files needs rerun-sdk[catalog]")
+from rerun.chunk import RrdReader
+from rerun.error_utils import RerunWarning
+
+RERUN_CLI = shutil.which("rerun")
+needs_cli = pytest.mark.skipif(RERUN_CLI is None,
+                               reason="the `rerun` CLI of rerun-sdk is not on PATH")
+
+#: Short run: 0.5 s at the 1 ms record period = 501 samples; ~0.1 s to simulate.
+DURATION = 0.5
+QUICK = ["--gains", "paper", "--duration", "0.2", "--quiet", "--no-plots"]
+REPO = Path(twin.__file__).resolve().parents[1]
+
+
+def _scenario(duration: float = DURATION):
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, gains="paper"))
+    return with_sim(s, duration=duration)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A finished trajectory, its saved .rrd and the recording read back as one table."""
+    traj = simulate(_scenario())
+    path = save_trajectory(traj, tmp_path_factory.mktemp("rrd") / "run.rrd")
+    return traj, path, _table(path)
+
+
+def _table(path: Path):
+    """The recording of ``path`` on the sim_time index, as pandas (Rerun's own reader)."""
+    store = RrdReader(path).stream().collect()
+    return store.reader(index="sim_time", contents="/**").to_pandas()
+
+
+def _scalars(table, entity: str) -> np.ndarray:
+    """The Scalars column of ``entity``, one row per logged sample (rows shaped (k,))."""
+    col = table[f"/{entity}:Scalars:scalars"].dropna()
+    return np.stack([np.asarray(v, dtype=float) for v in col])
+
+
+def _flat(cell) -> np.ndarray:
+    """One table cell (a batch of scalars or of vectors) as a flat float array."""
+    return np.hstack([np.asarray(v, dtype=float).ravel() for v in cell])
+
+
+def _ns(t: np.ndarray) -> np.ndarray:
+    return np.rint(t * 1e9).astype(np.int64)
+
+
+def _order_paths(traj) -> dict[str, np.ndarray]:
+    """Expected observer / exogenous-model series: entity path -> values."""
+    out = {}
+    for i in range(traj.eps.shape[1]):
+        out[f"disturbance/eps/{i + 1}"] = traj.eps[:, i]
+    n = traj.eps_hat.shape[1]
+    for i in range(n):
+        out[f"observer/eps_hat/{i + 1}"] = traj.eps_hat[:, i]
+        for j in range(n):
+            out[f"observer/aleph_hat/{i + 1}_{j + 1}"] = traj.aleph_hat[:, i, j]
+    return out
+
+
+def _expected(traj) -> dict[str, np.ndarray]:
+    arrays = traj.arrays()
+    return {**{s.path: s.values(arrays) for s in SIGNALS}, **_order_paths(traj)}
+
+
+# ----------------------------------------------------------------------------------------
+# saved trajectory, read back
+# ----------------------------------------------------------------------------------------
+def test_every_signal_reads_back_sample_for_sample(run):
+    traj, _, table = run
+    n = traj.t.size
+    expected = _expected(traj)
+    # n_ε = 2 (AH model): 13 fixed signals + 2 ε + 2 ε̂ + 4 ℵ̂
+    assert len(expected) == len(SIGNALS) + 8
+    # Every sample sits on the sim_time grid, rounded to the nanosecond (the timeline's unit).
+    assert len(table) == n
+    np.testing.assert_array_equal(table["sim_time"].to_numpy().astype(np.int64), _ns(traj.t))
+    for path, values in expected.items():
+        got = _scalars(table, path)
+        assert got.shape == (n, 1), path
+        # Tolerance zero: Scalars are stored as float64, the dtype of the trajectory.
+        np.testing.assert_array_equal(got[:, 0], values, err_msg=path)
+
+
+def test_link_and_rotor_boxes_turn_by_the_simulated_angles(run):
+    traj, _, table = run
+    for entity, angle in (("world/link", traj.x[:, 0]), ("world/motor/rotor", traj.x[:, 2])):
+        quat = np.stack([np.asarray(v[0], dtype=float)
+                         for v in table[f"/{entity}:Transform3D:quaternion"]])
+        assert quat.shape == (traj.t.size, 4), entity
+        # Rotation about the joint axis y only.
+        np.testing.assert_array_equal(quat[:, [0, 2]], 0.0)
+        got = 2.0 * np.arctan2(quat[:, 1], quat[:, 3])
+        wrapped = np.angle(np.exp(1j * (got - angle)))
+        # Quaternions are stored as float32: components carry ~6e-8 relative error, the
+        # recovered angle (mod 2π) a few 1e-8 rad; 1e-6 rad leaves a margin of ten.
+        assert np.max(np.abs(wrapped)) < 1e-6, entity
+        # The angles really move (the check above is not about a constant).
+        assert np.ptp(angle) > 1.0
+
+
+def test_constraints_are_the_bounds_at_start_and_end(run):
+    traj, _, table = run
+    s = traj.scenario
+    for entity, bound in (("constraints/x2d", s.reference.x2d),
+                          ("constraints/voltage_limit", s.plant.voltage_limit)):
+        col = table[f"/{entity}:Scalars:scalars"]
+        rows = col.notna().to_numpy()
+        np.testing.assert_array_equal(table["sim_time"][rows].to_numpy().astype(np.int64),
+                                      _ns(np.array([0.0, s.simulation.duration])))
+        np.testing.assert_array_equal(_scalars(table, entity), [[bound, -bound]] * 2)
+
+
+def test_series_names_and_geometry_are_static(run):
+    traj, path, _ = run
+    static = RrdReader(path).stream().collect().reader(index=None).to_pandas()
+    assert len(static) == 1
+    for sig in SIGNALS:
+        assert list(static[f"/{sig.path}:SeriesLines:names"][0]) == [sig.name]
+    for entity in _order_paths(traj):
+        assert f"/{entity}:SeriesLines:names" in static.columns, entity
+    for col in ("/world/link:Boxes3D:half_sizes", "/world/motor/rotor:Boxes3D:half_sizes",
+                "/world/motor:Transform3D:translation", "/run/description:TextDocument:text"):
+        assert col in static.columns, col
+    # No time series leaks into the static store.
+    assert not any(c.endswith(":Scalars:scalars") for c in static.columns)
+
+
+def test_recording_is_named_by_the_scenario(run):
+    _, path, _ = run
+    (entry,) = RrdReader(path).recordings()
+    assert entry.application_id == "twin"
+    assert entry.recording_id.startswith("paper-ah-")
+
+
+@needs_cli
+def test_rerun_rrd_verify_passes_and_catches_a_truncated_copy(run, tmp_path):
+    _, path, _ = run
+    ok = subprocess.run([RERUN_CLI, "rrd", "verify", str(path)], capture_output=True,
+                        text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    # Negative control: the same bytes without their tail (footer) must fail verification.
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    bad = subprocess.run([RERUN_CLI, "rrd", "verify", str(cut)], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode != 0
+
+
+# ----------------------------------------------------------------------------------------
+# blueprint
+# ----------------------------------------------------------------------------------------
+def _blueprint_table(path: Path):
+    reader = RrdReader(path)
+    (entry,) = reader.blueprints()
+    assert entry.application_id == "twin"
+    return reader.stream(store=entry).collect().reader(index="blueprint").to_pandas()
+
+
+def _cells(table, suffix: str) -> list[list[str]]:
+    return [[str(v) for v in cell] for c in table.columns if c.endswith(suffix)
+            for cell in table[c].dropna()]
+
+
+def test_blueprint_builds_and_is_embedded_in_the_file(run):
+    _, path, _ = run
+    assert default_blueprint() is not None
+    bp = _blueprint_table(path)
+    kinds = sorted(k for (k,) in _cells(bp, ":ViewBlueprint:class_identifier"))
+    assert kinds == ["3D", *["TimeSeries"] * 12]
+    names = {n for (n,) in _cells(bp, ":ContainerBlueprint:display_name")}
+    assert {"States", "Disturbance", "Saturated input", "Output", "DNN weights"} <= names
+
+
+def test_blueprint_views_show_every_logged_series_and_only_logged_ones(run):
+    _, path, table = run
+    logged = {c.split(":")[0] for c in table.columns if c.endswith(":Scalars:scalars")}
+    bp = _blueprint_table(path)
+    queries = [q for cell in _cells(bp, "/ViewContents:ViewContents:query") for q in cell
+               if q != "$origin/**"]
+
+    def matches(q: str) -> set[str]:
+        if q.endswith("/**"):
+            return {e for e in logged if e.startswith(q[:-2])}
+        return {q} & logged
+
+    for q in queries:
+        assert matches(q), f"blueprint query {q!r} matches no logged entity"
+    shown = set().union(*(matches(q) for q in queries))
+    assert shown == logged
+
+
+# ----------------------------------------------------------------------------------------
+# live recording
+# ----------------------------------------------------------------------------------------
+def test_live_chunked_stream_equals_the_saved_trajectory(run, tmp_path):
+    traj, _, saved = run
+    live_path = tmp_path / "live.rrd"
+    with live_recording(traj.scenario, RecordingTarget(mode="save", path=live_path)) as rec:
+        # 97 does not divide 501: the last chunk is a remainder.
+        live_traj = simulate(traj.scenario, on_chunk=rec, chunk_size=97)
+        assert rec.n_sent == live_traj.t.size
+    live = _table(live_path)
+    assert list(live.columns) == list(saved.columns)
+    for col in live.columns:
+        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion")):
+            a = np.stack([_flat(v) for v in live[col].dropna()])
+            b = np.stack([_flat(v) for v in saved[col].dropna()])
+            # Exact: the same deterministic run, stored with the same dtypes.
+            np.testing.assert_array_equal(a, b, err_msg=col)
+    np.testing.assert_array_equal(live["sim_time"], saved["sim_time"])
+
+
+def test_exception_mid_run_leaves_no_file(tmp_path):
+    path = tmp_path / "run.rrd"
+    calls = []
+
+    def record_until_failure():
+        with live_recording(_scenario(), RecordingTarget(mode="save", path=path)) as rec:
+            def on_chunk(arrays):
+                rec(arrays)
+                calls.append(len(arrays["t"]))
+                if len(calls) == 2:
+                    raise RuntimeError("injected failure after two chunks")
+
+            simulate(_scenario(), on_chunk=on_chunk, chunk_size=100)
+
+    with pytest.raises(RuntimeError, match="injected"):
+        record_until_failure()
+    assert calls == [100, 100]  # it did write before failing
+    assert not path.exists()
+    assert list(tmp_path.iterdir()) == []  # the temporary file is gone too
+
+
+def test_diverged_run_records_the_samples_before_divergence(tmp_path):
+    # |q̇| swings past 20 rad/s ~84 ms into this run: a 20 limit stops it after two chunks.
+    scenario = with_sim(_scenario(duration=5.0), divergence_limit=20.0)
+    path = tmp_path / "run.rrd"
+    with live_recording(scenario, RecordingTarget(mode="save", path=path)) as rec:
+        with pytest.raises(SimulationError) as info:
+            simulate(scenario, on_chunk=rec, chunk_size=40)
+        partial = info.value.trajectory
+        assert 0 < rec.n_sent < partial.t.size  # the tail was never streamed
+        rec.send_rest(partial)
+    np.testing.assert_array_equal(_scalars(_table(path), "link/q")[:, 0], partial.x[:, 0])
+
+
+def test_recording_target_rejects_bad_values():
+    with pytest.raises(ConfigError, match="rerun mode must be one of save, spawn, connect"):
+        RecordingTarget(mode="off")
+    with pytest.raises(ConfigError, match="rerun save needs a file path"):
+        RecordingTarget(mode="save")
+    with pytest.raises(ConfigError, match="rerun address must be a URL"):
+        RecordingTarget(mode="connect", address="http://127.0.0.1:9876")
+
+
+def test_importing_the_library_does_not_load_rerun():
+    code = ("import sys, twin.simulate, twin.recording, twin.cli; "
+            "twin.cli.build_parser(); print('rerun' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60, check=True)
+    assert out.stdout.strip() == "False"
+
+
+# ----------------------------------------------------------------------------------------
+# CLI
+# ----------------------------------------------------------------------------------------
+def test_cli_save_writes_a_complete_run_rrd(tmp_path):
+    assert main(["simulate", *QUICK, "--rerun", "save", "--out", str(tmp_path)]) == 0
+    data = np.load(tmp_path / "trajectory.npz")
+    table = _table(tmp_path / "run.rrd")
+    np.testing.assert_array_equal(_scalars(table, "link/q")[:, 0], data["x"][:, 0])
+    np.testing.assert_array_equal(_scalars(table, "input/applied")[:, 0], data["applied"])
+    assert not list(tmp_path.glob(".*.part"))
+
+
+def test_cli_rrd_flag_chooses_the_file_and_implies_save(tmp_path):
+    target = tmp_path / "elsewhere" / "mine.rrd"
+    assert main(["simulate", *QUICK, "--rrd", str(target), "--out", str(tmp_path / "o")]) == 0
+    assert _scalars(_table(target), "link/q").shape == (201, 1)
+    assert not (tmp_path / "o" / "run.rrd").exists()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--rerun", "connect", "--rerun-address", "rerun+http://127.0.0.1:{port}/proxy"],
+     "must accept connections at 127.0.0.1:{port}"),
+    (["--rerun", "connect", "--rerun-address", "localhost:9876"], "rerun address must be a URL"),
+    (["--rerun", "off", "--rrd", "x.rrd"], "--rrd needs --rerun save, spawn or connect"),
+    (["--rerun", "stream"], "invalid choice"),
+    pytest.param(["--rerun", "spawn"], "rerun spawn needs a display",
+                 marks=pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                          reason="the display check is Linux-only")),
+])
+def test_cli_rerun_errors_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch, args, match):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):  # spawn: no display here
+        monkeypatch.delenv(var, raising=False)
+    port = _free_port()
+    args = [a.format(port=port) for a in args]
+    assert main(["simulate", *QUICK, *args, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert match.format(port=port) in err
+    assert not (tmp_path / "out").exists()
+
+
+def _wait_for(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def _listening(port: int) -> bool:
+    with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 0.2):
+        return True
+    return False
+
+
+@needs_cli
+def test_cli_connect_streams_the_run_to_a_running_viewer(tmp_path):
+    # A headless stand-in for a viewer: the rerun CLI's gRPC server saving what it receives.
+    port = _free_port()
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen([RERUN_CLI, "--port", str(port), "--save", str(received)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_for(lambda: _listening(port), 20, "the rerun gRPC server")
+        address = f"rerun+http://127.0.0.1:{port}/proxy"
+        assert main(["simulate", *QUICK, "--rerun", "connect", "--rerun-address", address,
+                     "--out", str(tmp_path / "out")]) == 0
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=20)
+    data = np.load(tmp_path / "out" / "trajectory.npz")
+    assert not (tmp_path / "out" / "run.rrd").exists()  # streamed, not saved
+    # The server writes what it receives as a plain stream, without the footer of a saved file.
+    with pytest.warns(RerunWarning, match="no footer"):
+        table = _table(received)
+    np.testing.assert_array_equal(_scalars(table, "link/q")[:, 0], data["x"][:, 0])
+
+
+def _start_long_cli_run(out: Path) -> subprocess.Popen:
+    """`twin simulate --rerun save` of a 60 s run (~6 s of work) in a subprocess."""
+    cmd = [sys.executable, "-m", "twin.cli", "simulate", "--gains", "paper", "--duration", "60",
+           "--quiet", "--no-plots", "--rerun", "save", "--out", str(out)]
+    return subprocess.Popen(cmd, env={**os.environ, "PYTHONPATH": str(REPO)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _partial_files(out: Path) -> list[Path]:
+    return [p for p in out.glob(".run.rrd.*.part") if p.stat().st_size > 0] \
+        if out.exists() else []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_killed_run_leaves_no_truncated_file_under_the_final_name(tmp_path, sig):
+    out = tmp_path / "out"
+    proc = _start_long_cli_run(out)
+    try:
+        # Kill it once it has started writing the recording.
+        _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
+                  "the run to start writing run.rrd")
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert not (out / "run.rrd").exists()
+    if sig == signal.SIGINT:
+        # Ctrl-C: documented exit code, and the temporary file is cleaned up as well.
+        assert proc.returncode == 130, stderr
+        assert list(out.glob(".run.rrd.*")) == []
+    else:
+        # SIGKILL cannot be caught: the partial file stays, but only under its temporary name,
+        # and it really is truncated (no footer), i.e. it would have been a broken run.rrd.
+        (part,) = out.glob(".run.rrd.*.part")
+        if RERUN_CLI is not None:
+            check = subprocess.run([RERUN_CLI, "rrd", "verify", str(part)],
+                                   capture_output=True, timeout=60)
+            assert check.returncode != 0
