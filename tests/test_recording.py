@@ -120,6 +120,18 @@ def test_every_signal_reads_back_sample_for_sample(run):
         np.testing.assert_array_equal(got[:, 0], values, err_msg=path)
 
 
+def test_sim_time_is_the_nearest_nanosecond(run, tmp_path):
+    traj, _, _ = run
+    # The same samples shifted to start at t = 4.103 s = 41030·1e-4 s, where float
+    # truncation of t·1e9 would give 4 102 999 999 ns.
+    t = (41030 + 10 * np.arange(traj.t.size)) * 1e-4
+    assert int(t[0] * 1e9) == 4_102_999_999  # the trap is real
+    path = save_trajectory(dataclasses.replace(traj, t=t), tmp_path / "shifted.rrd")
+    table = _table(path)
+    rows = table["/link/q:Scalars:scalars"].notna().to_numpy()  # not the constraint bands
+    np.testing.assert_array_equal(table["sim_time"][rows].to_numpy().astype(np.int64), _ns(t))
+
+
 def test_link_and_rotor_boxes_turn_by_the_simulated_angles(run):
     traj, _, table = run
     for entity, angle in (("world/link", traj.x[:, 0]), ("world/motor/rotor", traj.x[:, 2])):
@@ -397,7 +409,8 @@ def _partial_files(out: Path) -> list[Path]:
         if out.exists() else []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("sig", [pytest.param(signal.SIGKILL, id="SIGKILL"),
+                                 pytest.param(signal.SIGINT, id="SIGINT")])
 def test_killed_run_leaves_no_truncated_file_under_the_final_name(tmp_path, sig):
     out = tmp_path / "out"
     proc = _start_long_cli_run(out)

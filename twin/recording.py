@@ -331,7 +331,7 @@ def _time_column(t: np.ndarray):
     import rerun as rr
 
     # Round to the nearest nanosecond ourselves: Rerun's float path truncates t·1e9, which
-    # turns t = 0.003 s into 2 999 999 ns and makes the grid irregular.
+    # puts t = 4.103 s (= 41030·1e-4) at 4 102 999 999 ns and makes the grid irregular.
     ns = np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
     return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
 
