@@ -404,9 +404,19 @@ def _start_long_cli_run(out: Path) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
+#: A partial run.rrd this large holds samples, not just the stream header (12 bytes) and the
+#: static data (~10 kB): one chunk of 2000 samples is ~1 MB.
+STARTED_BYTES = 100_000
+
+
 def _partial_files(out: Path) -> list[Path]:
-    return [p for p in out.glob(".run.rrd.*.part") if p.stat().st_size > 0] \
-        if out.exists() else []
+    """Temporary run.rrd files that already hold recorded samples."""
+    found = []
+    for p in out.glob(".run.rrd.*.part") if out.exists() else ():
+        with contextlib.suppress(FileNotFoundError):  # SIGINT cleanup may race the listing
+            if p.stat().st_size > STARTED_BYTES:
+                found.append(p)
+    return found
 
 
 @pytest.mark.parametrize("sig", [pytest.param(signal.SIGKILL, id="SIGKILL"),
@@ -415,7 +425,7 @@ def test_killed_run_leaves_no_truncated_file_under_the_final_name(tmp_path, sig)
     out = tmp_path / "out"
     proc = _start_long_cli_run(out)
     try:
-        # Kill it once it has started writing the recording.
+        # Kill it once it has written samples into the recording.
         _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
                   "the run to start writing run.rrd")
         assert proc.poll() is None, "the run ended before it could be killed"
@@ -433,8 +443,9 @@ def test_killed_run_leaves_no_truncated_file_under_the_final_name(tmp_path, sig)
     else:
         # SIGKILL cannot be caught: the partial file stays, but only under its temporary name,
         # and it really is truncated (no footer), i.e. it would have been a broken run.rrd.
-        (part,) = out.glob(".run.rrd.*.part")
+        parts = list(out.glob(".run.rrd.*.part"))
+        assert len(parts) == 1, parts
         if RERUN_CLI is not None:
-            check = subprocess.run([RERUN_CLI, "rrd", "verify", str(part)],
-                                   capture_output=True, timeout=60)
-            assert check.returncode != 0
+            check = subprocess.run([RERUN_CLI, "rrd", "verify", str(parts[0])],
+                                   capture_output=True, text=True, timeout=60)
+            assert check.returncode != 0, (parts[0].stat().st_size, check.stdout, check.stderr)
