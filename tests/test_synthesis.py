@@ -333,3 +333,33 @@ def test_cli_synthesize_bad_input_is_exit_2(tmp_path, capsys, args, match):
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert match in err
+
+
+# ----------------------------------------------------------------------------------------
+# parameters and options
+# ----------------------------------------------------------------------------------------
+def test_synthesis_params_round_trip_and_validation():
+    p = SynthesisParams(varpi=(1.0, 1.0, 0.8), conditions=("30",), vertex_weights=(0.3, 0.7))
+    assert SynthesisParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+    assert SynthesisParams.printed().coordinates == "raw"
+    assert SynthesisParams().coordinates == "error"
+    with pytest.raises(ValueError, match=r"synthesis\.vertex_weights must be >= 0 and sum to 1"):
+        SynthesisParams(vertex_weights=(0.5, 0.6))
+    with pytest.raises(ValueError, match=r"synthesis\.frobnicate is not a known field"):
+        SynthesisParams.from_dict({"frobnicate": 1})
+    with pytest.raises(ValueError, match=r"synthesis\.varpi must be given"):
+        synthesis.synthesize(PlantParams(), dataclasses.replace(paper_exogenous("ah"),
+                                                                name="custom"))
+
+
+def test_lipschitz_option_adds_the_proofs_pi_block():
+    s = load_scenario("paper-ah")
+    params = SynthesisParams(lipschitz_lambda=1.0, certification=None)
+    d = synthesis.problem_data(s.plant, s.disturbance, params, s.reference, s.simulation.x0)
+    M = synthesis.lmi16_matrix(d, np.eye(6), np.eye(2), np.zeros((1, 6)), np.zeros((1, 6)),
+                               np.zeros((2, 6)), 1.0, 0.0, np)
+    assert M.shape == (14, 14)
+    assert M[-1, -1] == -1.0  # -λ1²
+    g = synthesis.synthesize(s.plant, s.disturbance, params, reference=s.reference,
+                             x0=s.simulation.x0)
+    assert all(v > 0.0 for v in g.info["margins"].values())

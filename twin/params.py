@@ -789,7 +789,9 @@ class SynthesisParams:
     scaling
         Solver coordinates χ = T χ̄ (an exact congruence): ``"balance"`` (default, scipy
         ``matrix_balance`` of [A*, B*, C*]), ``"physical"`` (T = [5 rad, 25 rad/s, 5 rad,
-        25 rad/s, 20 A, 20 rad·s]) or ``"none"``. Physical units give inaccurate solves.
+        25 rad/s, 20 A, 20 rad·s]) or ``"none"``. FACTS: physical units can give
+        inaccurate solves; the balanced scaling is the prototype's, measured to end
+        ``optimal`` for every case.
     max_iter
         Alternating steps allowed in ``blmi`` mode (default 30).
     stall_tol

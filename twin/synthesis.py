@@ -24,7 +24,7 @@ row 1 column 4 is C* (printed V3 C*, dimensionally wrong, ERRATA 19); ϑ_i read 
 weights, one LMI per vertex (ERRATA 17); the "+Q1", "+P2" decay made β; the ϖ1 column c̄ is
 C̄ (printed), 0 or the ramp column of error coordinates; V3 may be fixed (printed), given, or
 free (the bilinear problem, solved by alternating convex steps). The solve runs in scaled
-coordinates χ̄ = T χ̄_s (an exact congruence; physical units give inaccurate solves, FACTS).
+coordinates χ̄ = T χ̄_s (an exact congruence; FACTS: physical units can give inaccurate solves).
 
 Claims. A result of :func:`synthesize` is "(16)-verified": numpy finds every vertex matrix of
 (16) negative definite and A* + B*K, A* + B*G1, M1 + L B* M2 Hurwitz with the returned
