@@ -87,7 +87,8 @@ def test_necessary_conditions_explain_the_verdicts():
     ah, wn = paper_exogenous("ah"), paper_exogenous("wn")
     printed = SynthesisParams.printed()
     blind = synthesis.necessary_conditions(ah, printed, np.array(synthesis.PAPER_V3), 4000.0)
-    # ERRATA 20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (report 2.3)
+    # ERRATA 20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (report 2.3);
+    # abs=1e-3: the report's values are printed to 3-4 digits (closed-form, no solver)
     assert blind["blind_v3"]["applies"]
     assert blind["blind_v3"]["lhs"] == pytest.approx(5.9437, abs=1e-3)
     assert not blind["blind_v3"]["holds"]
@@ -126,6 +127,7 @@ def test_blmi_returns_verified_gains_on_the_default_plant(cli_gains, case):
     assert all(v > 0.0 for v in info["margins"].values()), info["margins"]
     # independent re-check from the file alone (parameters read back from info)
     again = synthesis.check(g, PlantParams())
+    # same numbers through a JSON round trip (exact floats): only eigen-solver round-off
     assert again["margins"] == pytest.approx(info["margins"], rel=1e-9)
     # L structured to its 5th column, non-blind: L B* != 0
     L = g.L_matrix
@@ -184,6 +186,7 @@ def test_numpy_and_cvxpy_assemblies_of_16_agree(cli_gains):
         num = synthesis.lmi16_matrix(d, *(vals[k] for k in ("Q1", "P2", "V1", "V2", "V3")),
                                      xi, xim, np)
         assert num.shape == (13, 13)
+        # the same arithmetic in two assemblies: only round-off may differ
         np.testing.assert_allclose(expr.value, num, rtol=1e-12, atol=1e-12)
 
 

@@ -536,6 +536,7 @@ def necessary_conditions(model: ExogenousParams, params: SynthesisParams,
     a = (float(np.linalg.norm(np.asarray(model.aleph), 2) ** 2)
          if params.aleph_bar is None else params.aleph_bar)
     lhs = 2.0 * float(np.trace(M1)) + n * params.beta + 2.0 * n * math.sqrt(c * a)
+    # V3 B* = V3[:, 4] B5; the printed V3 has an exact zero there (allclose: numerically 0)
     blind = v3 is not None and bool(np.allclose(np.asarray(v3)[:, 4] * B5, 0.0))
     N = null_space(M2.reshape(1, -1))
     bound = float(np.linalg.svd((M1 + 0.5 * params.beta * np.eye(n)) @ N,
