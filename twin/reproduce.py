@@ -486,12 +486,100 @@ class Reproduction:
 
 
 def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
+    """The LMI claims of the gain audit, or None without the synthesis module (cvxpy)."""
     try:
         from twin import synthesis
     except ImportError:
         return None
-    audit = getattr(synthesis, "audit_claims", None)
-    return audit
+    from twin.errors import SynthesisError
+    from twin.gains import resolve_gains
+    from twin.params import SynthesisParams
+
+    def checks(case: str, g: Gains) -> list[Claim]:
+        up = case.upper()
+        out = []
+        if case == "ah":
+            verdicts = {}
+            for variant in ("paper", "table1"):
+                try:
+                    synthesis.synthesize(PlantParams.for_variant(variant), g.design_model,
+                                         SynthesisParams.printed(certification=None))
+                    verdicts[variant] = {"status": "optimal", "feasible": True}
+                except SynthesisError as e:
+                    verdicts[variant] = {"status": e.status, "feasible": False,
+                                         "min_t": None if e.margin is None else -e.margin}
+            feasible = all(v["feasible"] for v in verdicts.values())
+            out.append(Claim(
+                id="synthesis/ah/printed-v3-lmi16", section="synthesis",
+                statement=("Sec. V, Model 1: with the 'preselected' V3, BLMI (16) gives the "
+                           "printed K_P, K_I, L, G1."),
+                measured="; ".join(
+                    f"{k}: status {v['status']}" + (f", min t = {v['min_t']:+.4g}"
+                                                    if v.get("min_t") is not None else "")
+                    for k, v in verdicts.items()),
+                verdict=_verdict(feasible),
+                reason=("(16) with V3 fixed is an LMI; min t > 0 means no Q1, P2, V1, V2 "
+                        "exist (the printed V3 makes V3 B* = 0, ERRATA 18-20)"),
+                data=verdicts))
+        else:
+            out.append(Claim(
+                id=f"synthesis/{case}/printed-v3-lmi16", section="synthesis",
+                statement=f"Sec. V, {up}: the gains come from (16) with a preselected V3.",
+                measured="V3 is printed only for Model 1 (AH)", verdict=NOT_CHECKABLE,
+                reason="no V3 to fix"))
+        res = synthesis.fixed_gains_lmi16(g, PlantParams.paper(), SynthesisParams.printed())
+        tb = synthesis.fixed_gains_lmi16(g, PlantParams.table1(), SynthesisParams.printed())
+        if not res.get("applicable", False):
+            out.append(Claim(
+                id=f"synthesis/{case}/printed-gains-satisfy-16", section="synthesis",
+                statement=f"Sec. V, {up}: the printed K, L, G1 satisfy (16).",
+                measured=res.get("reason", ""), verdict=NOT_CHECKABLE,
+                reason="(16) is bilinear for these gains"))
+        else:
+            def line(r):
+                return f"status {r['status']}" + (f", min t = {r['t']:+.4g}"
+                                                  if r.get("t") is not None else "")
+
+            out.append(Claim(
+                id=f"synthesis/{case}/printed-gains-satisfy-16", section="synthesis",
+                statement=(f"Sec. V, {up}: the printed K, L, G1 satisfy (16) (Theorem 1) for "
+                           "some P1 = Q1⁻¹ > 0, P2 > 0."),
+                measured=f"printed matrices: {line(res)}; Table 1: {line(tb)}",
+                verdict=_verdict(res["holds"]),
+                reason=("min t s.t. every vertex of (16) ⪯ t I with V1 = K Q1, V2 = G1 Q1, "
+                        "V3 = P2 L (an LMI since L B* = 0), printed ϖ's, decay 1; judged on "
+                        "the printed matrices"),
+                data={"paper": res, "table1": tb}))
+        try:
+            design = resolve_gains(f"default-{case}", case)
+        except TwinError as e:
+            out.append(Claim(
+                id=f"synthesis/{case}/theorem2-certificate", section="synthesis",
+                statement=f"Theorem 2, {up}: |x2| <= x_2d is guaranteed by (16), (29), (30).",
+                measured=str(e), verdict=NOT_CHECKABLE, reason="no synthesized gains"))
+            return out
+        s = load_scenario(f"paper-{case}")
+        a = synthesis.analyse(design, s.plant, reference=s.reference, x0=s.simulation.x0)
+        summ = a.get("summary", {})
+        slab, x2b = summ.get("max_abs_G_rho_on_E"), summ.get("x2_bound_on_E")
+        out.append(Claim(
+            id=f"synthesis/{case}/theorem2-certificate", section="synthesis",
+            statement=(f"Theorem 2, {up}: the design guarantees |x2(t)| <= x_2d = "
+                       f"{s.reference.x2d:g} rad/s and convergence, the polytopic model "
+                       "being valid on the invariant ellipsoid."),
+            measured=(f"synthesized gains {design.name}: Lyapunov LMIs of all 4 vertices "
+                      f"{'hold' if summ.get('lyapunov_4_vertices') else 'fail'}; smallest "
+                      f"max|Gρ| on an invariant E = "
+                      f"{'n/a' if slab is None else _fmt(slab)} (<= 1 needed); smallest "
+                      f"|x2| bound on E containing ρ0 = {'n/a' if x2b is None else _fmt(x2b)}"),
+            verdict=_verdict(bool(summ.get("theorem2_certificate"))),
+            reason=("full certificate = 4 vertices + E in L(G) + ρ0 in E; with G = [G1, M2] "
+                    "it needs |M2 ε0| <= 1 (Cauchy-Schwarz), but |M2 ε0| = "
+                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g}"),
+            data=_jsonable(a.get("summary", {}))))
+        return out
+
+    return checks
 
 
 def reproduce(*, quick: bool = False, printed_gains: Mapping[str, Gains] | None = None,

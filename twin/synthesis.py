@@ -63,6 +63,7 @@ __all__ = [
     "ProblemData",
     "analyse",
     "check",
+    "fixed_gains_lmi16",
     "gain_report",
     "lmi16_matrix",
     "necessary_conditions",
@@ -256,11 +257,14 @@ def _sym(X):
     return X + X.T
 
 
-def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=cp):
+def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=cp,
+                 V3B=None):
     """The matrix of (16) at one vertex (Ξ = ``xi``, Ξ⁻ = ``xim``), solver coordinates.
 
     Implements eq. (16) with the readings of the module docstring. ``lib`` is ``cp``
     (cvxpy expressions, assembled with ``cp.bmat``) or ``np`` (numbers, ``np.block``).
+    ``V3B`` overrides the product V3 B* when it is known to be a constant (e.g. zero for
+    gains with L B* = 0, which keeps the problem an LMI for cvxpy).
     Shape (13 + [1 with the Lipschitz block]) for n_ε = 2.
     """
     bmat = cp.bmat if lib is cp else np.block
@@ -270,7 +274,7 @@ def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=
     Z = np.zeros
     B, C, cbar = col(d.B), col(d.C), col(d.cbar)
     M2 = d.M2.reshape(1, -1)
-    V3B = V3 @ B
+    V3B = V3 @ B if V3B is None else V3B
     V3C = V3 @ C
     Phi11 = _sym(d.A @ Q1 + xi * B @ V1 + xim * B @ V2) + d.beta * Q1  # eq. (16) Φ11
     Phi22 = (_sym(P2 @ d.M1 + V3B @ M2) + d.beta * P2  # eq. (16) Φ22
@@ -695,6 +699,53 @@ def check(gains: Gains, plant: PlantParams, params: SynthesisParams | None = Non
             f"{out['margins'][name]:.4g} (must be > 0)", status=name,
             margin=out["margins"][name])
     return out
+
+
+def fixed_gains_lmi16(gains: Gains, plant: PlantParams, params: SynthesisParams | None = None,
+                      *, reference: ReferenceParams | None = None,
+                      x0=(2.0, -2.0, -3.0, 0.0, 0.0)) -> dict[str, Any]:
+    """Do given K, G1, L satisfy (16) with some Q1 = P1⁻¹ > 0, P2 > 0? (e.g. the printed gains)
+
+    With V1 = K Q1, V2 = G1 Q1, V3 = P2 L the vertex matrices of (16) are affine in (Q1, P2)
+    except the vertex-2 term V3 B* (V2 - V1) = P2 L B* (G1 - K) Q1, which vanishes when
+    L B* = 0 (as for every printed L). Then min t s.t. every vertex ⪯ t I is an LMI whose
+    optimum answers the question (t* < -margin: yes). Otherwise the question is bilinear and
+    ``applicable`` is False.
+
+    Returns
+    -------
+    dict
+        ``applicable``, ``status``, ``t`` (min t), ``holds``.
+    """
+    params = SynthesisParams.printed() if params is None else params
+    reference = ReferenceParams() if reference is None else reference
+    if gains.G1 is None:
+        return {"applicable": False, "reason": "the gains carry no G1"}
+    d = problem_data(plant, gains.design_model, params, reference, x0)
+    Ks = gains.K * d.T  # u = K χ̄ = (K T) χ̄_s
+    G1s = np.asarray(gains.G1) * d.T
+    Ls = gains.L_matrix * d.T[None, :]
+    if np.any(Ls @ d.B != 0.0):
+        return {"applicable": False,
+                "reason": "L B* != 0: (16) is bilinear in (Q1, P2) for fixed gains"}
+    n = d.n
+    Q1 = cp.Variable((6, 6), symmetric=True)
+    P2 = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    V1, V2, V3 = Ks[None, :] @ Q1, G1s[None, :] @ Q1, P2 @ Ls
+    cons = [Q1 >> params.q_min * np.eye(6), P2 >> params.p_min * np.eye(n),
+            t >= -T_FLOOR_MARGINS * params.margin]
+    for xi, xim in _vertices(params):
+        # L B* = 0 checked above, so V3 B* = P2 L B* = 0 exactly: pass it as the constant
+        M = lmi16_matrix(d, Q1, P2, V1, V2, V3, xi, xim, cp, V3B=np.zeros((n, 1)))
+        M = 0.5 * (M + M.T)  # symmetrise before the LMI constraint
+        cons.append(M << t * np.eye(M.shape[0]))
+    status, secs = _solve(cp.Problem(cp.Minimize(t), cons), params.solver)
+    if status != ACCEPTED_STATUS:
+        return {"applicable": True, "status": status, "t": None, "holds": False,
+                "seconds": secs}
+    return {"applicable": True, "status": status, "t": float(t.value),
+            "holds": bool(t.value < -params.margin), "seconds": secs}
 
 
 # ----------------------------------------------------------------------------------------
