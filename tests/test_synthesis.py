@@ -366,3 +366,28 @@ def test_lipschitz_option_adds_the_proofs_pi_block():
     g = synthesis.synthesize(s.plant, s.disturbance, params, reference=s.reference,
                              x0=s.simulation.x0)
     assert all(v > 0.0 for v in g.info["margins"].values())
+
+
+@pytest.mark.mujoco
+@pytest.mark.parametrize("case", [
+    "ah", pytest.param("itw", marks=pytest.mark.slow), pytest.param("wn", marks=pytest.mark.slow)])
+def test_shipped_gains_meet_the_acceptance_on_the_mujoco_twin(case):
+    """Issue 4: the MuJoCo closed loop meets the same numbers as the reference engine."""
+    pytest.importorskip("mujoco")
+    s = _shipped_scenario(case)
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, engine="mujoco"))
+    m = _check_acceptance(simulate(s))
+    ref = summarize(simulate(_shipped_scenario(case)))
+    # the engines agree to ~3e-4 rad (twin crosscheck): the metrics must agree as closely
+    assert m["max_abs_x2"] == pytest.approx(ref["max_abs_x2"], abs=0.05)
+    assert m["final_abs_error"] == pytest.approx(ref["final_abs_error"], abs=1e-3)
+
+
+@pytest.mark.parametrize("case", ["ah", "wn"])
+def test_the_saturation_aware_observer_is_needed(case):
+    """Why it is the default: with the printed observer input w = u the estimate winds up."""
+    s = _shipped_scenario(case)
+    printed = dataclasses.replace(s, controller=dataclasses.replace(
+        s.controller, observer=dataclasses.replace(s.controller.observer, variant="printed")))
+    m = summarize(simulate(printed))
+    assert m["tail_sigma_est_rms_error"] > 10 * ESTIMATION_ABS  # fails the estimation criterion
