@@ -111,3 +111,22 @@ def test_printed_runs_use_the_printed_controller_form():
     assert s.controller.observer.variant == "printed"
     np.testing.assert_array_equal(s.plant.variant, "paper")
     assert paper_matrices()[0][1, 0] == 50.0
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def test_readme_section_is_generated_from_the_committed_verdicts():
+    verdicts = json.loads((ROOT / "docs" / "reproduction" / "verdicts.json").read_text())
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split(README_START, 1)[1].split(README_END, 1)[0]
+    assert section == "\n" + readme_section(verdicts)
+    assert verdicts["quick"] is False  # the README reports the full run
+
+
+@pytest.mark.slow
+def test_quick_verdicts_agree_with_the_committed_full_report():
+    full = json.loads((ROOT / "docs" / "reproduction" / "verdicts.json").read_text())
+    quick = reproduce(quick=True).verdicts()
+    assert {c["id"]: c["verdict"] for c in quick["claims"]} == {
+        c["id"]: c["verdict"] for c in full["claims"]}
