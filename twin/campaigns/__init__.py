@@ -1,0 +1,1 @@
+"""Campaign configurations shipped with `twin` (``twin campaign --config <name>``)."""
