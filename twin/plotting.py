@@ -13,12 +13,14 @@ from matplotlib.figure import Figure
 
 __all__ = [
     "FIGURES",
+    "campaign_box_figure",
     "disturbance_figure",
     "figure_set",
     "input_figure",
     "output_figure",
     "overlay_figure",
     "states_figure",
+    "success_rate_figure",
     "weights_figure",
 ]
 
@@ -155,5 +157,65 @@ def overlay_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, label
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
+#: Metrics of the campaign box plots: (row column, axis label, log scale).
+CAMPAIGN_BOX_METRICS = (
+    ("iae", "IAE [rad·s]", True),
+    ("tail_max_abs_error", "max |e| over the last 20 % [rad]", True),
+    ("max_abs_x2", "max |x2| [rad/s]", False),
+    ("control_energy", "control energy [V²·s]", False),
+    ("saturated_fraction", "saturated fraction", False),
+    ("sigma_est_rms_error", "RMS(σ2 - σ̂2) [V]", True),
+)
+
+
+def campaign_box_figure(rows, *, controllers, title: str) -> Figure:
+    """Box plots per controller of the finished runs of a campaign (one panel a metric).
+
+    ``rows`` are result rows of :func:`twin.campaign.run_campaign` (dicts); runs that did not
+    finish are left out of the boxes and counted in the x labels.
+    """
+    fig = Figure(figsize=(12, 7), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(2, 3)).ravel()
+    ok = {c: [r for r in rows if r["controller"] == c and r["status"] == "ok"]
+          for c in controllers}
+    total = {c: sum(r["controller"] == c for r in rows) for c in controllers}
+    labels = [f"{c}\n{len(ok[c])}/{total[c]} ran" for c in controllers]
+    for ax, (column, label, log) in zip(axes, CAMPAIGN_BOX_METRICS, strict=True):
+        data = [[r[column] for r in ok[c] if r[column] is not None] for c in controllers]
+        positive = [v for d in data for v in d if v > 0]
+        if log and positive:
+            floor = min(positive)
+            data = [[max(v, floor) for v in d] for d in data]  # a 0 cannot sit on a log axis
+            ax.set_yscale("log")
+        ax.boxplot([d if d else [np.nan] for d in data], tick_labels=labels)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(axis="x", labelsize=8)
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def success_rate_figure(labels, counts, *, title: str) -> Figure:
+    """Success rate per controller against parameter-error bins.
+
+    ``labels`` and ``counts`` as returned by :func:`twin.campaign.success_by_error`
+    (``counts[controller][bin] = (successes, runs)``); empty bins are not drawn.
+    """
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax = fig.subplots()
+    x = np.arange(len(labels))
+    for k, (controller, cells) in enumerate(counts.items()):
+        rate = np.array([s / n if n else np.nan for s, n in cells])
+        ax.plot(x, 100 * rate, marker="os^vD"[k % 5], lw=1.2, label=controller)
+    ax.set_xticks(x, labels)
+    ax.set_xlabel("parameter error max |δ|")
+    ax.set_ylabel("success rate [%]")
+    ax.set_ylim(-5, 105)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower left")
     fig.suptitle(title, fontsize=9)
     return fig
