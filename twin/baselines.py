@@ -237,6 +237,12 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
 
     ``gains`` are the DOBC's (``dobc`` uses them, ``k-only`` drops their observer, the others
     only read the exogenous design model for shape).
+
+    Every tuning reads ``scenario.plant`` (the DOBC's observer model A*, B*, C*; the LQR's
+    (7); the rigid-body b0 of PID and ADRC): to study model error, build the controller from
+    the nominal scenario and simulate the perturbed one with it,
+    ``simulate(perturbed, controller=make_controller(name, nominal, gains))``, as
+    :mod:`twin.campaign` does.
     """
     plant = make_plant(scenario.plant)
     sim = scenario.simulation
