@@ -340,8 +340,13 @@ def test_summary_counts_and_medians():
     assert entry["iae"] == 2.0  # median of the finished runs only
     assert entry["settling_time"] == 4.0  # "never settled" counts as +inf: median(2, 4, inf)
     labels, counts = success_by_error(rows, n_bins=2)
-    assert labels == ["nominal", "(0, 10] %", "(10, 20] %"]
+    assert labels == ["nominal", "10 %", "20 %"]
     assert counts["dobc"] == [(1, 1), (0, 1), (1, 2)]
+    rows += [row("pid", "ok", True, 1.0, 1.0, e) for e in (0.05, 0.15, 0.3)]
+    labels, counts = success_by_error(rows, n_bins=2)
+    assert labels == ["nominal", "5-15 %", "20-30 %"]  # 5 distinct values in 2 groups: 3 + 2
+    assert counts["dobc"] == [(1, 1), (0, 1), (1, 2)]
+    assert counts["pid"] == [(0, 0), (2, 2), (1, 1)]
 
 
 def test_acceptance_below_the_least_success_rate_exits_5(tmp_path, gains_file, capsys):
@@ -423,3 +428,5 @@ def test_shipped_campaigns_load_and_the_robustness_one_has_200_runs(gains_file):
     assert max(r.error_set.max_abs for r in runs) <= 0.2
     assert all(math.isclose(r.design.simulation.duration, 60.0) for r in runs)
     assert len(expand(load_campaign("tiny", gains=str(gains_file)))) == 8
+    # without the override they use the shipped synthesized gains
+    assert load_campaign("robustness").gains.name == load_campaign("tiny").gains.name == "blmi-ah"

@@ -36,7 +36,6 @@ import csv
 import dataclasses
 import hashlib
 import io
-import itertools
 import json
 import math
 import os
@@ -1068,7 +1067,10 @@ def success_by_error(rows: Sequence[Mapping[str, Any]], n_bins: int = 4
                      ) -> tuple[list[str], dict[str, list[tuple[int, int]]]]:
     """Success counts per controller against the parameter error max |δ|.
 
-    Bins: the nominal plant (δ = 0) and ``n_bins`` equal-width bins of (0, max |δ|].
+    Bins: the nominal plant (δ = 0), then the distinct nonzero values of max |δ| in
+    increasing order split into at most ``n_bins`` groups of nearly equal size (a campaign
+    has few distinct plants, so equal-width bins would mostly be empty). A bin is labelled
+    by the range of max |δ| it holds.
 
     Returns
     -------
@@ -1077,16 +1079,19 @@ def success_by_error(rows: Sequence[Mapping[str, Any]], n_bins: int = 4
     counts
         ``counts[controller][bin] = (successes, runs)``.
     """
-    top = max((r["error_max_abs"] for r in rows), default=0.0)
-    edges = np.linspace(0.0, top, n_bins + 1) if top > 0 else np.zeros(1)
-    labels = ["nominal"] + [f"({100 * a:.3g}, {100 * b:.3g}] %"
-                            for a, b in itertools.pairwise(edges)]
+    values = sorted({r["error_max_abs"] for r in rows if r["error_max_abs"] > 0.0})
+    groups = [g.tolist() for g in np.array_split(np.array(values), min(n_bins, len(values)))
+              ] if values else []
+    labels = ["nominal"]
+    where = {0.0: 0}
+    for i, g in enumerate(groups, 1):
+        lo, hi = 100 * g[0], 100 * g[-1]
+        labels.append(f"{lo:.3g} %" if lo == hi else f"{lo:.3g}-{hi:.3g} %")
+        where.update(dict.fromkeys(g, i))
     counts: dict[str, list[list[int]]] = {}
     for r in rows:
         c = counts.setdefault(r["controller"], [[0, 0] for _ in labels])
-        e = r["error_max_abs"]
-        i = 0 if e == 0.0 else 1 + min(int(np.searchsorted(edges, e, side="left")) - 1,
-                                       n_bins - 1)
+        i = where[r["error_max_abs"]]
         c[i][0] += bool(r["success"])
         c[i][1] += 1
     return labels, {k: [(s, n) for s, n in v] for k, v in counts.items()}
