@@ -241,6 +241,8 @@ def test_resume_after_an_interrupt_redoes_nothing_and_loses_nothing(tmp_path, ga
     resumed = run_campaign(spec, out, executor=LocalExecutor(workers=1),
                            on_batch=new_parts.append)
     assert resumed.executed == 8 - spec.batch_size  # finished runs were not redone
+    assert [s["executed"] for s in resumed.sessions] == [spec.batch_size, 8 - spec.batch_size]
+    assert resumed.total_wall_time > resumed.wall_time  # the interrupted call is counted
     for part in new_parts:
         ids = {json.loads(line)["run_id"] for line in part.read_text().splitlines()}
         assert not ids & set(first)
@@ -329,7 +331,7 @@ def test_summary_counts_and_medians():
                 "success": success, "iae": iae, "settling_time": settling,
                 "error_max_abs": err, **{c: 1.0 for c in (
                     "tail_max_abs_error", "overshoot", "max_abs_x2", "saturated_fraction",
-                    "control_energy", "sigma_est_rms_error")}}
+                    "control_energy", "sigma_est_rms_error", "tail_sigma_est_rms_error")}}
 
     rows = [row("dobc", "ok", True, 1.0, 2.0, 0.0), row("dobc", "ok", False, 3.0, None, 0.1),
             row("dobc", "ok", True, 2.0, 4.0, 0.2), row("dobc", "diverged", False, None, None,

@@ -125,6 +125,8 @@ STATUS_FAILED = "failed"
 
 PARTS_DIR = "parts"
 MANIFEST = "campaign.json"
+#: One record per call of :func:`run_campaign` on a folder (runs executed, wall time).
+SESSIONS = "sessions.json"
 
 _CAMPAIGN_PACKAGE = "twin.campaigns"
 
@@ -783,6 +785,12 @@ class LocalExecutor:
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {workers}")
 
+    @property
+    def label(self) -> str:
+        """What ran the campaign, for the summary."""
+        return f"a local pool of {self.workers} processes" if self.workers > 1 else \
+            "this process"
+
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes (any order)."""
         if self.workers == 1 or len(items) <= 1:
@@ -835,6 +843,13 @@ class DaskExecutor:
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {workers}")
         _distributed()  # fail early, with one line, when the extra is missing
+
+    @property
+    def label(self) -> str:
+        """What ran the campaign, for the summary."""
+        if self.address is not None:
+            return f"the Dask cluster at {self.address}"
+        return f"a Dask LocalCluster of {self.workers} workers"
 
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes (any order)."""
@@ -935,7 +950,10 @@ class CampaignResult:
     wall_time
         Wall-clock time of this call. [s]
     executor
-        Name and worker count of the executor.
+        What ran it (the executor's label).
+    sessions
+        Every call on this folder so far, this one last: dicts with ``executed`` (rows
+        written), ``wall_time_s`` and ``executor``; interrupted calls included.
     """
 
     spec: CampaignSpec
@@ -943,6 +961,22 @@ class CampaignResult:
     executed: int
     wall_time: float
     executor: str
+    sessions: tuple[dict[str, Any], ...] = ()
+
+    @property
+    def total_wall_time(self) -> float:
+        """Wall-clock time of all calls on the folder. [s]"""
+        return sum(s["wall_time_s"] for s in self.sessions)
+
+
+def _read_sessions(out: Path) -> list[dict[str, Any]]:
+    path = out / SESSIONS
+    try:
+        return list(json.loads(path.read_text(encoding="utf-8")))
+    except FileNotFoundError:
+        return []
+    except (OSError, json.JSONDecodeError, TypeError) as e:
+        raise ConfigError(f"--out {out} must hold a readable {SESSIONS}; got {e}") from e
 
 
 def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
@@ -986,6 +1020,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
     if progress is not None:
         progress(finished / total)
     rows_iter = executor.imap_unordered(execute_run, pending)
+    written = 0
     try:
         for row in rows_iter:
             buffer.append(row)
@@ -994,6 +1029,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
                 progress(finished / total)
             if len(buffer) >= spec.batch_size:
                 path = _write_part(parts, buffer)
+                written += len(buffer)
                 buffer = []
                 if on_batch is not None:
                     on_batch(path)
@@ -1002,14 +1038,18 @@ def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
             rows_iter.close()  # stop the executor (cancel what has not started)
         if buffer:
             _write_part(parts, buffer)
-    wall = time.perf_counter() - start
+            written += len(buffer)
+        wall = time.perf_counter() - start
+        sessions = [*_read_sessions(out), {"executed": written, "wall_time_s": wall,
+                                           "executor": executor.label}]
+        write_json(out / SESSIONS, sessions)
     by_id = load_rows(parts)
     missing = [r.run_id for r in runs if r.run_id not in by_id]
     if missing:  # pragma: no cover - the loop above returns only when every run finished
         raise TwinError(f"campaign must have a row for every run; {len(missing)} missing")
     rows = tuple(dict(by_id[r.run_id], index=r.index) for r in runs)
     return CampaignResult(spec=spec, rows=rows, executed=len(pending), wall_time=wall,
-                          executor=f"{executor.name} ({executor.workers} workers)")
+                          executor=executor.label, sessions=tuple(sessions))
 
 
 # ----------------------------------------------------------------------------------------
@@ -1025,6 +1065,7 @@ SUMMARY_METRICS = (
     ("saturated_fraction", "saturated"),
     ("control_energy", "energy [V²·s]"),
     ("sigma_est_rms_error", "σ est. RMS err. [V]"),
+    ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
 )
 
 
@@ -1144,8 +1185,10 @@ def render_summary(result: CampaignResult) -> str:
         f"base scenario `{spec.base.name}`, {spec.base.simulation.duration:g} s runs",
         f"- success: finished, max |e| over the last 20 % <= {100 * spec.success_band:g} % "
         f"of |y_d| and max |x2| <= x_2d",
-        f"- wall time of this call: {result.wall_time:.1f} s on {result.executor}; "
-        f"sum of run times {cpu:.1f} s",
+        f"- wall time: {result.wall_time:.1f} s for this call on {result.executor}"
+        + (f"; {result.total_wall_time:.1f} s over all {len(result.sessions)} calls on this "
+           f"folder" if len(result.sessions) > 1 else "")
+        + f"; sum of the runs' own times {cpu:.1f} s",
         "",
         "Medians are over finished runs; a settling time of 'never' counts as +inf.",
         "",
