@@ -53,6 +53,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from importlib.abc import Traversable
+from typing import NamedTuple
 
 import mujoco
 
@@ -77,13 +78,19 @@ __all__ = [
     "DcMotorEngine",
     "LinkInertial",
     "MujocoEngine",
+    "PmsmCoefficients",
+    "StateReadout",
+    "build_pmsm_step",
     "build_spec",
+    "build_state_readout",
     "check_physical",
     "compile_model",
     "d_axis_pi_gains",
     "link_inertial",
     "make_mujoco_engine",
     "model_resource",
+    "pmsm_step",
+    "state_readout",
 ]
 
 # ----------------------------------------------------------------------------------------
@@ -226,7 +233,7 @@ def _element(spec: mujoco.MjSpec, kind: str, name: str):
 
 
 def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
-               actuator: str = "motor") -> mujoco.MjSpec:
+               actuator: str = "motor", nuserdata: int = 0) -> mujoco.MjSpec:
     """The MJCF template with ``plant``'s parameters written in, ready to compile.
 
     Parameters
@@ -241,6 +248,9 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
         ``"motor"``: control = i_q [A], gear = l_p ψ (torque l_p ψ i_q, eq. (1));
         ``"dcmotor"``: MuJoCo's dcmotor with control = terminal voltage [V], clipped by
         ``ctrlrange`` to ±voltage_limit (the sat() of eq. (1)), current as its activation.
+    nuserdata
+        Size of ``MjData.userdata`` (the compiled path of :mod:`twin.fast` keeps its state
+        there; MuJoCo never touches it).
     """
     check_physical(plant, "dcmotor" if actuator == "dcmotor" else "mujoco")
     if not (dt > 0.0 and math.isfinite(dt)):
@@ -250,9 +260,12 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
             f"integrator must be one of {', '.join(INTEGRATORS)}; got {integrator!r}")
     if actuator not in ("motor", "dcmotor"):
         raise ConfigError(f"actuator must be motor or dcmotor; got {actuator!r}")
+    if isinstance(nuserdata, bool) or not isinstance(nuserdata, int) or nuserdata < 0:
+        raise ConfigError(f"nuserdata must be an integer >= 0; got {nuserdata!r}")
     p = plant.params
     spec = mujoco.MjSpec.from_string(model_resource().read_text(encoding="utf-8"))
     spec.option.timestep = float(dt)
+    spec.nuserdata = nuserdata
     spec.option.integrator = int(INTEGRATORS[integrator])
     g = p.gravity_accel if p.gravity else 0.0
     spec.option.gravity = [0.0, 0.0, -g]  # h = -M g l sin(q) with q = 0 hanging down, eq. (3)
@@ -296,9 +309,9 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
 
 
 def compile_model(plant: Plant, dt: float, *, integrator: str = "euler",
-                  actuator: str = "motor") -> mujoco.MjModel:
+                  actuator: str = "motor", nuserdata: int = 0) -> mujoco.MjModel:
     """Compile :func:`build_spec`; MuJoCo's compile errors become ConfigError."""
-    spec = build_spec(plant, dt, integrator=integrator, actuator=actuator)
+    spec = build_spec(plant, dt, integrator=integrator, actuator=actuator, nuserdata=nuserdata)
     try:
         return spec.compile()
     except ValueError as e:
@@ -326,19 +339,127 @@ def d_axis_pi_gains(p: PlantParams, dt: float, bandwidth: float) -> tuple[float,
     return R * closed / (1.0 - math.exp(-dt / tau)), R * closed / dt
 
 
+
+# ----------------------------------------------------------------------------------------
+# per-step math in the restricted style (plain Python on lists, compiled on arrays)
+# ----------------------------------------------------------------------------------------
+#: Layout of the PMSM state ``s`` of :func:`pmsm_step`.
+PMSM_CURRENT = 0  # i_q at the start of the step [A]
+PMSM_TAIL = 1  # mean current over the second half of the previous step [A]
+PMSM_SPEED = 2  # stored rotor speed of the previous step [rad/s]
+PMSM_SIZE = 3
+
+
+class PmsmCoefficients(NamedTuple):
+    """Constants of :func:`pmsm_step` (see :class:`MujocoEngine`).
+
+    Attributes
+    ----------
+    torque_constant
+        l_p ψ. [N·m/A = V·s/rad]
+    inv_resistance
+        1/R_s. [1/Ω]
+    extrap
+        Mid-step speed extrapolation: ω = w + extrap·(w - w_prev) (1 staggered, 1/2 RK4).
+    alpha, beta, gamma
+        Torque current = alpha·tail_prev + beta·i_∞ + gamma·(i - i_∞).
+    tail_coef
+        Mean of e^{-s/τ} over the second half step, times e^{-h/2τ}.
+    decay
+        e^{-h/τ}.
+    """
+
+    torque_constant: float
+    inv_resistance: float
+    extrap: float
+    alpha: float
+    beta: float
+    gamma: float
+    tail_coef: float
+    decay: float
+
+
+def build_pmsm_step(jit=None):
+    """Return ``pmsm_step(s, w, v, co) -> drive``, compiled with ``jit`` if given.
+
+    Implements eq. (3) row 5 over one physics step with the voltage ``v`` [V] and the
+    rotor speed held at its mid-step estimate (extrapolated from the stored speed ``w``
+    [rad/s] and the previous one): i(t_k + s) = i_∞ + (i_k - i_∞) e^{-s/τ},
+    i_∞ = (v - l_p ψ ω)/R_s. Advances the state ``s`` (:data:`PMSM_SIZE`: current, tail
+    mean, previous speed) in place and returns the current that drives MuJoCo's step [A]
+    (``current_sample`` of :class:`MujocoEngine`); ``co`` is a :class:`PmsmCoefficients`.
+    """
+
+    def pmsm_step(s, w, v, co):
+        w_mid = w + co.extrap * (w - s[2])  # rotor speed held at mid-step
+        s[2] = w
+        i_inf = (v - co.torque_constant * w_mid) * co.inv_resistance  # eq. (3) row 5, i' = 0
+        dev = s[0] - i_inf
+        drive = co.alpha * s[1] + co.beta * i_inf + co.gamma * dev
+        s[1] = i_inf + co.tail_coef * dev
+        s[0] = i_inf + co.decay * dev  # i(t+h) = i_inf + (i - i_inf) e^{-h/τ}
+        return drive
+
+    return pmsm_step if jit is None else jit(pmsm_step)
+
+
+class StateReadout(NamedTuple):
+    """Where the plant state lives in MuJoCo's arrays, and the staggered half step.
+
+    Attributes
+    ----------
+    link_q, link_v, rotor_q, rotor_v
+        Addresses of the link and rotor hinges in ``qpos`` / ``qvel``.
+    half
+        h/2 for the staggered integrators, 0 for RK4 (module docstring). [s]
+    """
+
+    link_q: int
+    link_v: int
+    rotor_q: int
+    rotor_v: int
+    half: float
+
+
+def build_state_readout(jit=None):
+    """Return ``state_readout(x, qpos, qvel, qacc, current, ix)``, compiled with ``jit``.
+
+    Writes the plant state [q, q̇, q_m, q̇_m, i_q] into ``x`` (5): positions as stored,
+    velocities read at t_k as v_k + (h/2)·a (the staggered reading of the module
+    docstring; ``ix.half`` = 0 for RK4), the current as given [A].
+    """
+
+    def state_readout(x, qpos, qvel, qacc, current, ix):
+        lv, rv, h = ix.link_v, ix.rotor_v, ix.half
+        x[0] = qpos[ix.link_q]
+        x[1] = qvel[lv] + h * qacc[lv]
+        x[2] = qpos[ix.rotor_q]
+        x[3] = qvel[rv] + h * qacc[rv]
+        x[4] = current
+
+    return state_readout if jit is None else jit(state_readout)
+
+
+#: The plain-Python PMSM step and state read-out (oracles of the compiled path).
+pmsm_step = build_pmsm_step()
+state_readout = build_state_readout()
+
+
 # ----------------------------------------------------------------------------------------
 # engines
 # ----------------------------------------------------------------------------------------
 class _MujocoMechanics(Engine):
     """Shared part: compiled model, cached views, staggered state mapping, warnings."""
 
-    def __init__(self, plant: Plant, dt: float, *, integrator: str, actuator: str):
+    def __init__(self, plant: Plant, dt: float, *, integrator: str, actuator: str,
+                 nuserdata: int = 0):
         self.plant = plant
         self.dt = float(dt)
         self.integrator = integrator
         #: How the link's mass properties were encoded (:func:`link_inertial`).
         self.link_inertial = link_inertial(plant.params)
-        self.model = compile_model(plant, self.dt, integrator=integrator, actuator=actuator)
+        self.model = compile_model(plant, self.dt, integrator=integrator, actuator=actuator,
+                                   nuserdata=nuserdata)
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
         link, rotor = m.joint(LINK_JOINT), m.joint(ROTOR_JOINT)
@@ -356,6 +477,12 @@ class _MujocoMechanics(Engine):
         # velocity v(t_k - h/2), half a step ahead of an RK4 velocity v(t_k)
         self._extrap = 1.0 if self.staggered else 0.5
         self._w_prev = 0.0
+        #: Addresses and half step of :func:`state_readout` (shared with the compiled path).
+        self.readout = StateReadout(link_q=self._link_q, link_v=self._link_v,
+                                    rotor_q=self._rotor_q, rotor_v=self._rotor_v,
+                                    half=self._half)
+        #: Index of the motor in ``ctrl``.
+        self.actuator_index = self._act
 
     def _reset_mechanics(self, x0: Sequence[float]) -> None:
         """Write q, q̇, q_m, q̇_m; ``ctrl``/``act`` must already hold the initial drive."""
@@ -376,12 +503,10 @@ class _MujocoMechanics(Engine):
     def _mechanics(self, current: float) -> list[float]:
         if any(self._warnings.tolist()):
             self._check_warnings()
-        qp = self._qpos.tolist()
-        qv = self._qvel.tolist()
-        qa = self._qacc.tolist()
-        h, lv, rv = self._half, self._link_v, self._rotor_v
-        return [qp[self._link_q], qv[lv] + h * qa[lv], qp[self._rotor_q], qv[rv] + h * qa[rv],
-                current]
+        x = [0.0] * 5
+        state_readout(x, self._qpos.tolist(), self._qvel.tolist(), self._qacc.tolist(), current,
+                      self.readout)
+        return x
 
     def _check_warnings(self) -> None:
         counts = self._warnings.tolist()
@@ -451,14 +576,15 @@ class MujocoEngine(_MujocoMechanics):
 
     def __init__(self, plant: Plant, dt: float, *, integrator: str = "euler",
                  current_sample: str = "impulse", electrical: str = "q",
-                 d_axis_bandwidth: float = D_AXIS_BANDWIDTH):
+                 d_axis_bandwidth: float = D_AXIS_BANDWIDTH, nuserdata: int = 0):
         if current_sample not in CURRENT_SAMPLES:
             raise ConfigError(f"current_sample must be one of {', '.join(CURRENT_SAMPLES)}; "
                               f"got {current_sample!r}")
         if electrical not in ELECTRICAL_MODELS:
             raise ConfigError(f"electrical must be one of {', '.join(ELECTRICAL_MODELS)}; "
                               f"got {electrical!r}")
-        super().__init__(plant, dt, integrator=integrator, actuator="motor")
+        super().__init__(plant, dt, integrator=integrator, actuator="motor",
+                         nuserdata=nuserdata)
         p = plant.params
         h = self.dt
         tau = p.inductance / p.resistance
@@ -481,8 +607,14 @@ class MujocoEngine(_MujocoMechanics):
             self._alpha, self._beta, self._gamma = 0.0, 1.0, decay
         else:  # "mean", and "impulse" for RK4 (its impulse window is the step)
             self._alpha, self._beta, self._gamma = 0.0, 1.0, full_mean
+        #: Constants of :func:`pmsm_step` (shared with the compiled path).
+        self.pmsm = PmsmCoefficients(torque_constant=self._kt, inv_resistance=self._inv_r,
+                                     extrap=self._extrap, alpha=self._alpha, beta=self._beta,
+                                     gamma=self._gamma, tail_coef=self._tail_coef,
+                                     decay=decay)
+        #: State of :func:`pmsm_step` ([i_q, tail mean, previous speed], q model).
+        self.pmsm_state = [0.0] * PMSM_SIZE
         self._i = 0.0
-        self._tail = 0.0
         # dq model, eq. (1): c = i_d + j i_q obeys c' = λ c + β with λ = -R/L - j l_p ω
         self._dq = electrical == "dq"
         self._pole_pairs = float(p.pole_pairs)
@@ -500,25 +632,20 @@ class MujocoEngine(_MujocoMechanics):
     def reset(self, x0: Sequence[float]) -> None:
         x0 = [float(v) for v in x0]
         mujoco.mj_resetData(self.model, self.data)
-        self._i = self._tail = x0[4]
+        self._i = x0[4]
         self._c = self._c_tail = complex(0.0, x0[4])
         self._z = 0.0
         self.max_abs_d_current = 0.0
         self._ctrl[self._act] = x0[4]
         self._reset_mechanics(x0)
+        self.pmsm_state = [x0[4], x0[4], self._w_prev]
 
     def step(self, v: float) -> None:
         if self._dq:
             self._step_dq(v)
             return
-        w = self._qvel.item(self._rotor_v)
-        w_mid = w + self._extrap * (w - self._w_prev)  # rotor speed held at mid-step
-        self._w_prev = w
-        i_inf = (v - self._kt * w_mid) * self._inv_r  # eq. (3) row 5 with i' = 0
-        dev = self._i - i_inf
-        self._ctrl[self._act] = self._alpha * self._tail + self._beta * i_inf + self._gamma * dev
-        self._tail = i_inf + self._tail_coef * dev
-        self._i = i_inf + self._decay * dev  # i(t+h) = i_inf + (i - i_inf) e^{-h/τ}
+        self._ctrl[self._act] = pmsm_step(self.pmsm_state, self._qvel.item(self._rotor_v), v,
+                                          self.pmsm)
         mujoco.mj_step(self.model, self.data)
 
     def _step_dq(self, v: float) -> None:
@@ -571,7 +698,7 @@ class MujocoEngine(_MujocoMechanics):
         return self._c.real if self._dq else 0.0
 
     def state(self) -> list[float]:
-        return self._mechanics(self._i)
+        return self._mechanics(self._i if self._dq else self.pmsm_state[PMSM_CURRENT])
 
 
 class DcMotorEngine(_MujocoMechanics):

@@ -11,17 +11,84 @@ The linear dynamics, including the stiff electrical pole -R_s/L = -2400 1/s and 
 spring, are exact; only the gravity term is approximated, by its value at the predicted
 midpoint, which makes the scheme second order in h (the first-order error terms cancel).
 Works for every plant variant, including the non-physical printed ``paper`` matrices.
+
+The step is written once in the restricted style of :mod:`twin.observer` (indexing, ``range``
+loops, float arithmetic) and built either as plain Python on lists (the engine below, the
+oracle) or compiled on arrays (:func:`build_reference_step`, used by :mod:`twin.fast`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 from twin.engines import Engine
 from twin.model import Plant, step_matrices
 
-__all__ = ["ReferenceEngine"]
+__all__ = [
+    "ReferenceEngine",
+    "ReferenceStepCoefficients",
+    "build_reference_step",
+    "reference_step",
+    "reference_step_coefficients",
+]
+
+
+class ReferenceStepCoefficients(NamedTuple):
+    """Constants of one exact-ZOH step (lists in plain Python, arrays when compiled).
+
+    Attributes
+    ----------
+    Phi : (5, 5)
+        e^{A h}.
+    Gamma_B, Gamma_C : (5,)
+        ZOH integrals of B and C over the step.
+    gravity_torque
+        M g l of h(x) = -M g l sin(x1). [N·m]
+    half_dt
+        h/2, the lead of the gravity midpoint. [s]
+    """
+
+    Phi: Any
+    Gamma_B: Any
+    Gamma_C: Any
+    gravity_torque: float
+    half_dt: float
+
+
+def reference_step_coefficients(plant: Plant, dt: float) -> ReferenceStepCoefficients:
+    """The step constants of ``plant`` at physics step ``dt`` [s], as nested lists."""
+    m = step_matrices(plant, float(dt))
+    return ReferenceStepCoefficients(Phi=m.Phi.tolist(), Gamma_B=m.Gamma_B.tolist(),
+                                     Gamma_C=m.Gamma_C.tolist(),
+                                     gravity_torque=float(plant.gravity_torque),
+                                     half_dt=0.5 * float(dt))
+
+
+def build_reference_step(jit=None):
+    """Return ``reference_step(x, v, co)``, compiled with ``jit`` if given (e.g. numba.njit).
+
+    Advances the state ``x`` (5, in place) by one step with the voltage ``v`` [V] held:
+    x <- Φ x + Γ_B v + Γ_C h(x1 + x2 h/2) (module docstring); ``co`` is a
+    :class:`ReferenceStepCoefficients`.
+    """
+
+    def reference_step(x, v, co):
+        x0, x1, x2, x3, x4 = x[0], x[1], x[2], x[3], x[4]
+        # h at the predicted midpoint of the step (second-order gravity, see module doc)
+        g = -co.gravity_torque * math.sin(x0 + co.half_dt * x1)  # h = -M g l sin(x1), eq. (4)
+        Phi, gb, gc = co.Phi, co.Gamma_B, co.Gamma_C
+        for i in range(5):
+            r = Phi[i]
+            x[i] = (r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4
+                    + gb[i] * v + gc[i] * g)
+
+    return reference_step if jit is None else jit(reference_step)
+
+
+#: The plain-Python reference step (the oracle of every compiled path).
+reference_step = build_reference_step()
 
 
 class ReferenceEngine(Engine):
@@ -40,25 +107,15 @@ class ReferenceEngine(Engine):
     def __init__(self, plant: Plant, dt: float):
         self.plant = plant
         self.dt = float(dt)
-        m = step_matrices(plant, self.dt)
-        self._phi = m.Phi.tolist()
-        self._gb = m.Gamma_B.tolist()
-        self._gc = m.Gamma_C.tolist()
-        self._gravity = float(plant.gravity_torque)
+        #: Constants of :func:`reference_step` (shared with the compiled path).
+        self.coefficients = reference_step_coefficients(plant, self.dt)
         self._x = [0.0] * 5
 
     def reset(self, x0: Sequence[float]) -> None:
         self._x = [float(v) for v in x0]
 
     def step(self, v: float) -> None:
-        x = self._x
-        x0, x1, x2, x3, x4 = x
-        # h at the predicted midpoint of the step (second-order gravity, see module doc)
-        g = -self._gravity * math.sin(x0 + 0.5 * self.dt * x1)
-        gb, gc = self._gb, self._gc
-        for i, r in enumerate(self._phi):
-            x[i] = (r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4
-                    + gb[i] * v + gc[i] * g)
+        reference_step(self._x, v, self.coefficients)
 
     def state(self) -> list[float]:
         return list(self._x)
