@@ -25,7 +25,7 @@ from twin.gains import Gains, resolve_gains
 from twin.model import make_plant
 from twin.params import Scenario
 
-__all__ = ["Trajectory", "simulate"]
+__all__ = ["Trajectory", "divergence_error", "realize_disturbance", "simulate"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -116,7 +116,8 @@ ChunkFn = Callable[[dict[str, np.ndarray]], None]
 
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
              controller: Controller | None = None, progress: ProgressFn | None = None,
-             on_chunk: ChunkFn | None = None, chunk_size: int = 2000) -> Trajectory:
+             on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
+             fast: bool | None = None) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -135,6 +136,11 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     on_chunk
         Called with every ``chunk_size`` newly recorded samples (and the remainder at the
         end), e.g. to stream a live recording; see :data:`ChunkFn`.
+    fast
+        Run the compiled path of :mod:`twin.fast` (the same loop without Python per step):
+        ``True`` requires it, ``False`` runs this module's Python loop (the oracle), ``None``
+        (default) compiles when numba is installed, the controller is the DOBC and the engine
+        supports it. ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
     Returns
     -------
@@ -145,15 +151,22 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     SimulationError
         The state left ``divergence_limit`` or became non-finite; ``.trajectory`` holds the
         finite part recorded before.
+    ConfigError
+        ``fast=True`` but the compiled path cannot run this case (the message says why).
     """
+    from twin import fast as compiled
+
     sim = scenario.simulation
     plant = make_plant(scenario.plant)
     if gains is None and controller is None:
         gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
-    n_steps = sim.n_steps
-    dt = sim.dt
-    t_grid = np.arange(n_steps + 1) * dt
-    dist = realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+    choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
+                                  n_eps=None if gains is None else gains.design_model.order)
+    dist = realize_disturbance(scenario)
+    if choice.compiled:
+        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
+                            progress=progress, on_chunk=on_chunk,
+                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
@@ -162,13 +175,32 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         controller.reset()
     own_engine = engine is None
     if engine is None:
-        engine = make_engine(sim.engine, plant, dt)
+        engine = make_engine(sim.engine, plant, sim.dt)
     try:
-        return _loop(scenario, gains, plant.voltage_limit, engine, controller, dist, progress,
+        traj = _loop(scenario, gains, plant.voltage_limit, engine, controller, dist, progress,
                      on_chunk, max(1, int(chunk_size)))
     finally:
         if own_engine:
             engine.close()
+    traj.extras.update(path="python", path_reason=choice.reason)
+    return traj
+
+
+def realize_disturbance(scenario: Scenario):
+    """σ2 of ``scenario`` on its physics grid k·dt, k = 0..n_steps (seeded by the scenario)."""
+    sim = scenario.simulation
+    t_grid = np.arange(sim.n_steps + 1) * sim.dt
+    return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+
+
+def divergence_error(k: int, dt: float, bound: float, x, partial) -> SimulationError:
+    """The error of a run whose state ``x`` at step ``k`` left ``bound`` (or is non-finite)."""
+    return SimulationError(
+        f"simulation diverged at t = {k * dt:.6g} s: a state component left "
+        f"simulation.divergence_limit = {bound:g} or became non-finite; "
+        f"x = [{', '.join(f'{xi:.6g}' for xi in x)}]",
+        time=k * dt, state=list(x), trajectory=partial,
+    )
 
 
 def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_size):
@@ -210,12 +242,8 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
                 wall = time.perf_counter() - start
                 partial = _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
                                     gains, engine, ctl, wall)
-                raise SimulationError(
-                    f"simulation diverged at t = {k * dt:.6g} s: a state component left "
-                    f"simulation.divergence_limit = {bound:g} or became non-finite; "
-                    f"x = [{', '.join(f'{xi:.6g}' for xi in x)}]",
-                    time=k * dt, state=list(x), trajectory=partial,
-                )
+                partial.extras.update(path="python")
+                raise divergence_error(k, dt, bound, x, partial)
             rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
                         ctl.reference))
             rec_eps_hat.append(list(ctl.eps_hat))

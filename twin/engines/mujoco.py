@@ -492,6 +492,8 @@ class _MujocoMechanics(Engine):
         qvel[self._link_v] = x0[1]
         qpos[self._rotor_q] = x0[2]
         qvel[self._rotor_v] = x0[3]
+        #: qvel at which the reset ran mj_forward (before staggering), for batched copies.
+        self.reset_qvel = qvel.copy()
         mujoco.mj_forward(m, d)
         self._check_warnings()
         # store v(-h/2) = v(0) - (h/2) a(0) for the staggered integrators (module doc)

@@ -1,0 +1,673 @@
+"""Compiled closed loop: :func:`twin.simulate.simulate` without Python per step, and batches.
+
+Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): the loop runs the plant (4)
+(reference engine) or MuJoCo with the PMSM q-axis equation (3), the disturbance (5), the
+observer (9), the controller (10) and the adaptive law (17) — all built from the same
+restricted-style sources as the Python oracles (see :mod:`twin.kernels`); the timing contract
+is that of :func:`twin.simulate._loop`.
+
+Paths (the optional extra ``fast``, i.e. numba; without it everything runs in Python)
+    reference engine
+        A compiled loop over scenarios and steps (:func:`twin.kernels.reference_kernel`);
+        a single run is a batch of one. Scenario-major: each scenario's state stays in
+        cache while it runs, and σ2 is read sequentially.
+    MuJoCo engine
+        A numba ``@cfunc`` installed as MuJoCo's native ``mjcb_control`` callback, with the
+        run's state in ``MjData.userdata``; ``mj_step(m, d, nstep)`` then runs whole
+        segments in C (:mod:`twin.engines.native`). Batches use ``mujoco.batch.Batch``
+        (persistent, one ``MjData`` per simulation) with the same callback on the batch's
+        threads.
+
+Results are identical to the Python path: the compiled kernels perform the same IEEE
+operations in the same order, and numba calls the same libm for sin, tanh, atan and exp, so
+trajectories agree bit for bit (the tests require <= 1e-12 relative and measure 0).
+
+What runs compiled: the DOBC (the default controller) on the ``reference`` engine or on the
+``mujoco`` engine's reduced q-axis model (every integrator and current sample). Baseline
+controllers, the ``dcmotor`` engine, the dq electrical model and caller-built engines without
+room in ``userdata`` run on the Python path, with the reason in
+``trajectory.extras["path_reason"]``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+import math
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from twin.controller import DobcCoefficients, dobc_coefficients
+from twin.errors import ConfigError, SimulationError
+from twin.gains import Gains, resolve_gains
+from twin.model import Plant, make_plant
+from twin.params import Scenario
+from twin.simulate import Trajectory, _columns, divergence_error, realize_disturbance
+
+__all__ = [
+    "COMPILED_ENGINES",
+    "PathChoice",
+    "choose_path",
+    "jit_seconds",
+    "mujoco_engine",
+    "numba_available",
+    "prepare_reference_batch",
+    "run",
+    "simulate_batch",
+    "warm_up",
+]
+
+#: Engines with a compiled path.
+COMPILED_ENGINES = ("reference", "mujoco")
+#: Progress and chunk callbacks are served between segments of about this fraction of a run.
+_SEGMENT_FRACTION = 0.01
+#: Memory a batch group may take for σ2 and the records (groups run one after another). [B]
+_GROUP_BYTES = 256 * 2**20
+
+#: Seconds this process spent importing numba and compiling (or loading from numba's cache)
+#: each kernel, by kernel name (``reference``, ``mujoco``).
+_JIT_SECONDS: dict[str, float] = {}
+
+
+def numba_available() -> bool:
+    """Whether numba (the optional extra ``fast``) can be imported."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def jit_seconds() -> dict[str, float]:
+    """Compile (or cache-load) time of each kernel used so far in this process. [s]"""
+    return dict(_JIT_SECONDS)
+
+
+@dataclass(frozen=True, slots=True)
+class PathChoice:
+    """Which loop runs a scenario: ``compiled`` or not, and why."""
+
+    compiled: bool
+    reason: str
+
+
+def _unsupported(scenario: Scenario, engine, controller, n_eps: int | None) -> str | None:
+    if not numba_available():
+        return "numba is not installed (optional extra: pip install 'twin[fast]')"
+    if controller is not None:
+        return (f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not "
+                "the DOBC; only the DOBC is compiled")
+    if engine is None:
+        name = scenario.simulation.engine
+        if name not in COMPILED_ENGINES:
+            return (f"engine {name} has no compiled path (only {', '.join(COMPILED_ENGINES)})")
+        return None
+    from twin.engines.reference import ReferenceEngine
+
+    # exact types: a subclass may override step() or state(), which the kernels do not call
+    if type(engine) is ReferenceEngine:
+        return None
+    if type(engine).__name__ == "MujocoEngine" and type(engine).__module__ == \
+            "twin.engines.mujoco":
+        if getattr(engine, "electrical", "q") != "q":
+            return "the MuJoCo engine's dq electrical model has no compiled path"
+        from twin.kernels import buffer_size
+
+        need = buffer_size(n_eps if n_eps is not None else 2)
+        if engine.model.nuserdata < need:
+            return (f"a caller-built mujoco engine needs nuserdata >= {need} for the compiled "
+                    "path (build it with twin.fast.mujoco_engine)")
+        return None
+    return f"engine {getattr(engine, 'name', type(engine).__name__)} has no compiled path"
+
+
+def choose_path(scenario: Scenario, *, engine=None, controller=None, fast: bool | None = None,
+                n_eps: int | None = None) -> PathChoice:
+    """Decide between the compiled and the Python loop (see :func:`twin.simulate.simulate`).
+
+    Raises
+    ------
+    ConfigError
+        ``fast=True`` and the compiled path cannot run this case.
+    """
+    if fast is False:
+        return PathChoice(False, "the Python path was requested (fast=False)")
+    why = _unsupported(scenario, engine, controller, n_eps)
+    if why is None:
+        return PathChoice(True, "numba is installed, the controller is the DOBC and the engine "
+                                "has a compiled path")
+    if fast:
+        raise ConfigError(f"the compiled path (--fast) must be able to run this case; {why}")
+    return PathChoice(False, why)
+
+
+def mujoco_engine(plant: Plant, dt: float, n_eps: int = 2, **options):
+    """A :class:`twin.engines.mujoco.MujocoEngine` with room for the compiled path's state.
+
+    ``options`` as for the engine (``integrator``, ``current_sample``); ``n_eps`` is the
+    observer order of the gains it will run with.
+    """
+    from twin.engines.mujoco import MujocoEngine
+    from twin.kernels import buffer_size
+
+    return MujocoEngine(plant, dt, nuserdata=buffer_size(n_eps), **options)
+
+
+# ----------------------------------------------------------------------------------------
+# kernels, timed
+# ----------------------------------------------------------------------------------------
+def _reference_kernel():
+    start = time.perf_counter()
+    from twin import kernels
+
+    kernel = kernels.reference_kernel()
+    if "reference" not in _JIT_SECONDS:
+        # compile (or load) now, for the argument types of every real call
+        bufs = np.zeros((1, kernels.buffer_size(2)))
+        bufs[0, kernels.H_STATUS] = kernels.STATUS_DONE
+        kernel(bufs, np.zeros((1, 1)), np.zeros((1, 1, 1)), 0)
+        _JIT_SECONDS["reference"] = time.perf_counter() - start
+    return kernel
+
+
+def _control_callback(layout):
+    start = time.perf_counter()
+    from twin import kernels
+
+    cb = kernels.control_callback(layout)
+    _JIT_SECONDS.setdefault("mujoco", time.perf_counter() - start)
+    return cb
+
+
+def warm_up(engines: Sequence[str] = COMPILED_ENGINES) -> dict[str, float]:
+    """Compile (or load from numba's cache) the kernels of ``engines``; seconds per kernel."""
+    if not numba_available():
+        raise ConfigError("twin.fast.warm_up must have numba installed (pip install "
+                          "'twin[fast]'); it is not")
+    if "reference" in engines:
+        _reference_kernel()
+    if "mujoco" in engines:
+        from twin.engines import native
+        from twin.params import PlantParams
+
+        eng = mujoco_engine(make_plant(PlantParams()), 1e-4)
+        _control_callback(native.native_layout(eng.model, eng.data))
+    return jit_seconds()
+
+
+# ----------------------------------------------------------------------------------------
+# one scenario, prepared
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, eq=False)
+class _Setup:
+    scenario: Scenario
+    plant: Plant
+    gains: Gains
+    dist: Any  # twin.disturbance.DisturbanceTrace
+    co: DobcCoefficients
+    n: int
+    label: str
+
+    @property
+    def n_steps(self) -> int:
+        return self.scenario.simulation.n_steps
+
+    @property
+    def rec_cap(self) -> int:
+        return self.n_steps // self.scenario.simulation.record_steps + 1
+
+
+def _setup(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
+           disturbance=None) -> _Setup:
+    sim = scenario.simulation
+    plant = make_plant(scenario.plant) if plant is None else plant
+    if gains is None:
+        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+    dist = realize_disturbance(scenario) if disturbance is None else disturbance
+    co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
+                           sim.control_period)
+    return _Setup(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
+                  n=gains.design_model.order, label=f"dobc:{gains.name}")
+
+
+def _pack(buf: np.ndarray, s: _Setup) -> None:
+    from twin import kernels
+
+    sim = s.scenario.simulation
+    kernels.pack_common(buf, co=s.co, n=s.n, n_steps=sim.n_steps, dt=sim.dt,
+                        control_steps=sim.control_steps, record_steps=sim.record_steps,
+                        limit=float(s.plant.voltage_limit), bound=sim.divergence_limit,
+                        rec_cap=s.rec_cap, x0=sim.x0)
+
+
+def _trajectory(s: _Setup, rows: np.ndarray, engine: str, wall: float, extras: dict,
+                start: int = 0) -> Trajectory | dict[str, np.ndarray]:
+    """Rows ``start:`` as a Trajectory (``start`` = 0) or as a chunk dict (``start`` > 0)."""
+    n = s.n
+    cols = _columns(rows[:, :12], rows[:, 12:12 + n], rows[:, 12 + n:12 + n + n * n],
+                    s.dist.eps, s.scenario.simulation.record_steps, s.scenario, n, start)
+    return Trajectory(**cols, scenario=s.scenario, gains=s.gains, engine=engine,
+                      controller=s.label, wall_time=wall, extras=dict(extras))
+
+
+def _chunks(s: _Setup, rows: np.ndarray, count: int, sent: int, chunk_size: int,
+            on_chunk, final: bool) -> int:
+    """Send the rows recorded since ``sent`` in chunks of ``chunk_size`` (as the Python loop)."""
+    n = s.n
+    while count - sent >= chunk_size or (final and count > sent):
+        end = min(count, sent + chunk_size)
+        part = rows[:end]
+        on_chunk(_columns(part[:, :12], part[:, 12:12 + n], part[:, 12 + n:12 + n + n * n],
+                          s.dist.eps, s.scenario.simulation.record_steps, s.scenario, n, sent))
+        sent = end
+    return sent
+
+
+def _segment(n_total: int, served: bool) -> int:
+    return max(1, math.ceil(n_total * _SEGMENT_FRACTION)) if served else n_total
+
+
+# ----------------------------------------------------------------------------------------
+# single runs
+# ----------------------------------------------------------------------------------------
+def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
+        disturbance=None, engine=None, progress: Callable[[float], None] | None = None,
+        on_chunk=None, chunk_size: int = 2000, reason: str = "") -> Trajectory:
+    """One scenario on the compiled path (called by :func:`twin.simulate.simulate`).
+
+    Arguments as for :func:`twin.simulate.simulate`; ``plant``, ``gains`` and
+    ``disturbance`` may be given precomputed. ``engine`` is None (built from the scenario), a
+    ReferenceEngine (its plant and dt are used) or a MuJoCo engine from :func:`mujoco_engine`.
+    """
+    from twin.engines.reference import ReferenceEngine
+
+    s = _setup(scenario, plant=plant, gains=gains, disturbance=disturbance)
+    extras = {"path": "compiled", "path_reason": reason}
+    if type(engine) is ReferenceEngine or (engine is None
+                                           and scenario.simulation.engine == "reference"):
+        dt = scenario.simulation.dt if engine is None else engine.dt
+        p = s.plant if engine is None else engine.plant
+        return _run_reference(s, p, dt, progress, on_chunk, chunk_size, extras)
+    return _run_mujoco(s, engine, progress, on_chunk, chunk_size, extras)
+
+
+def _run_reference(s: _Setup, plant: Plant, dt: float, progress, on_chunk, chunk_size,
+                   extras) -> Trajectory:
+    from twin import kernels
+    from twin.engines.reference import reference_step_coefficients
+
+    kernel = _reference_kernel()
+    extras["jit_s"] = _JIT_SECONDS["reference"]
+    bufs = np.zeros((1, kernels.buffer_size(s.n)))
+    _pack(bufs[0], s)
+    kernels.pack_reference(bufs[0], reference_step_coefficients(plant, dt))
+    sigs = np.ascontiguousarray(s.dist.sigma, dtype=float).reshape(1, -1)
+    recs = np.zeros((1, s.rec_cap, kernels.row_length(s.n)))
+    total = s.n_steps + 1
+    seg = _segment(total, progress is not None or on_chunk is not None)
+    sent = 0
+    start = time.perf_counter()
+    k = 0
+    while k < total and bufs[0, kernels.H_STATUS] == kernels.STATUS_RUNNING:
+        k = min(total, k + seg)
+        kernel(bufs, sigs, recs, k)
+        if on_chunk is not None:
+            sent = _chunks(s, recs[0], int(bufs[0, kernels.H_REC_COUNT]), sent, chunk_size,
+                           on_chunk, final=False)
+        if progress is not None:
+            progress(min(1.0, int(bufs[0, kernels.H_K]) / s.n_steps))
+    wall = time.perf_counter() - start
+    count = int(bufs[0, kernels.H_REC_COUNT])
+    if bufs[0, kernels.H_STATUS] == kernels.STATUS_DIVERGED:
+        partial = _trajectory(s, recs[0, :count], "reference", wall, extras)
+        raise divergence_error(int(bufs[0, kernels.H_K]), dt, s.scenario.simulation
+                               .divergence_limit, bufs[0, kernels.H_X:kernels.H_X + 5].tolist(),
+                               partial)
+    if on_chunk is not None:
+        _chunks(s, recs[0], count, sent, chunk_size, on_chunk, final=True)
+    if progress is not None:
+        progress(1.0)
+    return _trajectory(s, recs[0, :count], "reference", wall, extras)
+
+
+def _run_mujoco(s: _Setup, engine, progress, on_chunk, chunk_size, extras) -> Trajectory:
+    from twin import kernels
+    from twin.engines import native
+
+    sim = s.scenario.simulation
+    own = engine is None
+    if own:
+        engine = mujoco_engine(s.plant, sim.dt, s.n)
+    try:
+        engine.reset(sim.x0)
+        layout = native.native_layout(engine.model, engine.data)
+        cb = _control_callback(layout)
+        extras["jit_s"] = _JIT_SECONDS["mujoco"]
+        sig = np.ascontiguousarray(s.dist.sigma, dtype=float)
+        rec = np.zeros((s.rec_cap, kernels.row_length(s.n)))
+        out = np.zeros(kernels.OUT_SIZE)
+        ud = engine.data.userdata
+        ud[:] = 0.0
+        _pack_mujoco(ud, s, engine, sig, rec, out)
+        total = s.n_steps + 1  # the last step only serves the tick at k = n_steps
+        seg = _segment(total, progress is not None or on_chunk is not None)
+        sent = 0
+        done = 0
+        start = time.perf_counter()
+        with native.control_callback(cb.ctypes):
+            ud[kernels.H_CALLS] = 0.0
+            ud[kernels.H_ARMED] = 1.0
+            try:
+                while done < total and out[kernels.OUT_STATUS] == kernels.STATUS_RUNNING:
+                    nstep = min(seg, total - done)
+                    native.step(engine, nstep)
+                    done += nstep
+                    if out[kernels.OUT_STATUS] == kernels.STATUS_DIVERGED:
+                        break
+                    engine._check_warnings()  # PhysicsError, as the Python engine's state()
+                    if on_chunk is not None:
+                        sent = _chunks(s, rec, int(out[kernels.OUT_REC_COUNT]), sent,
+                                       chunk_size, on_chunk, final=False)
+                    if progress is not None:
+                        progress(min(1.0, done / s.n_steps))
+            finally:
+                engine.data.userdata[kernels.H_ARMED] = 0.0
+        wall = time.perf_counter() - start
+        status = out[kernels.OUT_STATUS]
+        count = int(out[kernels.OUT_REC_COUNT])
+        if status == kernels.STATUS_DIVERGED:
+            partial = _trajectory(s, rec[:count], "mujoco", wall, extras)
+            raise divergence_error(int(out[kernels.OUT_K]), sim.dt, sim.divergence_limit,
+                                   out[kernels.OUT_X:kernels.OUT_X + 5].tolist(), partial)
+        _check_finished(status, out, sim.dt)
+        if on_chunk is not None:
+            _chunks(s, rec, count, sent, chunk_size, on_chunk, final=True)
+        if progress is not None:
+            progress(1.0)
+        return _trajectory(s, rec[:count], "mujoco", wall, extras)
+    finally:
+        if own:
+            engine.close()
+
+
+def _pack_mujoco(ud: np.ndarray, s: _Setup, engine, sig: np.ndarray, rec: np.ndarray,
+                 out: np.ndarray) -> None:
+    from twin import kernels
+
+    _pack(ud, s)
+    m = engine.model
+    kernels.pack_mujoco(ud, pmsm_state=engine.pmsm_state, pmsm=engine.pmsm,
+                        readout=engine.readout, actuator=engine.actuator_index, nq=m.nq,
+                        nv=m.nv, nu=m.nu, calls_per_step=4 if engine.integrator == "rk4" else 1,
+                        sig_addr=sig.ctypes.data, rec_addr=rec.ctypes.data,
+                        out_addr=out.ctypes.data)
+
+
+def _check_finished(status: float, out: np.ndarray, dt: float) -> None:
+    from twin import kernels
+
+    if status == kernels.STATUS_DONE:
+        return
+    if status == kernels.STATUS_GUARD:
+        raise SimulationError(
+            f"the compiled MuJoCo callback saw t = {out[kernels.OUT_TIME]:.9g} s at step "
+            f"{int(out[kernels.OUT_K])}, expected k·dt = {out[kernels.OUT_K] * dt:.9g} s: its "
+            "once-per-step guard must match MuJoCo's callback calls and did not")
+    raise SimulationError("the compiled MuJoCo run must finish; it stopped at step "
+                          f"{int(out[kernels.OUT_K])} without a warning or a divergence")
+
+
+# ----------------------------------------------------------------------------------------
+# batches
+# ----------------------------------------------------------------------------------------
+@dataclass(eq=False)
+class ReferenceBatch:
+    """Packed scenarios ready for the reference kernel (see :func:`prepare_reference_batch`).
+
+    Attributes
+    ----------
+    setups
+        The prepared scenarios.
+    bufs : (N, S)
+        Run buffers (:mod:`twin.kernels`); :meth:`run` advances a copy.
+    sigs : (N, n_steps_max + 1)
+        σ2 on each scenario's physics grid. [V]
+    recs : (N, rec_cap_max, row_length_max)
+        Record rows, filled by :meth:`run`.
+    """
+
+    setups: list
+    bufs: np.ndarray
+    sigs: np.ndarray
+    recs: np.ndarray
+
+    @property
+    def scenario_steps(self) -> int:
+        """Physics steps summed over the scenarios (each runs n_steps + 1 ticks)."""
+        return sum(s.n_steps + 1 for s in self.setups)
+
+    def run(self, threads: int = 1, progress=None) -> tuple[np.ndarray, float]:
+        """Run every scenario from the start; returns (final buffers, wall time [s])."""
+        from twin import kernels
+
+        kernel = _reference_kernel()
+        bufs = self.bufs.copy()
+        total = max(s.n_steps for s in self.setups) + 1
+        seg = _segment(total, progress is not None)
+        n = len(self.setups)
+        threads = max(1, min(int(threads), n))
+        edges = np.linspace(0, n, threads + 1).astype(int)
+        pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        start = time.perf_counter()
+        try:
+            k = 0
+            while k < total:
+                k = min(total, k + seg)
+                if pool is None:
+                    kernel(bufs, self.sigs, self.recs, k)
+                else:
+                    jobs = [pool.submit(kernel, bufs[a:b], self.sigs[a:b], self.recs[a:b], k)
+                            for a, b in itertools.pairwise(edges) if b > a]
+                    for j in jobs:
+                        j.result()
+                if progress is not None:
+                    progress(k / total)
+                if not np.any(bufs[:, kernels.H_STATUS] == kernels.STATUS_RUNNING):
+                    break
+        finally:
+            if pool is not None:
+                pool.shutdown()
+        return bufs, time.perf_counter() - start
+
+
+def prepare_reference_batch(setups: Sequence[_Setup]) -> ReferenceBatch:
+    """Pack prepared scenarios for the reference kernel (σ2 and records preallocated)."""
+    from twin import kernels
+    from twin.engines.reference import reference_step_coefficients
+
+    n_max = max(s.n for s in setups)
+    bufs = np.zeros((len(setups), kernels.buffer_size(n_max)))
+    sigs = np.zeros((len(setups), max(s.n_steps for s in setups) + 1))
+    recs = np.zeros((len(setups), max(s.rec_cap for s in setups), kernels.row_length(n_max)))
+    for i, s in enumerate(setups):
+        _pack(bufs[i], s)
+        kernels.pack_reference(bufs[i], reference_step_coefficients(s.plant,
+                                                                    s.scenario.simulation.dt))
+        sigs[i, :s.n_steps + 1] = s.dist.sigma
+    return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, recs=recs)
+
+
+def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> list:
+    from twin import kernels
+
+    out = []
+    extras = {"path": "compiled", "path_reason": "simulate_batch", "batch_size":
+              len(batch.setups), "batch_wall_s": wall}
+    for i, s in enumerate(batch.setups):
+        count = int(bufs[i, kernels.H_REC_COUNT])
+        rows = batch.recs[i, :count, :kernels.row_length(s.n)]
+        traj = _trajectory(s, rows.copy(), "reference", wall, extras)
+        if bufs[i, kernels.H_STATUS] == kernels.STATUS_DIVERGED:
+            sim = s.scenario.simulation
+            out.append(divergence_error(int(bufs[i, kernels.H_K]), sim.dt, sim.divergence_limit,
+                                        bufs[i, kernels.H_X:kernels.H_X + 5].tolist(), traj))
+        else:
+            out.append(traj)
+    return out
+
+
+def _mujoco_results(setups: Sequence[_Setup], threads: int, progress) -> list:
+    from twin import kernels
+    from twin.engines import native
+
+    n_max = max(s.n for s in setups)
+    engines: dict[Any, Any] = {}
+    per_sim = []
+    for s in setups:
+        key = (s.scenario.plant, s.scenario.simulation.dt)
+        if key not in engines:
+            engines[key] = mujoco_engine(s.plant, s.scenario.simulation.dt, n_max)
+        per_sim.append(engines[key])
+    nb = native.NativeBatch([e.model for e in per_sim], threads)
+    sigs, recs, outs = [], [], []
+    for i, (s, e) in enumerate(zip(setups, per_sim, strict=True)):
+        e.reset(s.scenario.simulation.x0)
+        nb.load(i, e)
+        sigs.append(np.ascontiguousarray(s.dist.sigma, dtype=float))
+        recs.append(np.zeros((s.rec_cap, kernels.row_length(s.n))))
+        outs.append(np.zeros(kernels.OUT_SIZE))
+        ud = nb.userdata[i]
+        ud[:] = 0.0
+        _pack_mujoco(ud, s, e, sigs[i], recs[i], outs[i])
+    nb.start()
+    first = per_sim[0]
+    cb = _control_callback(native.native_layout(first.model, first.data))
+    total = max(s.n_steps for s in setups) + 1
+    seg = _segment(total, True)
+    start = time.perf_counter()
+    with native.control_callback(cb.ctypes):
+        nb.userdata[:, kernels.H_CALLS] = 0.0
+        nb.userdata[:, kernels.H_ARMED] = 1.0
+        try:
+            done = 0
+            while done < total:
+                nstep = min(seg, total - done)
+                nb.step(nstep)
+                done += nstep
+                if progress is not None:
+                    progress(done / total)
+                if all(o[kernels.OUT_STATUS] != kernels.STATUS_RUNNING for o in outs):
+                    break
+        finally:
+            nb.userdata[:, kernels.H_ARMED] = 0.0
+    wall = time.perf_counter() - start
+    extras = {"path": "compiled", "path_reason": "simulate_batch (mujoco.batch)",
+              "batch_size": len(setups), "batch_wall_s": wall, "threads": nb.batch.nthread}
+    results = []
+    for i, s in enumerate(setups):
+        o = outs[i]
+        sim = s.scenario.simulation
+        count = int(o[kernels.OUT_REC_COUNT])
+        traj = _trajectory(s, recs[i][:count], "mujoco", wall, extras)
+        if o[kernels.OUT_STATUS] == kernels.STATUS_DIVERGED:
+            results.append(divergence_error(int(o[kernels.OUT_K]), sim.dt, sim.divergence_limit,
+                                            o[kernels.OUT_X:kernels.OUT_X + 5].tolist(), traj))
+            continue
+        warned = nb.warnings(i)
+        if warned:
+            from twin.errors import PhysicsError
+
+            results.append(PhysicsError(f"MuJoCo warned {', '.join(warned)} in batched "
+                                        f"simulation {i}: an unstable simulation", time=None))
+            continue
+        try:
+            _check_finished(o[kernels.OUT_STATUS], o, sim.dt)
+        except SimulationError as e:
+            results.append(e)
+            continue
+        results.append(traj)
+    return results
+
+
+def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gains] | None = None,
+                   threads: int = 1, errors: str = "raise",
+                   progress: Callable[[float], None] | None = None) -> list:
+    """Run many scenarios on the compiled path; results identical to single runs.
+
+    Scenarios may differ in anything (plant parameters, disturbance, seed, initial state,
+    duration, gains); each runs on its ``simulation.engine``: ``reference`` scenarios in the
+    compiled loop over scenarios, ``mujoco`` scenarios in one ``mujoco.batch.Batch`` with the
+    native callback. Scenarios are processed in groups that bound the memory of σ2 and records.
+
+    Parameters
+    ----------
+    scenarios
+        What to run.
+    gains
+        None (each scenario's own), one Gains for all, or one per scenario.
+    threads
+        Threads (the kernels release the GIL; MuJoCo batches use their own pool).
+    errors
+        ``"raise"``: raise the first scenario's SimulationError after all have run;
+        ``"return"``: put the SimulationError (with its partial ``.trajectory``) in its place.
+    progress
+        Called with the completed fraction of each group.
+
+    Returns
+    -------
+    list of Trajectory (or SimulationError with ``errors="return"``), in input order.
+    """
+    if errors not in ("raise", "return"):
+        raise ConfigError(f"errors must be 'raise' or 'return'; got {errors!r}")
+    if not numba_available():
+        raise ConfigError("simulate_batch must have numba installed (pip install "
+                          "'twin[fast]'); it is not")
+    scenarios = list(scenarios)
+    if isinstance(gains, Gains) or gains is None:
+        gains_list = [gains] * len(scenarios)
+    else:
+        gains_list = list(gains)
+        if len(gains_list) != len(scenarios):
+            raise ConfigError(f"gains must be one Gains or one per scenario; got "
+                              f"{len(gains_list)} for {len(scenarios)} scenarios")
+    for s in scenarios:
+        if s.simulation.engine not in COMPILED_ENGINES:
+            raise ConfigError(f"simulate_batch must be given engines among "
+                              f"{', '.join(COMPILED_ENGINES)}; got {s.simulation.engine!r} "
+                              f"in scenario {s.name!r}")
+    results: list = [None] * len(scenarios)
+    for engine in COMPILED_ENGINES:
+        idx = [i for i, s in enumerate(scenarios) if s.simulation.engine == engine]
+        for group in _groups(idx, scenarios):
+            setups = [_setup(scenarios[i], gains=gains_list[i]) for i in group]
+            if engine == "reference":
+                batch = prepare_reference_batch(setups)
+                bufs, wall = batch.run(threads, progress)
+                outs = _reference_results(batch, bufs, wall)
+            else:
+                outs = _mujoco_results(setups, threads, progress)
+            for i, r in zip(group, outs, strict=True):
+                results[i] = r
+    if errors == "raise":
+        for r in results:
+            if isinstance(r, SimulationError):
+                raise r
+    return results
+
+
+def _groups(idx: list[int], scenarios: Sequence[Scenario]) -> list[list[int]]:
+    """Split ``idx`` so that each group's σ2 and records stay under the memory budget."""
+    groups, cur, used = [], [], 0
+    for i in idx:
+        sim = scenarios[i].simulation
+        # σ2 plus records (n ≤ 4 assumed for the estimate: 12 + 4 + 16 columns)
+        cost = 8 * (sim.n_steps + 1) + 8 * 32 * (sim.n_steps // sim.record_steps + 1)
+        if cur and used + cost > _GROUP_BYTES:
+            groups.append(cur)
+            cur, used = [], 0
+        cur.append(i)
+        used += cost
+    if cur:
+        groups.append(cur)
+    return groups

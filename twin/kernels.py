@@ -1,0 +1,560 @@
+"""Numba kernels of the compiled closed loop (:mod:`twin.fast`); the only module importing numba.
+
+Nothing here restates the model: the kernels are built from the restricted-style sources
+that the Python oracles run — :func:`twin.controller.build_dobc_sample` (observer (9),
+adaptive law (17), controller (10)), :func:`twin.engines.reference.build_reference_step`,
+:func:`twin.engines.mujoco.build_pmsm_step` and :func:`twin.engines.mujoco.build_state_readout`
+— compiled with :func:`jit`. What this module adds is the loop contract of
+:func:`twin.simulate._loop` (sample every ``control_steps``, v_k = sat(u + σ2[k]) held over the
+step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
+
+- :func:`reference_kernel`: a loop over scenarios, each run for a range of steps with the
+  reference engine (single runs are a batch of one);
+- :func:`control_callback`: a native ``mjcb_control`` for MuJoCo (numba ``@cfunc``) that
+  does one tick per physics step before MuJoCo computes the actuation.
+
+Run state
+    Everything a run needs lives in one float64 buffer (:func:`buffer_size`): a header of
+    counters and engine constants (``H_*``), the DOBC state (mem, χ̄, ε̂, ℵ̂, scratch) and the
+    DOBC coefficients. For MuJoCo the buffer *is* ``MjData.userdata`` (so it is part of the
+    integration state that ``mujoco.batch`` saves and restores per simulation); σ2 and the
+    record rows live in caller-owned arrays whose addresses the header holds.
+
+Callback guard (MuJoCo)
+    ``mjcb_control`` is process-global, runs inside ``mj_step1`` *and* ``mj_forward``, and
+    4 times per step under RK4. The callback acts only if the model's ``nuserdata`` can hold
+    the header, the header carries :data:`MAGIC`, and the run is *armed* (the driver arms
+    it only around its own ``mj_step`` / batch-step calls, never around an ``mj_forward``).
+    It then advances once per physics step: on the first of the integrator's
+    ``H_CALLS_PER_STEP`` callback calls (1 for Euler/implicit/implicitfast, 4 for RK4; the
+    stage calls of RK4 see stage states and must not advance). Each advancing call checks
+    ``mjData.time`` against k·dt and stops the run with :data:`STATUS_GUARD` if they disagree,
+    so a miscount cannot pass silently. MuJoCo zeroes userdata when it resets a diverged
+    simulation, so the callback mirrors status, step and record count to an outbox array.
+
+Caching
+    Kernels compile with ``cache=True``. numba's cache key of a closure hashes its cell
+    contents, and a dispatcher pickles with a random uuid, so closures over dispatchers
+    would never hit the cache; :func:`jit` gives every dispatcher a uuid derived from its
+    content (bytecode, closure cells, referenced global constants, callees' uuids), which
+    makes the key deterministic *and* changes it whenever a callee's source changes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import marshal
+import uuid
+from typing import Any
+
+import numba
+import numpy as np
+from numba import types
+from numba.core.dispatcher import Dispatcher
+from numba.extending import _Intrinsic, intrinsic
+
+from twin.controller import (
+    MEM_R,
+    MEM_SIGMA_HAT,
+    MEM_SIZE,
+    MEM_Z,
+    DobcCoefficients,
+    build_dobc_sample,
+)
+from twin.engines.reference import ReferenceStepCoefficients, build_reference_step
+
+__all__ = [
+    "MAGIC",
+    "buffer_size",
+    "build_tick",
+    "control_callback",
+    "jit",
+    "pack_common",
+    "pack_mujoco",
+    "pack_reference",
+    "reference_kernel",
+    "row_length",
+]
+
+# ----------------------------------------------------------------------------------------
+# jit with deterministic cache keys
+# ----------------------------------------------------------------------------------------
+_JIT_OPTIONS = {"cache": True, "nogil": True, "inline": "always"}
+
+
+def _content_digest(f) -> str:
+    """A digest of what ``f`` compiles to: bytecode, closure cells, global constants."""
+    h = hashlib.sha256(marshal.dumps(f.__code__))
+
+    def feed(v: Any) -> None:
+        if isinstance(v, Dispatcher | _Intrinsic):
+            h.update(v._uuid.encode())
+        elif isinstance(v, bool | int | float | str | tuple):
+            h.update(repr(v).encode())
+        elif isinstance(v, type) and hasattr(v, "_fields"):
+            h.update(f"{v.__qualname__}{v._fields}".encode())
+        else:
+            h.update(type(v).__qualname__.encode())
+
+    for cell in f.__closure__ or ():
+        feed(cell.cell_contents)
+    for name in f.__code__.co_names:
+        if name in f.__globals__:
+            feed(f.__globals__[name])
+    return str(uuid.UUID(bytes=h.digest()[:16]))
+
+
+def jit(f):
+    """``numba.njit(cache=True, nogil=True)`` with a content-derived dispatcher uuid."""
+    d = numba.njit(**_JIT_OPTIONS)(f)
+    # private numba API; if it changes, closures merely stop hitting the cache
+    with contextlib.suppress(AttributeError, AssertionError):
+        d._set_uuid(_content_digest(f))
+    return d
+
+
+# ----------------------------------------------------------------------------------------
+# raw-pointer helpers for the native callback
+# ----------------------------------------------------------------------------------------
+_F64P = types.CPointer(types.float64)
+
+
+def _stable_intrinsic(defn):
+    """``numba.extending.intrinsic`` with a uuid derived from the definition (see :func:`jit`)."""
+    fn = intrinsic(defn)
+    digest = hashlib.sha256(marshal.dumps(defn.__code__)).digest()[:16]
+    with contextlib.suppress(AttributeError, AssertionError):
+        fn._set_uuid(str(uuid.UUID(bytes=digest)))
+    return fn
+
+
+@_stable_intrinsic
+def _load_f64_ptr(typingctx, base, offset):
+    """``*(double**)((char*)base + offset)``: a pointer field of a C struct."""
+    sig = _F64P(types.voidptr, types.int64)
+
+    def codegen(context, builder, signature, args):
+        slot = builder.gep(args[0], [args[1]])
+        return builder.load(builder.bitcast(slot, context.get_value_type(_F64P).as_pointer()))
+
+    return sig, codegen
+
+
+@_stable_intrinsic
+def _load_i64(typingctx, base, offset):
+    """``*(int64_t*)((char*)base + offset)``: an mjtSize field of a C struct."""
+    sig = types.int64(types.voidptr, types.int64)
+
+    def codegen(context, builder, signature, args):
+        slot = builder.gep(args[0], [args[1]])
+        ty = context.get_value_type(types.int64).as_pointer()
+        return builder.load(builder.bitcast(slot, ty))
+
+    return sig, codegen
+
+
+@_stable_intrinsic
+def _f64_field(typingctx, base, offset):
+    """``(double*)((char*)base + offset)``: an mjtNum field of a C struct."""
+    sig = _F64P(types.voidptr, types.int64)
+
+    def codegen(context, builder, signature, args):
+        slot = builder.gep(args[0], [args[1]])
+        return builder.bitcast(slot, context.get_value_type(_F64P))
+
+    return sig, codegen
+
+
+@_stable_intrinsic
+def _address_f64(typingctx, address):
+    """``(double*)address`` for an integer address held in the run buffer."""
+    if not isinstance(address, types.Integer):
+        return None
+    sig = _F64P(address)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(_F64P))
+
+    return sig, codegen
+
+
+# ----------------------------------------------------------------------------------------
+# run buffer layout
+# ----------------------------------------------------------------------------------------
+#: First header word of a run buffer (MuJoCo: proves the userdata belongs to this path).
+MAGIC = 7.0e-3 * 104729.0  # an arbitrary, non-round double
+
+# loop header (both engines)
+H_MAGIC = 0
+H_ARMED = 1  # MuJoCo: 1 while the driver's stepping call runs
+H_CALLS = 2  # MuJoCo: callback calls since the last advancing one
+H_CALLS_PER_STEP = 3  # MuJoCo: callback calls per physics step (1, or 4 under RK4)
+H_STATUS = 4  # STATUS_*
+H_K = 5  # next physics step k
+H_N = 6  # n_steps
+H_DT = 7  # physics step [s]
+H_C_STEPS = 8  # physics steps per control sample
+H_R_STEPS = 9  # physics steps per record
+H_C_COUNT = 10  # steps to the next control sample
+H_R_COUNT = 11  # steps to the next record
+H_U = 12  # u held since the last sample [V]
+H_LIMIT = 13  # voltage limit of sat() [V]
+H_BOUND = 14  # divergence limit
+H_REC_COUNT = 15  # rows recorded
+H_REC_CAP = 16  # rows the record array holds
+H_N_EPS = 17  # observer order n
+H_SIZE = 18  # length of the buffer
+H_SIG_ADDR = 19  # MuJoCo: address of σ2 (n_steps + 1 doubles)
+H_REC_ADDR = 20  # MuJoCo: address of the records (rec_cap × row_length doubles)
+H_OUT_ADDR = 21  # MuJoCo: address of the outbox (OUT_SIZE doubles)
+H_X = 22  # plant state x (5): the reference engine's state; MuJoCo's last read-out
+H_PMSM = 27  # MuJoCo: pmsm_step state (3)
+H_PMSM_CO = 30  # MuJoCo: PmsmCoefficients (8)
+H_READOUT = 38  # MuJoCo: StateReadout (5)
+H_ACT = 43  # MuJoCo: index of the motor in ctrl
+H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
+H_NV = 45
+H_NU = 46
+H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
+H_DOBC = 84  # start of the DOBC state and coefficients
+HEADER = H_DOBC
+
+STATUS_RUNNING = 0.0
+STATUS_DONE = 1.0
+STATUS_DIVERGED = 2.0
+STATUS_GUARD = 3.0  # MuJoCo: the callback saw a time that is not k·dt
+
+# outbox of the MuJoCo callback (survives MuJoCo's reset of a diverged simulation)
+OUT_STATUS = 0
+OUT_K = 1
+OUT_REC_COUNT = 2
+OUT_TIME = 3  # mjData.time seen by a guard stop [s]
+OUT_X = 4  # state at a divergence (5)
+OUT_SIZE = 9
+
+# record row: t, x (5), ∫e, u, v, σ2, σ̂2, r, then ε̂ (n) and ℵ̂ (n × n, row-major)
+ROW_BASE = 12
+
+
+def row_length(n: int) -> int:
+    """Length of a record row for observer order ``n``."""
+    return ROW_BASE + n + n * n
+
+
+def _dobc_state_size(n: int) -> int:
+    return MEM_SIZE + 6 + n + n * n + 2 * n
+
+
+def _dobc_coef_size(n: int) -> int:
+    # K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, 9 scalars
+    return 6 + 6 + n + n * n + n + 6 * n + 6 * n + n + n + n * n + 9
+
+
+def buffer_size(n: int) -> int:
+    """Length of the run buffer for observer order ``n``."""
+    return HEADER + _dobc_state_size(n) + _dobc_coef_size(n)
+
+
+def _flat(v) -> list[float]:
+    return np.asarray(v, dtype=float).ravel().tolist()
+
+
+def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, dt: float,
+                control_steps: int, record_steps: int, limit: float, bound: float,
+                rec_cap: int, x0, z0: float = 0.0) -> None:
+    """Fill the loop header and the DOBC part of ``buf`` (zeros elsewhere are expected).
+
+    The DOBC state starts as :meth:`twin.controller.DobcController.reset` leaves it:
+    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``.
+    """
+    buf[H_MAGIC] = MAGIC
+    buf[H_STATUS] = STATUS_RUNNING
+    buf[H_N] = n_steps
+    buf[H_DT] = dt
+    buf[H_C_STEPS] = control_steps
+    buf[H_R_STEPS] = record_steps
+    buf[H_LIMIT] = limit
+    buf[H_BOUND] = bound
+    buf[H_REC_CAP] = rec_cap
+    buf[H_N_EPS] = n
+    buf[H_SIZE] = buffer_size(n)
+    buf[H_X:H_X + 5] = [float(v) for v in x0]
+    o = HEADER
+    buf[o + MEM_Z] = z0  # mem; χ̄, ε̂, ℵ̂, scratch stay zero
+    o += _dobc_state_size(n)
+    parts = [co.K, co.chi_ref, co.M2, co.Fo, co.LB, co.Lm, co.Lp, co.LCh, co.LCbar, co.P2,
+             [co.zeta, co.aleph_sign, float(co.act_code), co.aware, co.limit, co.T, co.y_d,
+              co.ramp_rate, co.gravity_torque]]
+    flat = [v for p in parts for v in _flat(p)]
+    if len(flat) != _dobc_coef_size(n):
+        raise ValueError(f"DOBC coefficients must pack into {_dobc_coef_size(n)} numbers for "
+                         f"n = {n}; got {len(flat)}")
+    buf[o:o + len(flat)] = flat
+
+
+def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients) -> None:
+    """Write the reference engine's step constants into the header."""
+    buf[H_REF:H_REF + 37] = (_flat(rco.Phi) + _flat(rco.Gamma_B) + _flat(rco.Gamma_C)
+                             + [rco.gravity_torque, rco.half_dt])
+
+
+def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq: int,
+                nv: int, nu: int, calls_per_step: int, sig_addr: int, rec_addr: int,
+                out_addr: int) -> None:
+    """Write the MuJoCo part of the header (PMSM, read-out, sizes, array addresses)."""
+    buf[H_PMSM:H_PMSM + 3] = [float(v) for v in pmsm_state]
+    buf[H_PMSM_CO:H_PMSM_CO + 8] = [float(v) for v in pmsm]
+    buf[H_READOUT:H_READOUT + 5] = [float(v) for v in readout]
+    buf[H_ACT] = actuator
+    buf[H_NQ], buf[H_NV], buf[H_NU] = nq, nv, nu
+    buf[H_CALLS_PER_STEP] = calls_per_step
+    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr)):
+        if not 0 < addr < 2**53:  # held exactly by a double
+            raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
+        buf[slot] = float(addr)
+
+
+# ----------------------------------------------------------------------------------------
+# compiled pieces (restricted style; compiled only)
+# ----------------------------------------------------------------------------------------
+def build_views(jit_fn):
+    """``dobc_views(buf) -> (mem, chi, eps_hat, aleph_hat, work, co)`` over a run buffer."""
+
+    def dobc_views(buf):
+        n = int(buf[H_N_EPS])
+        o = HEADER
+        mem = buf[o:o + MEM_SIZE]
+        o += MEM_SIZE
+        chi = buf[o:o + 6]
+        o += 6
+        eps_hat = buf[o:o + n]
+        o += n
+        aleph_hat = buf[o:o + n * n].reshape((n, n))
+        o += n * n
+        work = buf[o:o + 2 * n]
+        o += 2 * n
+        K = buf[o:o + 6]
+        o += 6
+        chi_ref = buf[o:o + 6]
+        o += 6
+        M2 = buf[o:o + n]
+        o += n
+        Fo = buf[o:o + n * n].reshape((n, n))
+        o += n * n
+        LB = buf[o:o + n]
+        o += n
+        Lm = buf[o:o + 6 * n].reshape((n, 6))
+        o += 6 * n
+        Lp = buf[o:o + 6 * n].reshape((n, 6))
+        o += 6 * n
+        LCh = buf[o:o + n]
+        o += n
+        LCbar = buf[o:o + n]
+        o += n
+        P2 = buf[o:o + n * n].reshape((n, n))
+        o += n * n
+        co = DobcCoefficients(K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, buf[o],
+                              buf[o + 1], int(buf[o + 2]), buf[o + 3], buf[o + 4], buf[o + 5],
+                              buf[o + 6], buf[o + 7], buf[o + 8])
+        return mem, chi, eps_hat, aleph_hat, work, co
+
+    return jit_fn(dobc_views)
+
+
+def build_tick(jit_fn):
+    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
+
+    Physics step k of :func:`twin.simulate._loop` up to (not including) the engine step,
+    with the measured state ``x`` (5): sample the DOBC if due (u held in the header),
+    v = sat(u + σ2[k]), and if a record is due check divergence (status
+    :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
+    Returns v [V]; the caller steps the engine with it unless the status changed.
+    """
+    sample = build_dobc_sample(jit_fn)
+
+    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec):
+        if buf[H_C_COUNT] == 0.0:
+            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+            buf[H_C_COUNT] = buf[H_C_STEPS]
+        buf[H_C_COUNT] -= 1.0
+        u = buf[H_U]
+        v = u + sig_k
+        limit = buf[H_LIMIT]
+        if v > limit:
+            v = limit
+        elif v < -limit:
+            v = -limit
+        if buf[H_R_COUNT] == 0.0:
+            bound = buf[H_BOUND]
+            if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
+                    and abs(x[3]) < bound and abs(x[4]) < bound):
+                buf[H_STATUS] = STATUS_DIVERGED
+                return v
+            row = rec[int(buf[H_REC_COUNT])]
+            row[0] = k * buf[H_DT]
+            row[1] = x[0]
+            row[2] = x[1]
+            row[3] = x[2]
+            row[4] = x[3]
+            row[5] = x[4]
+            row[6] = mem[MEM_Z]
+            row[7] = u
+            row[8] = v
+            row[9] = sig_k
+            row[10] = mem[MEM_SIGMA_HAT]
+            row[11] = mem[MEM_R]
+            n = len(eps_hat)
+            for j in range(n):
+                row[ROW_BASE + j] = eps_hat[j]
+            for i in range(n):
+                for j in range(n):
+                    row[ROW_BASE + n + i * n + j] = aleph_hat[i, j]
+            buf[H_REC_COUNT] += 1.0
+            buf[H_R_COUNT] = buf[H_R_STEPS]
+        buf[H_R_COUNT] -= 1.0
+        return v
+
+    return jit_fn(tick)
+
+
+def _build_reference_kernel(jit_fn):
+    tick = build_tick(jit_fn)
+    views = build_views(jit_fn)
+    step = build_reference_step(jit_fn)
+
+    def run_one(buf, sig, rec, k_stop):
+        buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
+        sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
+        rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
+        mem, chi, eps_hat, aleph_hat, work, co = views(buf)
+        rco = ReferenceStepCoefficients(buf[H_REF:H_REF + 25].reshape((5, 5)),
+                                        buf[H_REF + 25:H_REF + 30], buf[H_REF + 30:H_REF + 35],
+                                        buf[H_REF + 35], buf[H_REF + 36])
+        x = buf[H_X:H_X + 5]
+        n_steps = int(buf[H_N])
+        k = int(buf[H_K])
+        stop = min(k_stop, n_steps + 1)
+        while k < stop:
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+            if buf[H_STATUS] != STATUS_RUNNING:
+                buf[H_K] = k
+                return
+            if k < n_steps:
+                step(x, v, rco)  # the engine's step, eq. (4)
+            k += 1
+        buf[H_K] = k
+        if k > n_steps:
+            buf[H_STATUS] = STATUS_DONE
+
+    run_one = jit_fn(run_one)
+
+    def run_many(bufs, sigs, recs, k_stop):
+        for i in range(bufs.shape[0]):
+            if bufs[i, H_STATUS] == STATUS_RUNNING:
+                run_one(bufs[i], sigs[i], recs[i], k_stop)
+
+    return jit_fn(run_many)
+
+
+@functools.cache
+def reference_kernel():
+    """``run(bufs, sigs, recs, k_stop)``: advance every running scenario to step ``k_stop``.
+
+    ``bufs`` (N × S) run buffers, ``sigs`` (N × (n_steps_max + 1)) σ2 on the physics grid,
+    ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
+    ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
+    the first call.
+    """
+    return _build_reference_kernel(jit)
+
+
+def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc: int,
+                   off_ctrl: int, off_userdata: int, off_nuserdata: int):
+    from twin.engines.mujoco import (
+        PmsmCoefficients,
+        StateReadout,
+        build_pmsm_step,
+        build_state_readout,
+    )
+
+    tick = build_tick(jit_fn)
+    views = build_views(jit_fn)
+    pmsm_step = build_pmsm_step(jit_fn)
+    readout = build_state_readout(jit_fn)
+
+    def control(m, d):
+        if _load_i64(m, off_nuserdata) < HEADER:
+            return  # not a model of this path: userdata too small
+        p = _load_f64_ptr(d, off_userdata)
+        head = numba.carray(p, (HEADER,))
+        if head[H_MAGIC] != MAGIC or head[H_ARMED] == 0.0:
+            return
+        calls = head[H_CALLS] + 1.0
+        head[H_CALLS] = 0.0 if calls >= head[H_CALLS_PER_STEP] else calls
+        if calls != 1.0 or head[H_STATUS] != STATUS_RUNNING:
+            return  # an RK4 stage call, or a finished run
+        size = int(head[H_SIZE])
+        if size > _load_i64(m, off_nuserdata):
+            head[H_STATUS] = STATUS_GUARD
+            return
+        buf = numba.carray(p, (size,))
+        out = numba.carray(_address_f64(int(buf[H_OUT_ADDR])), (OUT_SIZE,))
+        k = int(buf[H_K])
+        dt = buf[H_DT]
+        t = numba.carray(_f64_field(d, off_time), (1,))[0]
+        if abs(t - k * dt) > 0.25 * dt:
+            buf[H_STATUS] = STATUS_GUARD
+            out[OUT_STATUS] = STATUS_GUARD
+            out[OUT_TIME] = t
+            out[OUT_K] = k
+            return
+        n_steps = int(buf[H_N])
+        qpos = numba.carray(_load_f64_ptr(d, off_qpos), (int(buf[H_NQ]),))
+        qvel = numba.carray(_load_f64_ptr(d, off_qvel), (int(buf[H_NV]),))
+        qacc = numba.carray(_load_f64_ptr(d, off_qacc), (int(buf[H_NV]),))
+        ctrl = numba.carray(_load_f64_ptr(d, off_ctrl), (int(buf[H_NU]),))
+        n = int(buf[H_N_EPS])
+        sig = numba.carray(_address_f64(int(buf[H_SIG_ADDR])), (n_steps + 1,))
+        rec = numba.carray(_address_f64(int(buf[H_REC_ADDR])),
+                           (int(buf[H_REC_CAP]), ROW_BASE + n + n * n))
+        ro = StateReadout(int(buf[H_READOUT]), int(buf[H_READOUT + 1]),
+                          int(buf[H_READOUT + 2]), int(buf[H_READOUT + 3]),
+                          buf[H_READOUT + 4])
+        c = H_PMSM_CO
+        pco = PmsmCoefficients(buf[c], buf[c + 1], buf[c + 2], buf[c + 3], buf[c + 4],
+                               buf[c + 5], buf[c + 6], buf[c + 7])
+        pm = buf[H_PMSM:H_PMSM + 3]
+        x = buf[H_X:H_X + 5]
+        readout(x, qpos, qvel, qacc, pm[0], ro)  # the engine's state()
+        mem, chi, eps_hat, aleph_hat, work, co = views(buf)
+        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+        out[OUT_REC_COUNT] = buf[H_REC_COUNT]
+        if buf[H_STATUS] != STATUS_RUNNING:
+            out[OUT_STATUS] = buf[H_STATUS]
+            out[OUT_K] = k
+            for i in range(5):
+                out[OUT_X + i] = x[i]
+            return
+        if k < n_steps:
+            ctrl[int(buf[H_ACT])] = pmsm_step(pm, qvel[ro.rotor_v], v, pco)  # engine's step(v)
+        k += 1
+        buf[H_K] = k
+        out[OUT_K] = k
+        if k > n_steps:
+            buf[H_STATUS] = STATUS_DONE
+            out[OUT_STATUS] = STATUS_DONE
+
+    return numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True)(control)
+
+
+@functools.cache
+def control_callback(layout):
+    """The native ``mjcb_control`` (a numba cfunc) for a :class:`twin.engines.native.NativeLayout`.
+
+    Pass ``control_callback(layout).ctypes`` to ``mujoco.set_mjcb_control``. Compiles (or
+    loads from the cache) on the first call for a layout.
+    """
+    return _build_control(jit, layout.time, layout.qpos, layout.qvel, layout.qacc, layout.ctrl,
+                          layout.userdata, layout.nuserdata)
