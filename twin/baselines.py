@@ -41,6 +41,7 @@ __all__ = [
     "AdrcController",
     "PidController",
     "lqr_gains",
+    "lqr_observer_gains",
     "make_controller",
     "without_observer",
 ]
@@ -64,6 +65,8 @@ PID_DERIVATIVE_TIME = 0.1
 ADRC_CONTROL_BANDWIDTH = 1.5
 #: ADRC observer bandwidth (ESO poles at -ω_o, triple), 4x the controller's. [rad/s]
 ADRC_OBSERVER_BANDWIDTH = 6.0
+#: Observer error poles of M1 + L B* M2 placed by :func:`lqr_observer_gains`. [1/s]
+OBSERVER_POLES = (-20.0, -25.0)
 
 
 def _rigid_body(p: PlantParams) -> tuple[float, float]:
@@ -230,6 +233,28 @@ def lqr_gains(plant_params: PlantParams, model: ExogenousParams, *, Q: np.ndarra
     return Gains(name="lqr", K_P=tuple(K[:5]), K_I=float(K[5]),
                  L=[[0.0] * 6 for _ in range(n)], design_model=model, coordinates="error",
                  info={"design": "continuous LQR on (7)", "Q_diag": np.diag(Q).tolist(), "R": R})
+
+
+def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
+                       poles=OBSERVER_POLES) -> Gains:
+    """The LQR's K (error coordinates) plus an observer L placing eig(M1 + L B* M2) at ``poles``.
+
+    A working DOBC design without synthesis (ERRATA: "an LQR-designed K with a non-blind
+    observer ... tracks" on the default plant); used by tests and ``twin bench``. Only L's
+    5th column is nonzero (the only one that enters L B*).
+    """
+    from scipy.signal import place_poles
+
+    ext = extended_system(make_plant(plant_params))
+    M1, M2 = np.asarray(model.M1), np.asarray(model.M2)
+    # eig(M1 + lb M2) = poles  <=>  eig(M1^T - M2^T (-lb^T)) = poles, lb = L B*
+    lb = place_poles(M1.T, -M2[:, None], list(poles)).gain_matrix.ravel()
+    L = np.zeros((model.order, 6))
+    L[:, 4] = lb / ext.B[4]
+    g = lqr_gains(plant_params, model)
+    return Gains(name="lqr-observer", K_P=g.K_P, K_I=g.K_I, L=L.tolist(), design_model=model,
+                 coordinates="error", info={"design": "LQR K + observer poles",
+                                            "poles": list(poles)})
 
 
 def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:

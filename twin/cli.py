@@ -178,6 +178,9 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "x2d": s.reference.x2d,
         "wall_time_s": traj.wall_time,
         "real_time_factor": traj.real_time_factor if traj.wall_time > 0 else None,
+        "path": traj.extras.get("path", "python"),
+        "path_reason": traj.extras.get("path_reason"),
+        "jit_s": traj.extras.get("jit_s"),
         "twin_version": twin.__version__,
     })
     return out
@@ -198,7 +201,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else _default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     try:
-        traj = simulate(scenario, progress=progress)
+        traj = simulate(scenario, progress=progress, fast=args.fast)
     except SimulationError as e:
         if e.trajectory is not None and e.trajectory.t.size:
             write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True, error=str(e)),
@@ -224,7 +227,13 @@ def _format_summary(s: dict[str, Any]) -> str:
             "real_time_factor")
     head = (f"{s['scenario']}: plant {s['plant']}, disturbance {s['disturbance']}, "
             f"gains {s['gains']}, observer {s['observer']}, engine {s['engine']}")
-    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys)])
+    path = s.get("path", "python")
+    how = f"  {'path':26s} {path}"
+    if path == "compiled" and s.get("jit_s") is not None:
+        how += f" (JIT compile or cache load {s['jit_s']:.2f} s)"
+    elif s.get("path_reason"):
+        how += f" ({s['path_reason']})"
+    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys), how])
 
 
 # ----------------------------------------------------------------------------------------
@@ -245,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
+                   help="compiled loop (numba) instead of the Python one [default: compiled "
+                        "when numba is installed, the controller is the DOBC and the engine "
+                        "is reference or mujoco]")
     p.set_defaults(handler=_cmd_simulate)
 
     for register in _EXTRA_COMMANDS:

@@ -95,9 +95,11 @@ class PathChoice:
 def _unsupported(scenario: Scenario, engine, controller, n_eps: int | None) -> str | None:
     if not numba_available():
         return "numba is not installed (optional extra: pip install 'twin[fast]')"
-    if controller is not None:
+    from twin.controller import DobcController
+
+    if controller is not None and type(controller) is not DobcController:
         return (f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not "
-                "the DOBC; only the DOBC is compiled")
+                "a DobcController (the DOBC, k-only, lqr); only those are compiled")
     if engine is None:
         name = scenario.simulation.engine
         if name not in COMPILED_ENGINES:
@@ -133,6 +135,8 @@ def choose_path(scenario: Scenario, *, engine=None, controller=None, fast: bool 
     """
     if fast is False:
         return PathChoice(False, "the Python path was requested (fast=False)")
+    if controller is not None:
+        n_eps = controller.n_eps
     why = _unsupported(scenario, engine, controller, n_eps)
     if why is None:
         return PathChoice(True, "numba is installed, the controller is the DOBC and the engine "
@@ -203,11 +207,12 @@ def warm_up(engines: Sequence[str] = COMPILED_ENGINES) -> dict[str, float]:
 class _Setup:
     scenario: Scenario
     plant: Plant
-    gains: Gains
+    gains: Gains | None
     dist: Any  # twin.disturbance.DisturbanceTrace
     co: DobcCoefficients
     n: int
     label: str
+    z0: float
 
     @property
     def n_steps(self) -> int:
@@ -219,16 +224,19 @@ class _Setup:
 
 
 def _setup(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
-           disturbance=None) -> _Setup:
+           disturbance=None, controller=None) -> _Setup:
     sim = scenario.simulation
     plant = make_plant(scenario.plant) if plant is None else plant
+    dist = realize_disturbance(scenario) if disturbance is None else disturbance
+    if controller is not None:  # a DobcController: its coefficients, as the Python loop
+        return _Setup(scenario=scenario, plant=plant, gains=gains, dist=dist, co=controller.co,
+                      n=controller.n_eps, label=controller.name, z0=controller.z0)
     if gains is None:
         gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
-    dist = realize_disturbance(scenario) if disturbance is None else disturbance
     co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                            sim.control_period)
     return _Setup(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
-                  n=gains.design_model.order, label=f"dobc:{gains.name}")
+                  n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0)
 
 
 def _pack(buf: np.ndarray, s: _Setup) -> None:
@@ -238,7 +246,7 @@ def _pack(buf: np.ndarray, s: _Setup) -> None:
     kernels.pack_common(buf, co=s.co, n=s.n, n_steps=sim.n_steps, dt=sim.dt,
                         control_steps=sim.control_steps, record_steps=sim.record_steps,
                         limit=float(s.plant.voltage_limit), bound=sim.divergence_limit,
-                        rec_cap=s.rec_cap, x0=sim.x0)
+                        rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0)
 
 
 def _trajectory(s: _Setup, rows: np.ndarray, engine: str, wall: float, extras: dict,
@@ -272,17 +280,20 @@ def _segment(n_total: int, served: bool) -> int:
 # single runs
 # ----------------------------------------------------------------------------------------
 def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
-        disturbance=None, engine=None, progress: Callable[[float], None] | None = None,
-        on_chunk=None, chunk_size: int = 2000, reason: str = "") -> Trajectory:
+        disturbance=None, engine=None, controller=None,
+        progress: Callable[[float], None] | None = None, on_chunk=None, chunk_size: int = 2000,
+        reason: str = "") -> Trajectory:
     """One scenario on the compiled path (called by :func:`twin.simulate.simulate`).
 
     Arguments as for :func:`twin.simulate.simulate`; ``plant``, ``gains`` and
     ``disturbance`` may be given precomputed. ``engine`` is None (built from the scenario), a
-    ReferenceEngine (its plant and dt are used) or a MuJoCo engine from :func:`mujoco_engine`.
+    ReferenceEngine (its plant and dt are used) or a MuJoCo engine from :func:`mujoco_engine`;
+    ``controller`` None (the DOBC of ``gains``) or a :class:`twin.controller.DobcController`.
     """
     from twin.engines.reference import ReferenceEngine
 
-    s = _setup(scenario, plant=plant, gains=gains, disturbance=disturbance)
+    s = _setup(scenario, plant=plant, gains=gains, disturbance=disturbance,
+               controller=controller)
     extras = {"path": "compiled", "path_reason": reason}
     if type(engine) is ReferenceEngine or (engine is None
                                            and scenario.simulation.engine == "reference"):

@@ -140,7 +140,9 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         Run the compiled path of :mod:`twin.fast` (the same loop without Python per step):
         ``True`` requires it, ``False`` runs this module's Python loop (the oracle), ``None``
         (default) compiles when numba is installed, the controller is the DOBC and the engine
-        supports it. ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
+        supports it (controllers of type :class:`twin.controller.DobcController`, i.e. the
+        DOBC, ``k-only`` and ``lqr``, compile; other baselines do not).
+        ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
     Returns
     -------
@@ -164,8 +166,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
                                   n_eps=None if gains is None else gains.design_model.order)
     dist = realize_disturbance(scenario)
     if choice.compiled:
+        if controller is not None:
+            controller.reset()
         return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
-                            progress=progress, on_chunk=on_chunk,
+                            controller=controller, progress=progress, on_chunk=on_chunk,
                             chunk_size=max(1, int(chunk_size)), reason=choice.reason)
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
