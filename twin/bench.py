@@ -1,0 +1,389 @@
+"""Benchmarks of the twin (``twin bench``): µs per physics step, interleaved repeats, medians.
+
+Every row runs the default scenario (``paper-ah``: consistent plant, dt = 1e-4 s, controller
+sampled every physics step, AH disturbance) with a working DOBC design
+(:func:`twin.baselines.lqr_observer_gains`), in one process. Each repeat runs every row once
+(interleaved, so a change in machine load hits all rows alike); the report keeps the medians
+and the spread. Rows:
+
+``bare mj_step (C loop)``
+    ``mj_step(m, d, nstep=n)`` on the compiled path's own model: the limit the MuJoCo closed
+    loop is compared with (the *throughput ratio* of a row is bare µs / row µs).
+``bare mj_step (Python loop)``
+    ``n`` Python calls of ``mj_step`` (the anchor in FACTS.md).
+``mujoco closed loop, python`` / ``compiled``
+    :func:`twin.simulate.simulate` on the MuJoCo engine, ``fast=False`` / ``fast=True``; the
+    loop's wall time (setup and JIT excluded) per physics step.
+``reference closed loop, python`` / ``compiled``
+    The same on the reference engine.
+``reference batch N=…, 1 thread`` / ``2 threads``
+    :meth:`twin.fast.ReferenceBatch.run` on N scenarios that differ in disturbance (AH with
+    random ε(0), band-limited noise with different seeds, sines with random phase), link
+    friction (±10 %) and initial state; µs per *scenario*-step.
+``mujoco batch N=…, mujoco.batch``
+    :func:`twin.fast.simulate_batch` on MuJoCo scenarios: one persistent
+    ``mujoco.batch.Batch`` with the native callback, on 2 threads; µs per scenario-step.
+``synthesis time``
+    :func:`twin.synthesis.synthesize` of the default design, seconds (when ``twin.synthesis``
+    exists; "not available" otherwise).
+``Rerun save overhead``
+    :func:`twin.recording.save_trajectory` of the compiled MuJoCo run's trajectory, µs per
+    physics step of that run (when ``twin.recording`` exists).
+``JIT``
+    Compile time of the kernels with an empty numba cache, and load time from the cache,
+    each in a fresh interpreter (the cold compile is skipped by ``--quick``); plus what this
+    process spent.
+
+Benchmarks measure; they never assert. Acceptance thresholds are reported, not enforced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.baselines import lqr_observer_gains
+from twin.errors import ConfigError
+from twin.params import Scenario, SineParams, default_disturbance, load_scenario, paper_exogenous
+
+__all__ = ["BenchConfig", "format_report", "run_bench"]
+
+#: Acceptance levels of issue 7 (reported in bench.json, not enforced).
+ACCEPT_MUJOCO_RATIO = 0.8  # compiled MuJoCo closed loop / bare mj_step throughput
+ACCEPT_BATCH_MSTEPS = 5.0  # reference batch, N = 1000, one core [M scenario-steps/s]
+
+_JIT_SNIPPET = ("import json, time; t = time.perf_counter(); from twin import fast; "
+                "s = fast.warm_up(); s['total_s'] = time.perf_counter() - t; print(json.dumps(s))")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class BenchConfig:
+    """Sizes of a benchmark run.
+
+    Attributes
+    ----------
+    repeats
+        Interleaved repeats per row (medians are reported).
+    duration
+        Simulated time of each single-run row. [s]
+    batch_n, batch_duration
+        Scenarios and simulated time of each reference batch scenario. [-, s]
+    mujoco_batch_n, mujoco_batch_duration
+        The same for the MuJoCo batch. [-, s]
+    threads
+        Threads of the multi-threaded batch rows.
+    cold_jit
+        Measure the cold compile in a subprocess with an empty cache.
+    """
+
+    repeats: int = 5
+    duration: float = 2.0
+    batch_n: int = 1000
+    batch_duration: float = 0.2
+    mujoco_batch_n: int = 64
+    mujoco_batch_duration: float = 1.0
+    threads: int = 2
+    cold_jit: bool = True
+
+    @classmethod
+    def quick(cls) -> BenchConfig:
+        """A run of a few seconds (for tests and smoke checks)."""
+        return cls(repeats=3, duration=0.2, batch_n=1000, batch_duration=0.02,
+                   mujoco_batch_n=8, mujoco_batch_duration=0.2, cold_jit=False)
+
+
+def _with_sim(s: Scenario, **changes) -> Scenario:
+    return dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, **changes))
+
+
+def _batch_scenarios(base: Scenario, n: int, duration: float, engine: str,
+                     rng: np.random.Generator) -> list[Scenario]:
+    """``n`` variations of ``base``: disturbance, seed, link friction, initial state."""
+    out = []
+    noise = default_disturbance("noise")
+    for i in range(n):
+        kind = i % 3
+        if kind == 0:
+            dist = paper_exogenous("ah", eps0=tuple(rng.uniform(-1.5, 1.5, 2)))
+        elif kind == 1:
+            dist = noise
+        else:
+            dist = SineParams(amplitude=0.3, frequency_hz=float(rng.uniform(0.2, 2.0)),
+                              phase=float(rng.uniform(0.0, 6.28)))
+        plant = dataclasses.replace(base.plant, link_friction=base.plant.link_friction
+                                    * float(rng.uniform(0.9, 1.1)))
+        x0 = tuple(np.asarray(base.simulation.x0) + rng.normal(0.0, 0.1, 5) * [1, 1, 1, 1, 0])
+        s = dataclasses.replace(base, name=f"bench-{i}", disturbance=dist, plant=plant)
+        out.append(_with_sim(s, duration=duration, engine=engine, seed=i, x0=x0))
+    return out
+
+
+def _load() -> list[float] | None:
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def _jit_subprocess(cache_dir: str | None) -> dict[str, Any]:
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    done = subprocess.run([sys.executable, "-c", _JIT_SNIPPET], env=env, capture_output=True,
+                          text=True, timeout=600, check=False)
+    if done.returncode != 0:
+        return {"error": done.stderr.strip().splitlines()[-1] if done.stderr else "failed"}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def run_bench(config: BenchConfig | None = None, *,
+              log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the benchmark rows (module docstring) and return the report (bench.json content)."""
+    from twin import fast
+
+    cfg = BenchConfig() if config is None else config
+    say = log if log is not None else (lambda _msg: None)
+    if not fast.numba_available():
+        raise ConfigError("twin bench must have numba installed (pip install 'twin[fast]') to "
+                          "measure the compiled paths; it is not")
+    import mujoco
+
+    from twin.engines import native
+    from twin.model import make_plant
+    from twin.simulate import simulate
+
+    started = time.perf_counter()
+    load_before = _load()
+    base = load_scenario("paper-ah")
+    gains = lqr_observer_gains(base.plant, base.disturbance)
+    plant = make_plant(base.plant)
+    single = {e: _with_sim(base, duration=cfg.duration, engine=e)
+              for e in ("reference", "mujoco")}
+    n = single["mujoco"].simulation.n_steps
+
+    say("compiling / loading the kernels")
+    jit_here = fast.warm_up()
+    engine = fast.mujoco_engine(plant, base.simulation.dt)
+    m, d = engine.model, engine.data
+
+    def bare_c() -> float:
+        engine.reset(base.simulation.x0)
+        t = time.perf_counter()
+        native.step(engine, n)
+        return (time.perf_counter() - t) / n * 1e6
+
+    def bare_py() -> float:
+        engine.reset(base.simulation.x0)
+        step = mujoco.mj_step
+        t = time.perf_counter()
+        for _ in range(n):
+            step(m, d)
+        return (time.perf_counter() - t) / n * 1e6
+
+    def closed(name: str, compiled: bool) -> Callable[[], float]:
+        def run() -> float:
+            traj = simulate(single[name], gains=gains, fast=compiled)
+            return traj.wall_time / n * 1e6
+        return run
+
+    rng = np.random.default_rng(20261207)
+    say(f"preparing {cfg.batch_n} reference scenarios")
+    t = time.perf_counter()
+    ref_scen = _batch_scenarios(base, cfg.batch_n, cfg.batch_duration, "reference", rng)
+    ref_batch = fast.prepare_reference_batch([fast._setup(s, gains=gains) for s in ref_scen])
+    prep_s = time.perf_counter() - t
+    mj_scen = _batch_scenarios(base, cfg.mujoco_batch_n, cfg.mujoco_batch_duration, "mujoco",
+                               rng)
+    mj_steps = sum(s.simulation.n_steps + 1 for s in mj_scen)
+
+    def ref_batch_run(threads: int) -> Callable[[], float]:
+        def run() -> float:
+            _, wall = ref_batch.run(threads)
+            return wall / ref_batch.scenario_steps * 1e6
+        return run
+
+    def mj_batch_run() -> float:
+        res = fast.simulate_batch(mj_scen, gains=gains, threads=cfg.threads)
+        return res[0].extras["batch_wall_s"] / mj_steps * 1e6
+
+    rows: dict[str, Callable[[], float]] = {
+        "bare mj_step (C loop)": bare_c,
+        "bare mj_step (Python loop)": bare_py,
+        "mujoco closed loop, python": closed("mujoco", False),
+        "mujoco closed loop, compiled": closed("mujoco", True),
+        "reference closed loop, python": closed("reference", False),
+        "reference closed loop, compiled": closed("reference", True),
+        f"reference batch N={cfg.batch_n}, 1 thread": ref_batch_run(1),
+        f"reference batch N={cfg.batch_n}, {cfg.threads} threads": ref_batch_run(cfg.threads),
+        f"mujoco batch N={cfg.mujoco_batch_n}, mujoco.batch, {cfg.threads} threads":
+            mj_batch_run,
+    }
+    samples: dict[str, list[float]] = {k: [] for k in rows}
+    for r in range(cfg.repeats):
+        say(f"repeat {r + 1}/{cfg.repeats}")
+        for name, task in rows.items():
+            samples[name].append(task())
+    bare = statistics.median(samples["bare mj_step (C loop)"])
+    table = []
+    for name, vals in samples.items():
+        us = statistics.median(vals)
+        table.append({"name": name, "available": True, "unit": "us/step",
+                      "us_per_step": us, "msteps_per_s": 1.0 / us,
+                      "ratio_to_bare": bare / us, "samples": vals,
+                      "spread": [min(vals), max(vals)]})
+    table.append(_synthesis_row(base, say))
+    table.append(_rerun_row(single["mujoco"], gains, n, bare, say))
+    jit = {"this_process_s": jit_here}
+    if cfg.cold_jit:
+        say("JIT: cold compile in a fresh interpreter (empty cache)")
+        with tempfile.TemporaryDirectory(prefix="twin-numba-") as tmp:
+            jit["cold"] = _jit_subprocess(tmp)
+            say("JIT: cached load in a fresh interpreter")
+            jit["cached"] = _jit_subprocess(tmp)
+    else:
+        jit["cold"] = {"skipped": "--quick"}
+        say("JIT: cached load in a fresh interpreter")
+        jit["cached"] = _jit_subprocess(None)
+    by_name = {row["name"]: row for row in table}
+    mj_ratio = by_name["mujoco closed loop, compiled"]["ratio_to_bare"]
+    batch_ms = by_name[f"reference batch N={cfg.batch_n}, 1 thread"]["msteps_per_s"]
+    load_after = _load()
+    cpus = os.cpu_count() or 1
+    busy = max((v[0] for v in (load_before, load_after) if v), default=0.0)
+    return {
+        "format": "twin-bench/1",
+        "quick": cfg == BenchConfig.quick(),
+        "config": dataclasses.asdict(cfg),
+        "machine": {"cpus": cpus, "loadavg_before": load_before, "loadavg_after": load_after,
+                    "loaded": busy > 0.5 * cpus, "python": platform.python_version(),
+                    "platform": platform.platform(), "numpy": np.__version__,
+                    "mujoco": mujoco.__version__, "numba": _numba_version()},
+        "scenario": {"name": base.name, "dt_s": base.simulation.dt,
+                     "control_period_s": base.simulation.control_period,
+                     "single_run_s": cfg.duration, "gains": gains.name},
+        "rows": table,
+        "batch_preparation_s": prep_s,
+        "jit": jit,
+        "acceptance": {
+            "mujoco_compiled_ratio_to_bare": mj_ratio,
+            "mujoco_compiled_ratio_target": ACCEPT_MUJOCO_RATIO,
+            "reference_batch_msteps_per_s_1_thread": batch_ms,
+            "reference_batch_msteps_target": ACCEPT_BATCH_MSTEPS,
+            "batch_n": cfg.batch_n,
+        },
+        "wall_s": time.perf_counter() - started,
+    }
+
+
+def _numba_version() -> str | None:
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - run_bench requires numba
+        return None
+    return numba.__version__
+
+
+def _not_available(name: str, why: str) -> dict[str, Any]:
+    return {"name": name, "available": False, "reason": why}
+
+
+def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
+    name = "synthesis time"
+    try:
+        from twin import synthesis
+    except ImportError as e:
+        return _not_available(name, f"twin.synthesis is not importable ({e})")
+    synthesize = getattr(synthesis, "synthesize", None)
+    if synthesize is None:
+        return _not_available(name, "twin.synthesis has no synthesize()")
+    say("synthesis")
+    t = time.perf_counter()
+    try:
+        synthesize(base.plant, base.disturbance, reference=base.reference,
+                   x0=base.simulation.x0)
+    except Exception as e:  # any solver failure is reported, the benchmark goes on
+        return {"name": name, "available": True, "unit": "s", "error": f"{type(e).__name__}: "
+                f"{e}", "seconds": time.perf_counter() - t}
+    return {"name": name, "available": True, "unit": "s", "seconds": time.perf_counter() - t}
+
+
+def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str, Any]:
+    name = "Rerun save overhead"
+    try:
+        from twin import recording
+    except ImportError as e:
+        return _not_available(name, f"twin.recording is not importable ({e})")
+    save = getattr(recording, "save_trajectory", None)
+    if save is None:
+        return _not_available(name, "twin.recording has no save_trajectory()")
+    from twin.simulate import simulate
+
+    say("Rerun save")
+    traj = simulate(scenario, gains=gains, fast=True)
+    with tempfile.TemporaryDirectory(prefix="twin-bench-") as tmp:
+        t = time.perf_counter()
+        try:
+            save(traj, Path(tmp) / "bench.rrd")
+        except Exception as e:  # reported, not fatal
+            return {"name": name, "available": True, "unit": "us/step",
+                    "error": f"{type(e).__name__}: {e}"}
+        secs = time.perf_counter() - t
+    us = secs / n * 1e6
+    return {"name": name, "available": True, "unit": "us/step", "us_per_step": us,
+            "seconds": secs, "samples_saved": int(traj.t.size),
+            "ratio_to_loop": us / (traj.wall_time / n * 1e6), "ratio_to_bare": bare / us}
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The report as a text table (µs per step, M steps/s, throughput ratio to bare)."""
+    mach = report["machine"]
+    lines = [f"twin bench{' --quick' if report['quick'] else ''}: {report['scenario']['name']}, "
+             f"dt {report['scenario']['dt_s']:g} s, control every step, "
+             f"{report['config']['repeats']} interleaved repeats (medians); MuJoCo "
+             f"{mach['mujoco']}, numba {mach['numba']}, {mach['cpus']} CPUs, load "
+             f"{mach['loadavg_before']} -> {mach['loadavg_after']}"
+             f"{' (LOADED machine: numbers are pessimistic)' if mach['loaded'] else ''}",
+             f"{'what':58s} {'µs/step':>9s} {'M/s':>7s} {'×bare':>6s}"]
+    for row in report["rows"]:
+        if not row.get("available"):
+            lines.append(f"{row['name']:58s} not available: {row['reason']}")
+        elif "error" in row:
+            lines.append(f"{row['name']:58s} failed: {row['error']}")
+        elif row["unit"] == "s":
+            lines.append(f"{row['name']:58s} {row['seconds']:9.3f} s")
+        else:
+            lines.append(f"{row['name']:58s} {row['us_per_step']:9.3f} "
+                         f"{1.0 / row['us_per_step']:7.2f} {row['ratio_to_bare']:6.2f}")
+    jit = report["jit"]
+
+    def secs(d: dict) -> str:
+        if "skipped" in d:
+            return f"skipped ({d['skipped']})"
+        if "error" in d:
+            return f"failed ({d['error']})"
+        return (f"reference {d['reference']:.2f} s, mujoco {d['mujoco']:.2f} s "
+                f"(interpreter total {d['total_s']:.2f} s)")
+
+    lines.append(f"JIT cold compile: {secs(jit['cold'])}")
+    lines.append(f"JIT cached load:  {secs(jit['cached'])}")
+    acc = report["acceptance"]
+    lines.append(f"acceptance: compiled MuJoCo {acc['mujoco_compiled_ratio_to_bare']:.2f}x bare "
+                 f"(target >= {acc['mujoco_compiled_ratio_target']}); reference batch "
+                 f"N={acc['batch_n']} {acc['reference_batch_msteps_per_s_1_thread']:.1f} M "
+                 f"scenario-steps/s on 1 thread (target >= {acc['reference_batch_msteps_target']})")
+    return "\n".join(lines)
