@@ -200,14 +200,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     out = Path(args.out) if args.out else _default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
-    try:
-        traj = simulate(scenario, progress=progress, fast=args.fast)
-    except SimulationError as e:
+    failure: SimulationError | None = None
+    with _rerun_recording(args, scenario, out) as recorder:
+        try:
+            traj = simulate(scenario, progress=progress, on_chunk=recorder, fast=args.fast)
+        except SimulationError as e:
+            failure = e
+            if recorder is not None and e.trajectory is not None:
+                recorder.send_rest(e.trajectory)
+    if failure is not None:
+        e = failure
         if e.trajectory is not None and e.trajectory.t.size:
             write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True, error=str(e)),
                       plots=not args.no_plots)
             print(f"partial results of the diverged run written to {out}", file=sys.stderr)
-        raise
+        raise failure
     summary = run_summary(traj, diverged=False)
     write_run(out, traj, summary, plots=not args.no_plots)
     if not args.quiet:
@@ -237,10 +244,233 @@ def _format_summary(s: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------------------
+# Rerun recording of a run (issue 5): --rerun off|save|spawn|connect, --rrd, --rerun-address
+# ----------------------------------------------------------------------------------------
+def _add_rerun_options(p: argparse.ArgumentParser) -> None:
+    from twin.recording import DEFAULT_ADDRESS, MODES  # does not load the Rerun SDK
+
+    g = p.add_argument_group("rerun")
+    g.add_argument("--rerun", choices=MODES,
+                   help="record the run with Rerun: save = run.rrd in the output folder, "
+                        "spawn = start a viewer and stream to it, connect = stream to a "
+                        "running viewer (--rerun-address) [off; save when --rrd is given]")
+    g.add_argument("--rrd", metavar="PATH",
+                   help="write the recording to PATH (with spawn/connect: as well as "
+                        "streaming) [<out>/run.rrd for save]")
+    g.add_argument("--rerun-address", metavar="URL", default=DEFAULT_ADDRESS,
+                   help="viewer to stream to with connect; spawn starts its viewer on this "
+                        f"URL's port [{DEFAULT_ADDRESS}]")
+
+
+def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
+    """Context manager yielding the live Recorder asked for on the command line, or None."""
+    import contextlib
+
+    mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
+    if mode == "off":
+        if args.rrd:
+            raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
+                              f"with --rrd {args.rrd}")
+        return contextlib.nullcontext(None)
+    from twin.recording import RRD_NAME, RecordingTarget, live_recording
+
+    path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
+    target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
+    return live_recording(scenario, target)
+
+
+# ----------------------------------------------------------------------------------------
 # entry point
 # ----------------------------------------------------------------------------------------
 Command = Callable[[argparse.Namespace], int]
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+# ========================================================================================
+# twin synthesize (issue 3: gain synthesis). Self-contained block: parser, handler, table.
+# ========================================================================================
+def _numbers(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.replace(";", ",").split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be comma-separated numbers; got {text!r}") from None
+
+
+def _v3_matrix(text: str) -> tuple[tuple[float, ...], ...]:
+    """--v3: a JSON file holding a list of rows, or 6·n_ε comma-separated numbers."""
+    import json
+
+    path = Path(text)
+    if path.suffix == ".json" or path.exists():
+        try:
+            rows = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"--v3 file must be a readable JSON list of rows; got {text!r} "
+                              f"({e})") from e
+        return tuple(tuple(r) for r in rows)
+    values = _numbers(text)
+    if not values or len(values) % 6:
+        raise ConfigError(f"--v3 must hold n_eps rows of 6 numbers; got {len(values)} numbers")
+    return tuple(values[i:i + 6] for i in range(0, len(values), 6))
+
+
+def _register_synthesize(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "synthesize", help="synthesize K, L, G1 from LMI (16) and re-verify them",
+        description="Synthesize the DOBC gains from LMI (16) (Theorem 1) in cvxpy + Clarabel, "
+                    "re-verify them with numpy and write a gains JSON. Defaults are the working "
+                    "design (V3 free, beta 0.5, varpi4 1e3, ramp column); --mode paper-v3 "
+                    "starts from the printed reading (V3 printed, beta 1, varpi4 1, Cbar y_d).")
+    p.add_argument("--disturbance", choices=("ah", "itw", "wn"), default="ah",
+                   help="paper preset of the design model; also picks scenario paper-<case> "
+                        "for x0, y_d, x_2d and the ramp rate [ah]")
+    p.add_argument("--plant", choices=("paper", "table1", "consistent"),
+                   help="plant variant [the scenario's: consistent]")
+    p.add_argument("--no-gravity", action="store_true",
+                   help="gravity off (affects only the certification analysis)")
+    p.add_argument("--mode", choices=("blmi", "paper-v3", "v3"), default="blmi",
+                   help="V3 free (alternating scheme), printed, or given by --v3 [blmi]")
+    c = p.add_argument_group("constants of (16) (default: SynthesisParams / printed preset)")
+    c.add_argument("--beta", type=_float, help="decay rate beta (printed 1) [0.5]")
+    c.add_argument("--varpi", type=_numbers, metavar="W1,W2,W3",
+                   help="varpi1..3 [printed per case]")
+    c.add_argument("--varpi4", type=_float, help="varpi4 [1e3; printed reading 1]")
+    c.add_argument("--pi-eps", type=_float, help="Pi_eps = pi_eps I [Lipschitz constant of Psi]")
+    c.add_argument("--aleph-bar", type=_float, help="Alephbar = a I [||Aleph*||_2^2]")
+    c.add_argument("--cbar", choices=("paper", "none", "ramp"),
+                   help="varpi1 column: Cbar (raw coordinates), none or ramp (error) [ramp]")
+    c.add_argument("--v3", type=_v3_matrix, metavar="FILE.json|NUMBERS",
+                   help="V3 for --mode v3 (n_eps rows of 6, physical units)")
+    c.add_argument("--full-v3", action="store_true",
+                   help="V3 free in all 6 columns (default: 5th column only)")
+    c.add_argument("--mu-k", type=_float, help="gain bound mu_K (0 = none) [100]")
+    c.add_argument("--mu-g", type=_float, help="gain bound mu_G (0 = none) [100]")
+    c.add_argument("--margin", type=_float, help="strictness margin of (16) [1e-6]")
+    c.add_argument("--scaling", choices=("balance", "physical", "none"),
+                   help="solver coordinates [balance]")
+    c.add_argument("--max-iter", type=int, help="alternating steps allowed [30]")
+    c.add_argument("--impose", type=lambda s: tuple(v for v in s.split(",") if v),
+                   metavar="29,30,ellipsoid,rho0", help="Theorem 2 set conditions to impose")
+    c.add_argument("--level", type=_float, help="level pi of the imposed conditions")
+    c.add_argument("--g2-scale", type=_float, help="G2 = g M2 in G = [G1, G2] [1]")
+    c.add_argument("--solver", choices=("CLARABEL", "SCS"), help="[CLARABEL]")
+    p.add_argument("--no-analysis", action="store_true",
+                   help="skip the certification analysis of the result")
+    p.add_argument("--out", metavar="FILE.json",
+                   help="gains file [twin-runs/synthesize/gains-<case>.json]")
+    p.add_argument("--quiet", action="store_true", help="no table")
+    p.set_defaults(handler=_cmd_synthesize)
+
+
+def synthesis_params_from_args(args: argparse.Namespace):
+    """SynthesisParams of ``twin synthesize``: the mode's preset plus the given flags."""
+    from twin.params import SynthesisParams
+
+    base = SynthesisParams.printed() if args.mode == "paper-v3" else SynthesisParams()
+    changes: dict[str, Any] = {"mode": args.mode}
+    for flag, name in (("beta", "beta"), ("varpi", "varpi"), ("varpi4", "varpi4"),
+                       ("pi_eps", "pi_eps"), ("aleph_bar", "aleph_bar"), ("cbar", "cbar"),
+                       ("v3", "v3"), ("margin", "margin"), ("scaling", "scaling"),
+                       ("max_iter", "max_iter"), ("impose", "conditions"), ("level", "level"),
+                       ("g2_scale", "g2_scale"), ("solver", "solver")):
+        value = getattr(args, flag)
+        if value is not None:
+            changes[name] = value
+    for flag, name in (("mu_k", "mu_K"), ("mu_g", "mu_G")):
+        value = getattr(args, flag)
+        if value is not None:
+            changes[name] = value if value > 0 else None
+    if args.full_v3:
+        changes["structured_L"] = False
+    if args.no_analysis:
+        changes["certification"] = None
+    return dataclasses.replace(base, **changes)
+
+
+def _cmd_synthesize(args: argparse.Namespace) -> int:
+    from twin.gains import gains_to_dict
+    from twin.io import write_json
+    from twin.params import PlantParams, load_scenario
+    from twin.synthesis import synthesize
+
+    scenario = load_scenario(f"paper-{args.disturbance}")
+    variant = args.plant if args.plant is not None else scenario.plant.variant
+    plant = (scenario.plant if variant == scenario.plant.variant
+             else PlantParams.for_variant(variant))
+    if args.no_gravity:
+        plant = dataclasses.replace(plant, gravity=False)
+    params = synthesis_params_from_args(args)
+    gains = synthesize(plant, scenario.disturbance, params, reference=scenario.reference,
+                       x0=scenario.simulation.x0)
+    out = Path(args.out) if args.out else Path("twin-runs") / "synthesize" / \
+        f"gains-{args.disturbance}.json"
+    write_json(out, gains_to_dict(gains))
+    if not args.quiet:
+        print(_format_synthesis(gains, plant, args.disturbance))
+    print(f"gains written to {out}")
+    return EXIT_OK
+
+
+def _format_synthesis(gains, plant, case: str) -> str:
+    import numpy as np
+
+    from twin.gains import paper_gains
+    from twin.synthesis import gain_report
+
+    info = gains.info
+
+    def vec(v) -> str:
+        return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+    def eigs(pairs) -> str:
+        return "[" + ", ".join(f"{re:.4g}{im:+.4g}j" if im else f"{re:.4g}"
+                               for re, im in pairs) + "]"
+
+    rep = info["verification"]["eigenvalues"]
+    L = np.asarray(gains.L)
+    structured = not np.any(np.delete(L, 4, axis=1))
+    lines = [
+        f"synthesize {gains.name}: plant {plant.variant} (gravity "
+        f"{'on' if plant.gravity else 'off'}), mode {info['mode']}, coordinates "
+        f"{gains.coordinates}",
+        f"  status        {info['status']} ({info['solver']}), {info['iterations']} solves, "
+        f"{info['solve_time_s']:.2f} s solving, {info['total_time_s']:.2f} s total",
+        "  margins       " + "  ".join(f"{k} {v:.4g}" for k, v in info["margins"].items()),
+        f"  K_P           {vec(gains.K_P)}",
+        f"  K_I           {gains.K_I:.4g}",
+        ("  L[:, 5]       " + vec(L[:, 4]) + " (other columns 0)") if structured
+        else "  L             " + "; ".join(vec(r) for r in L),
+        f"  G1            {vec(gains.G1)}",
+        f"  eig(A*+B*K)   {eigs(rep['eig_AK'])}",
+        f"  eig(M1+LB*M2) {eigs(rep['eig_observer'])}",
+        f"  max Re eig(A*+B*G1) {rep['max_re_AG']:.4g}",
+        f"  claim         {info['claim'].split(':')[0]}",
+    ]
+    cert = info.get("certification")
+    if cert is not None and cert.get("applicable"):
+        s = cert["summary"]
+
+        def num(v, unit=""):
+            return "not solved (see statuses)" if v is None else f"{v:.4g}{unit}"
+        lines.append(
+            "  certification (measured): 4-vertex Lyapunov "
+            f"{'holds' if s['lyapunov_4_vertices'] else 'fails'}; max|G rho| on invariant E "
+            f"{num(s['max_abs_G_rho_on_E'])} (<= 1 needed); |x2| bound on E with rho0 "
+            f"{num(s['x2_bound_on_E'], ' rad/s')} (<= {cert['assumptions']['x2d']:g}); "
+            f"Theorem-2 certificate {'found' if s['theorem2_certificate'] else 'none'}")
+    printed = gain_report(paper_gains(case), plant)
+    lines.append(
+        f"  printed gains paper-{case} on this plant: max Re eig(A*+B*K) "
+        f"{printed['max_re_AK']:+.4g}, max Re eig(A*+B*G1) {printed['max_re_AG']:+.4g}, "
+        f"eig(M1+LB*M2) {eigs(printed['eig_observer'])}, L B* = {vec(printed['LB'])}")
+    return "\n".join(lines)
+
+
+_EXTRA_COMMANDS.append(_register_synthesize)
+# ========================================================================================
+# end of twin synthesize
+# ========================================================================================
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -258,6 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="compiled loop (numba) instead of the Python one [default: compiled "
                         "when numba is installed, the controller is the DOBC and the engine "
                         "is reference or mujoco]")
+    _add_rerun_options(p)
     p.set_defaults(handler=_cmd_simulate)
 
     for register in _EXTRA_COMMANDS:
@@ -392,6 +623,80 @@ def _register_crosscheck(sub: argparse._SubParsersAction) -> None:
 _EXTRA_COMMANDS.append(_register_crosscheck)
 # ========================================================================================
 # end of twin crosscheck block
+# ========================================================================================
+
+
+# ========================================================================================
+# twin reproduce
+# ========================================================================================
+README_START = "<!-- verdicts:start (generated by `twin reproduce --readme README.md`) -->"
+README_END = "<!-- verdicts:end -->"
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import base64
+
+    from twin.io import write_json, write_text, write_with
+    from twin.plotting import figure_set
+    from twin.progress import Progress
+    from twin.reproduce import readme_section, render_html, render_markdown, reproduce
+
+    out = Path(args.out) if args.out else Path("twin-runs") / "reproduce"
+    bar = Progress("reproduce", quiet=args.quiet)
+    engines = tuple(e for e in args.engines.split(",") if e)
+    rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
+    md_figs: dict[str, list[str]] = {}
+    html_figs: dict[str, list[tuple[str, str]]] = {}
+    if not args.no_plots:
+        fig_bar = Progress("figures", quiet=args.quiet)
+        runs = [r for r in rep.runs if r.trajectory is not None and r.trajectory.t.size > 1]
+        for i, r in enumerate(runs):
+            for name, fig in figure_set(r.trajectory).items():
+                rel = f"figures/{r.spec.key}/{name}.png"
+                path = write_with(out / rel, lambda p, fig=fig: fig.savefig(
+                    p, format="png", dpi=80 if args.quick else 100))
+                md_figs.setdefault(r.spec.key, []).append(rel)
+                html_figs.setdefault(r.spec.key, []).append(
+                    (name, base64.b64encode(path.read_bytes()).decode("ascii")))
+            fig_bar((i + 1) / len(runs))
+    write_json(out / "verdicts.json", rep.verdicts())
+    write_text(out / "report.md", render_markdown(rep, md_figs))
+    write_text(out / "report.html", render_html(rep, html_figs))
+    if args.readme:
+        readme = Path(args.readme)
+        text = readme.read_text(encoding="utf-8") if readme.exists() else ""
+        if README_START not in text or README_END not in text:
+            raise ConfigError(f"--readme file must contain the markers {README_START!r} and "
+                              f"{README_END!r}; got {str(readme)!r} without them")
+        head, rest = text.split(README_START, 1)
+        _, tail = rest.split(README_END, 1)
+        write_text(readme, head + README_START + "\n" + readme_section(rep.verdicts())
+                   + README_END + tail)
+    c = rep.counts()
+    if not args.quiet:
+        print(f"{c['reproduced']} reproduced, {c['not reproduced']} not reproduced, "
+              f"{c['not checkable']} not checkable")
+    print(f"report written to {out / 'report.md'} and {out / 'report.html'}")
+    return EXIT_OK
+
+
+def _register_reproduce(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="audit every printed claim of the paper (report)")
+    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/reproduce]")
+    p.add_argument("--quick", action="store_true",
+                   help="shortened runs (printed gains 5 s, synthesized 30 s)")
+    p.add_argument("--engines", default="reference,mujoco",
+                   help="engines of the synthesized-gain runs [reference,mujoco]")
+    p.add_argument("--readme", metavar="FILE",
+                   help="also rewrite the verdicts section of this README")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress")
+    p.set_defaults(handler=_cmd_reproduce)
+
+
+_EXTRA_COMMANDS.append(_register_reproduce)
+# ========================================================================================
+# end of twin reproduce block
 # ========================================================================================
 
 
