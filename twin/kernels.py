@@ -45,8 +45,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
-import marshal
 import uuid
+from types import CodeType
 from typing import Any
 
 import numba
@@ -84,9 +84,18 @@ __all__ = [
 _JIT_OPTIONS = {"cache": True, "nogil": True, "inline": "always"}
 
 
+def _code_bytes(code: CodeType) -> bytes:
+    """A canonical serialisation of a code object (``marshal`` output depends on refcounts)."""
+    parts = [code.co_code, repr((code.co_names, code.co_varnames, code.co_freevars,
+                                 code.co_cellvars)).encode()]
+    for c in code.co_consts:
+        parts.append(_code_bytes(c) if isinstance(c, CodeType) else repr(c).encode())
+    return b"\x00".join(parts)
+
+
 def _content_digest(f) -> str:
     """A digest of what ``f`` compiles to: bytecode, closure cells, global constants."""
-    h = hashlib.sha256(marshal.dumps(f.__code__))
+    h = hashlib.sha256(_code_bytes(f.__code__))
 
     def feed(v: Any) -> None:
         if isinstance(v, Dispatcher | _Intrinsic):
@@ -124,7 +133,7 @@ _F64P = types.CPointer(types.float64)
 def _stable_intrinsic(defn):
     """``numba.extending.intrinsic`` with a uuid derived from the definition (see :func:`jit`)."""
     fn = intrinsic(defn)
-    digest = hashlib.sha256(marshal.dumps(defn.__code__)).digest()[:16]
+    digest = hashlib.sha256(_code_bytes(defn.__code__)).digest()[:16]
     with contextlib.suppress(AttributeError, AssertionError):
         fn._set_uuid(str(uuid.UUID(bytes=digest)))
     return fn
@@ -320,7 +329,17 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
 # compiled pieces (restricted style; compiled only)
 # ----------------------------------------------------------------------------------------
 def build_views(jit_fn):
-    """``dobc_views(buf) -> (mem, chi, eps_hat, aleph_hat, work, co)`` over a run buffer."""
+    """``dobc_views(buf) -> (mem, chi, eps_hat, aleph_hat, work, co)`` over a run buffer.
+
+    The 2-D blocks are made with ``carray`` at their address rather than ``reshape``
+    (numba's reshape goes through a C helper: ~0.1 µs per call for the six blocks, which
+    the MuJoCo callback would pay every step).
+    """
+
+    def block(buf, o, rows, cols):
+        return numba.carray(_address_f64(buf.ctypes.data + 8 * o), (rows, cols))
+
+    block = jit_fn(block)
 
     def dobc_views(buf):
         n = int(buf[H_N_EPS])
@@ -331,7 +350,7 @@ def build_views(jit_fn):
         o += 6
         eps_hat = buf[o:o + n]
         o += n
-        aleph_hat = buf[o:o + n * n].reshape((n, n))
+        aleph_hat = block(buf, o, n, n)
         o += n * n
         work = buf[o:o + 2 * n]
         o += 2 * n
@@ -341,19 +360,19 @@ def build_views(jit_fn):
         o += 6
         M2 = buf[o:o + n]
         o += n
-        Fo = buf[o:o + n * n].reshape((n, n))
+        Fo = block(buf, o, n, n)
         o += n * n
         LB = buf[o:o + n]
         o += n
-        Lm = buf[o:o + 6 * n].reshape((n, 6))
+        Lm = block(buf, o, n, 6)
         o += 6 * n
-        Lp = buf[o:o + 6 * n].reshape((n, 6))
+        Lp = block(buf, o, n, 6)
         o += 6 * n
         LCh = buf[o:o + n]
         o += n
         LCbar = buf[o:o + n]
         o += n
-        P2 = buf[o:o + n * n].reshape((n, n))
+        P2 = block(buf, o, n, n)
         o += n * n
         co = DobcCoefficients(K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, buf[o],
                               buf[o + 1], int(buf[o + 2]), buf[o + 3], buf[o + 4], buf[o + 5],
@@ -429,7 +448,8 @@ def _build_reference_kernel(jit_fn):
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        rco = ReferenceStepCoefficients(buf[H_REF:H_REF + 25].reshape((5, 5)),
+        rco = ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * H_REF),
+                                                     (5, 5)),
                                         buf[H_REF + 25:H_REF + 30], buf[H_REF + 30:H_REF + 35],
                                         buf[H_REF + 35], buf[H_REF + 36])
         x = buf[H_X:H_X + 5]
