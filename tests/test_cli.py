@@ -125,3 +125,32 @@ def test_atomic_outputs_get_the_usual_file_mode(tmp_path):
     finally:
         os.umask(old)
     assert path.stat().st_mode & 0o777 == 0o644  # not mkstemp's private 0600
+
+
+def test_no_fast_runs_the_python_loop_and_fast_the_compiled_one(tmp_path, monkeypatch):
+    pytest.importorskip("numba", reason="the compiled path needs numba (twin[fast])")
+    import twin.fast
+    import twin.simulate
+
+    calls = {"python": 0}
+    loop = twin.simulate._loop
+
+    def counting_loop(*args, **kwargs):
+        calls["python"] += 1
+        return loop(*args, **kwargs)
+
+    def no_compiled(*_args, **_kwargs):
+        raise AssertionError("--no-fast must not run the compiled path")
+
+    monkeypatch.setattr(twin.simulate, "_loop", counting_loop)
+    with monkeypatch.context() as m:
+        m.setattr(twin.fast, "run", no_compiled)
+        assert main(["simulate", *QUICK, "--no-fast", "--no-plots", "--out",
+                     str(tmp_path / "py")]) == 0
+    assert calls["python"] == 1
+    assert json.loads((tmp_path / "py" / "summary.json").read_text())["path"] == "python"
+    assert main(["simulate", *QUICK, "--fast", "--no-plots", "--out", str(tmp_path / "c")]) == 0
+    assert calls["python"] == 1  # the compiled run did not enter the Python loop
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert summary["path"] == "compiled"
+    assert summary["jit_s"] >= 0.0

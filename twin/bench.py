@@ -40,6 +40,7 @@ Benchmarks measure; they never assert. Acceptance thresholds are reported, not e
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
 import platform
@@ -217,21 +218,25 @@ def run_bench(config: BenchConfig | None = None, *,
             return wall / ref_batch.scenario_steps * 1e6
         return run
 
-    def mj_batch_run() -> float:
-        res = fast.simulate_batch(mj_scen, gains=gains, threads=cfg.threads)
-        return res[0].extras["batch_wall_s"] / mj_steps * 1e6
+    def mj_batch_run(threads: int) -> Callable[[], float]:
+        def run() -> float:
+            res = fast.simulate_batch(mj_scen, gains=gains, threads=threads)
+            return res[0].extras["batch_wall_s"] / mj_steps * 1e6
+        return run
 
+    # bare and compiled MuJoCo run back to back in each repeat: their ratio is the headline
     rows: dict[str, Callable[[], float]] = {
         "bare mj_step (C loop)": bare_c,
+        "mujoco closed loop, compiled": closed("mujoco", True),
         "bare mj_step (Python loop)": bare_py,
         "mujoco closed loop, python": closed("mujoco", False),
-        "mujoco closed loop, compiled": closed("mujoco", True),
         "reference closed loop, python": closed("reference", False),
         "reference closed loop, compiled": closed("reference", True),
         f"reference batch N={cfg.batch_n}, 1 thread": ref_batch_run(1),
         f"reference batch N={cfg.batch_n}, {cfg.threads} threads": ref_batch_run(cfg.threads),
+        f"mujoco batch N={cfg.mujoco_batch_n}, mujoco.batch, 1 thread": mj_batch_run(1),
         f"mujoco batch N={cfg.mujoco_batch_n}, mujoco.batch, {cfg.threads} threads":
-            mj_batch_run,
+            mj_batch_run(cfg.threads),
     }
     samples: dict[str, list[float]] = {k: [] for k in rows}
     for r in range(cfg.repeats):
@@ -239,13 +244,14 @@ def run_bench(config: BenchConfig | None = None, *,
         for name, task in rows.items():
             samples[name].append(task())
     bare = statistics.median(samples["bare mj_step (C loop)"])
+    bare_min = min(samples["bare mj_step (C loop)"])
     table = []
     for name, vals in samples.items():
         us = statistics.median(vals)
         table.append({"name": name, "available": True, "unit": "us/step",
-                      "us_per_step": us, "msteps_per_s": 1.0 / us,
-                      "ratio_to_bare": bare / us, "samples": vals,
-                      "spread": [min(vals), max(vals)]})
+                      "us_per_step": us, "us_per_step_min": min(vals),
+                      "msteps_per_s": 1.0 / us, "ratio_to_bare": bare / us,
+                      "ratio_to_bare_of_minima": bare_min / min(vals), "samples": vals})
     table.append(_synthesis_row(base, say))
     table.append(_rerun_row(single["mujoco"], gains, n, bare, say))
     jit = {"this_process_s": jit_here}
@@ -260,8 +266,8 @@ def run_bench(config: BenchConfig | None = None, *,
         say("JIT: cached load in a fresh interpreter")
         jit["cached"] = _jit_subprocess(None)
     by_name = {row["name"]: row for row in table}
-    mj_ratio = by_name["mujoco closed loop, compiled"]["ratio_to_bare"]
-    batch_ms = by_name[f"reference batch N={cfg.batch_n}, 1 thread"]["msteps_per_s"]
+    mj_row = by_name["mujoco closed loop, compiled"]
+    batch_row = by_name[f"reference batch N={cfg.batch_n}, 1 thread"]
     load_after = _load()
     cpus = os.cpu_count() or 1
     busy = max((v[0] for v in (load_before, load_after) if v), default=0.0)
@@ -280,9 +286,11 @@ def run_bench(config: BenchConfig | None = None, *,
         "batch_preparation_s": prep_s,
         "jit": jit,
         "acceptance": {
-            "mujoco_compiled_ratio_to_bare": mj_ratio,
+            "mujoco_compiled_ratio_to_bare": mj_row["ratio_to_bare"],
+            "mujoco_compiled_ratio_to_bare_of_minima": mj_row["ratio_to_bare_of_minima"],
             "mujoco_compiled_ratio_target": ACCEPT_MUJOCO_RATIO,
-            "reference_batch_msteps_per_s_1_thread": batch_ms,
+            "reference_batch_msteps_per_s_1_thread": batch_row["msteps_per_s"],
+            "reference_batch_msteps_per_s_1_thread_best": 1.0 / batch_row["us_per_step_min"],
             "reference_batch_msteps_target": ACCEPT_BATCH_MSTEPS,
             "batch_n": cfg.batch_n,
         },
@@ -305,7 +313,7 @@ def _not_available(name: str, why: str) -> dict[str, Any]:
 def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
     name = "synthesis time"
     try:
-        from twin import synthesis
+        synthesis = importlib.import_module("twin.synthesis")
     except ImportError as e:
         return _not_available(name, f"twin.synthesis is not importable ({e})")
     synthesize = getattr(synthesis, "synthesize", None)
@@ -325,7 +333,7 @@ def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
 def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str, Any]:
     name = "Rerun save overhead"
     try:
-        from twin import recording
+        recording = importlib.import_module("twin.recording")
     except ImportError as e:
         return _not_available(name, f"twin.recording is not importable ({e})")
     save = getattr(recording, "save_trajectory", None)
@@ -346,7 +354,7 @@ def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str,
     us = secs / n * 1e6
     return {"name": name, "available": True, "unit": "us/step", "us_per_step": us,
             "seconds": secs, "samples_saved": int(traj.t.size),
-            "ratio_to_loop": us / (traj.wall_time / n * 1e6), "ratio_to_bare": bare / us}
+            "ratio_to_compiled_loop": us / (traj.wall_time / n * 1e6)}
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -358,17 +366,22 @@ def format_report(report: dict[str, Any]) -> str:
              f"{mach['mujoco']}, numba {mach['numba']}, {mach['cpus']} CPUs, load "
              f"{mach['loadavg_before']} -> {mach['loadavg_after']}"
              f"{' (LOADED machine: numbers are pessimistic)' if mach['loaded'] else ''}",
-             f"{'what':58s} {'µs/step':>9s} {'M/s':>7s} {'×bare':>6s}"]
+             f"{'what':54s} {'µs/step':>8s} {'(best)':>8s} {'M/s':>6s} {'×bare':>6s}"]
     for row in report["rows"]:
+        name = row["name"]
         if not row.get("available"):
-            lines.append(f"{row['name']:58s} not available: {row['reason']}")
+            lines.append(f"{name:54s} not available: {row['reason']}")
         elif "error" in row:
-            lines.append(f"{row['name']:58s} failed: {row['error']}")
+            lines.append(f"{name:54s} failed: {row['error']}")
         elif row["unit"] == "s":
-            lines.append(f"{row['name']:58s} {row['seconds']:9.3f} s")
+            lines.append(f"{name:54s} {row['seconds']:8.3f} s")
+        elif "ratio_to_compiled_loop" in row:
+            lines.append(f"{name:54s} {row['us_per_step']:8.3f} {'':8s} {'':6s} {'':6s} "
+                         f"({row['seconds']:.2f} s for {row['samples_saved']} samples, "
+                         f"{row['ratio_to_compiled_loop']:.1f}x the compiled loop)")
         else:
-            lines.append(f"{row['name']:58s} {row['us_per_step']:9.3f} "
-                         f"{1.0 / row['us_per_step']:7.2f} {row['ratio_to_bare']:6.2f}")
+            lines.append(f"{name:54s} {row['us_per_step']:8.3f} {row['us_per_step_min']:8.3f} "
+                         f"{1.0 / row['us_per_step']:6.2f} {row['ratio_to_bare']:6.2f}")
     jit = report["jit"]
 
     def secs(d: dict) -> str:
@@ -382,8 +395,11 @@ def format_report(report: dict[str, Any]) -> str:
     lines.append(f"JIT cold compile: {secs(jit['cold'])}")
     lines.append(f"JIT cached load:  {secs(jit['cached'])}")
     acc = report["acceptance"]
-    lines.append(f"acceptance: compiled MuJoCo {acc['mujoco_compiled_ratio_to_bare']:.2f}x bare "
-                 f"(target >= {acc['mujoco_compiled_ratio_target']}); reference batch "
-                 f"N={acc['batch_n']} {acc['reference_batch_msteps_per_s_1_thread']:.1f} M "
-                 f"scenario-steps/s on 1 thread (target >= {acc['reference_batch_msteps_target']})")
+    lines.append(f"acceptance (medians; best-of in brackets): compiled MuJoCo "
+                 f"{acc['mujoco_compiled_ratio_to_bare']:.2f}x bare "
+                 f"({acc['mujoco_compiled_ratio_to_bare_of_minima']:.2f}x) (target >= "
+                 f"{acc['mujoco_compiled_ratio_target']}); reference batch N={acc['batch_n']} "
+                 f"{acc['reference_batch_msteps_per_s_1_thread']:.1f} M scenario-steps/s on 1 "
+                 f"thread ({acc['reference_batch_msteps_per_s_1_thread_best']:.1f}) (target >= "
+                 f"{acc['reference_batch_msteps_target']})")
     return "\n".join(lines)

@@ -1,0 +1,62 @@
+"""``twin bench``: the promised rows and files (structure only; benchmarks never assert times)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import pytest
+
+pytest.importorskip("numba", reason="twin bench measures the compiled paths (twin[fast])")
+
+from twin import bench
+from twin.cli import main
+from twin.params import load_scenario
+
+PROMISED = ("bare mj_step (C loop)", "bare mj_step (Python loop)",
+            "mujoco closed loop, python", "mujoco closed loop, compiled",
+            "reference closed loop, python", "reference closed loop, compiled",
+            "reference batch N=1000, 1 thread", "reference batch N=1000, 2 threads",
+            "synthesis time", "Rerun save overhead")
+
+
+def test_bench_quick_writes_bench_json_with_the_promised_rows(tmp_path, capsys):
+    assert main(["bench", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "bench.json").read_text())
+    assert report["format"] == "twin-bench/1"
+    assert report["quick"] is True
+    rows = {r["name"]: r for r in report["rows"]}
+    for name in PROMISED:
+        assert name in rows, name
+    assert any(n.startswith("mujoco batch") and "mujoco.batch" in n for n in rows)
+    for row in report["rows"]:
+        if row.get("available") and row.get("unit") == "us/step" and "error" not in row:
+            assert math.isfinite(row["us_per_step"])
+            assert row["us_per_step"] > 0.0
+        elif not row.get("available"):
+            assert row["reason"]
+    assert set(report["jit"]) >= {"cold", "cached", "this_process_s"}
+    assert report["jit"]["cold"] == {"skipped": "--quick"}
+    for key in ("mujoco_compiled_ratio_to_bare", "reference_batch_msteps_per_s_1_thread"):
+        assert math.isfinite(report["acceptance"][key])
+    assert {"cpus", "loadavg_before", "loaded"} <= set(report["machine"])
+    out = capsys.readouterr().out
+    assert "mujoco closed loop, compiled" in out
+    assert "results written to" in out
+
+
+def test_optional_rows_say_not_available_when_their_module_is_missing(monkeypatch):
+    monkeypatch.setitem(sys.modules, "twin.synthesis", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "twin.recording", None)
+    s = load_scenario("paper-ah")
+    syn = bench._synthesis_row(s, lambda _m: None)
+    rr = bench._rerun_row(s, None, 1, 1.0, lambda _m: None)
+    assert (syn["available"], rr["available"]) == (False, False)
+    assert "twin.synthesis" in syn["reason"]
+    assert "twin.recording" in rr["reason"]
+
+
+def test_bench_rejects_bad_repeats(capsys):
+    assert main(["bench", "--quick", "--repeats", "0"]) == 2
+    assert "--repeats must be >= 1" in capsys.readouterr().err
