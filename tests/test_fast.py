@@ -263,3 +263,17 @@ def test_compiled_path_reproduces_a_long_python_run(gains, engine):
     s = with_sim(load_scenario("paper-ah"), engine=engine, duration=20.0)
     assert _max_rel_diff(simulate(s, gains=gains, fast=False),
                          simulate(s, gains=gains, fast=True)) <= ORACLE_RTOL
+
+
+def test_concurrent_compiled_mujoco_runs_share_the_callback(base, gains):
+    from concurrent.futures import ThreadPoolExecutor
+
+    s = with_sim(base, engine="mujoco", duration=0.3)
+    alone = simulate(s, gains=gains, fast=True)
+    with ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(lambda _i: simulate(s, gains=gains, fast=True), range(4)))
+    for r in runs:
+        assert _max_rel_diff(alone, r) == 0.0
+    import mujoco
+
+    assert mujoco.get_mjcb_control() is None  # the last run uninstalled it

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import threading
 from collections.abc import Iterator, Sequence
 from typing import Any, NamedTuple
 
@@ -150,20 +151,38 @@ def native_layout(model: mujoco.MjModel, data: mujoco.MjData) -> NativeLayout:
     return NativeLayout(time=time_off, nuserdata=nud_off, **offsets)
 
 
+_INSTALL_LOCK = threading.Lock()
+_installed: list[Any] = []  # [callback, depth, previous] while installed by this module
+
+
 @contextlib.contextmanager
 def control_callback(callback: Any) -> Iterator[None]:
     """Install ``callback`` (a native function, e.g. a numba cfunc's ``.ctypes``) as
     ``mjcb_control`` for the block, then restore the previous callback.
 
     The callback is process-global: while the block runs, every ``mj_step`` and
-    ``mj_forward`` in the process calls it.
+    ``mj_forward`` in the process calls it. Nested or concurrent blocks (threads) with the
+    same callback share one installation, removed when the last block exits; a different
+    callback while one is installed raises ConfigError.
     """
-    previous = mujoco.get_mjcb_control()
-    mujoco.set_mjcb_control(callback)
+    with _INSTALL_LOCK:
+        if _installed:
+            if _installed[0] is not callback:
+                raise ConfigError("control_callback must not install a second native "
+                                  "mjcb_control while another is installed")
+            _installed[1] += 1
+        else:
+            previous = mujoco.get_mjcb_control()
+            mujoco.set_mjcb_control(callback)
+            _installed[:] = [callback, 1, previous]
     try:
         yield
     finally:
-        mujoco.set_mjcb_control(previous)
+        with _INSTALL_LOCK:
+            _installed[1] -= 1
+            if _installed[1] == 0:
+                mujoco.set_mjcb_control(_installed[2])
+                _installed.clear()
 
 
 def step(engine: MujocoEngine, nstep: int) -> None:
