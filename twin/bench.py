@@ -3,12 +3,14 @@
 Every row runs the default scenario (``paper-ah``: consistent plant, dt = 1e-4 s, controller
 sampled every physics step, AH disturbance) with a working DOBC design
 (:func:`twin.baselines.lqr_observer_gains`), in one process. Each repeat runs every row once
-(interleaved, so a change in machine load hits all rows alike); the report keeps the medians
-and the spread. Rows:
+(interleaved, so a change in machine load hits all rows alike), after one untimed warm-up
+pass; the report keeps the medians, the best runs and every sample. Rows:
 
 ``bare mj_step (C loop)``
     ``mj_step(m, d, nstep=n)`` on the compiled path's own model: the limit the MuJoCo closed
-    loop is compared with (the *throughput ratio* of a row is bare µs / row µs).
+    loop is compared with. The *throughput ratio* of a row is bare µs / row µs, taken per
+    repeat (the two ran seconds apart, so a change of machine load hits both) and reported
+    as the median over repeats; the ratio of the medians and of the best runs are kept too.
 ``bare mj_step (Python loop)``
     ``n`` Python calls of ``mj_step`` (the anchor in FACTS.md).
 ``mujoco closed loop, python`` / ``compiled``
@@ -239,19 +241,26 @@ def run_bench(config: BenchConfig | None = None, *,
             mj_batch_run(cfg.threads),
     }
     samples: dict[str, list[float]] = {k: [] for k in rows}
+    say("warm-up pass (not timed)")
+    for task in rows.values():
+        task()
     for r in range(cfg.repeats):
         say(f"repeat {r + 1}/{cfg.repeats}")
         for name, task in rows.items():
             samples[name].append(task())
-    bare = statistics.median(samples["bare mj_step (C loop)"])
-    bare_min = min(samples["bare mj_step (C loop)"])
+    bare_samples = samples["bare mj_step (C loop)"]
+    bare = statistics.median(bare_samples)
     table = []
     for name, vals in samples.items():
         us = statistics.median(vals)
+        # paired: bare and the row ran in the same repeat, so a load change hits both
+        paired = statistics.median(b / v for b, v in zip(bare_samples, vals, strict=True))
         table.append({"name": name, "available": True, "unit": "us/step",
                       "us_per_step": us, "us_per_step_min": min(vals),
-                      "msteps_per_s": 1.0 / us, "ratio_to_bare": bare / us,
-                      "ratio_to_bare_of_minima": bare_min / min(vals), "samples": vals})
+                      "msteps_per_s": 1.0 / us, "ratio_to_bare": paired,
+                      "ratio_of_medians_to_bare": bare / us,
+                      "ratio_to_bare_of_minima": min(bare_samples) / min(vals),
+                      "samples": vals})
     table.append(_synthesis_row(base, say))
     table.append(_rerun_row(single["mujoco"], gains, n, bare, say))
     jit = {"this_process_s": jit_here}
@@ -395,7 +404,7 @@ def format_report(report: dict[str, Any]) -> str:
     lines.append(f"JIT cold compile: {secs(jit['cold'])}")
     lines.append(f"JIT cached load:  {secs(jit['cached'])}")
     acc = report["acceptance"]
-    lines.append(f"acceptance (medians; best-of in brackets): compiled MuJoCo "
+    lines.append(f"acceptance (paired medians; best runs in brackets): compiled MuJoCo "
                  f"{acc['mujoco_compiled_ratio_to_bare']:.2f}x bare "
                  f"({acc['mujoco_compiled_ratio_to_bare_of_minima']:.2f}x) (target >= "
                  f"{acc['mujoco_compiled_ratio_target']}); reference batch N={acc['batch_n']} "
