@@ -177,7 +177,7 @@ def test_divergence_stops_both_paths_alike(base, gains, engine):
 def test_dobc_controller_baselines_compile_too(base, gains, name):
     s = with_sim(base, duration=0.5)
     py = simulate(s, gains=gains, controller=make_controller(name, s, gains), fast=False)
-    cc = simulate(s, gains=gains, controller=make_controller(name, s, gains))
+    cc = simulate(s, gains=gains, controller=make_controller(name, s, gains), fast=True)
     assert cc.extras["path"] == "compiled"
     assert cc.controller == name
     assert _max_rel_diff(py, cc) <= ORACLE_RTOL
@@ -193,6 +193,16 @@ def test_other_controllers_and_engines_fall_back_or_refuse(base, gains):
     assert not choice.compiled
     assert "dcmotor" in choice.reason
     assert simulate(dc, gains=gains).extras["path"] == "python"
+
+
+def test_auto_mode_compiles_long_runs_only(base):
+    long = with_sim(base, duration=fast.AUTO_MIN_STEPS * base.simulation.dt)
+    short = with_sim(base, duration=0.5 * fast.AUTO_MIN_STEPS * base.simulation.dt)
+    assert fast.choose_path(long).compiled
+    choice = fast.choose_path(short)
+    assert not choice.compiled
+    assert "short run" in choice.reason
+    assert fast.choose_path(short, fast=True).compiled
 
 
 def test_without_numba_the_python_path_runs_with_the_reason(base, gains, monkeypatch):

@@ -486,8 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
                    help="compiled loop (numba) instead of the Python one [default: compiled "
-                        "when numba is installed, the controller is the DOBC and the engine "
-                        "is reference or mujoco]")
+                        "when numba is installed, the controller is the DOBC, the engine is "
+                        "reference or mujoco and the run has >= 50000 steps]")
     _add_rerun_options(p)
     p.set_defaults(handler=_cmd_simulate)
 

@@ -66,6 +66,10 @@ __all__ = [
 COMPILED_ENGINES = ("reference", "mujoco")
 #: Progress and chunk callbacks are served between segments of about this fraction of a run.
 _SEGMENT_FRACTION = 0.01
+#: ``fast=None`` compiles only runs of at least this many physics steps: below it the Python
+#: loop (~10 µs a step) finishes before numba is imported and the cached kernels are loaded
+#: (~0.5 s measured; a first, uncached compile takes ~8 s).
+AUTO_MIN_STEPS = 50_000
 #: Memory a batch group may take for σ2 and the records (groups run one after another). [B]
 _GROUP_BYTES = 256 * 2**20
 
@@ -138,12 +142,17 @@ def choose_path(scenario: Scenario, *, engine=None, controller=None, fast: bool 
     if controller is not None:
         n_eps = controller.n_eps
     why = _unsupported(scenario, engine, controller, n_eps)
-    if why is None:
-        return PathChoice(True, "numba is installed, the controller is the DOBC and the engine "
-                                "has a compiled path")
-    if fast:
-        raise ConfigError(f"the compiled path (--fast) must be able to run this case; {why}")
-    return PathChoice(False, why)
+    if why is not None:
+        if fast:
+            raise ConfigError(f"the compiled path (--fast) must be able to run this case; {why}")
+        return PathChoice(False, why)
+    n_steps = scenario.simulation.n_steps
+    if fast is None and n_steps < AUTO_MIN_STEPS:
+        return PathChoice(False, f"a short run ({n_steps} < {AUTO_MIN_STEPS} steps) finishes "
+                                 "sooner in Python than the compiled kernels load; --fast "
+                                 "forces them")
+    return PathChoice(True, "numba is installed, the controller is a DobcController and the "
+                            "engine has a compiled path")
 
 
 def mujoco_engine(plant: Plant, dt: float, n_eps: int = 2, **options):

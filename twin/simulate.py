@@ -139,9 +139,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     fast
         Run the compiled path of :mod:`twin.fast` (the same loop without Python per step):
         ``True`` requires it, ``False`` runs this module's Python loop (the oracle), ``None``
-        (default) compiles when numba is installed, the controller is the DOBC and the engine
-        supports it (controllers of type :class:`twin.controller.DobcController`, i.e. the
-        DOBC, ``k-only`` and ``lqr``, compile; other baselines do not).
+        (default) compiles when numba is installed, the controller is a
+        :class:`twin.controller.DobcController` (the DOBC, ``k-only``, ``lqr``; not PID or
+        ADRC), the engine supports it, and the run has at least
+        :data:`twin.fast.AUTO_MIN_STEPS` steps (shorter ones finish sooner in Python).
         ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
     Returns
