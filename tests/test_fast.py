@@ -136,7 +136,7 @@ def test_native_layout_is_verified_against_the_bound_arrays(base):
 
 
 def test_packed_coefficients_read_back_exactly(base, gains):
-    s = fast._setup(base, gains=gains)
+    s = fast.prepare_scenario(base, gains=gains)
     buf = np.zeros(kernels.buffer_size(s.n))
     fast._pack(buf, s)
     _, _, _, _, _, co = kernels.build_views(kernels.jit)(buf)

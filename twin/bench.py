@@ -208,7 +208,8 @@ def run_bench(config: BenchConfig | None = None, *,
     say(f"preparing {cfg.batch_n} reference scenarios")
     t = time.perf_counter()
     ref_scen = _batch_scenarios(base, cfg.batch_n, cfg.batch_duration, "reference", rng)
-    ref_batch = fast.prepare_reference_batch([fast._setup(s, gains=gains) for s in ref_scen])
+    ref_batch = fast.prepare_reference_batch([fast.prepare_scenario(s, gains=gains)
+                                              for s in ref_scen])
     prep_s = time.perf_counter() - t
     mj_scen = _batch_scenarios(base, cfg.mujoco_batch_n, cfg.mujoco_batch_duration, "mujoco",
                                rng)

@@ -57,6 +57,7 @@ __all__ = [
     "mujoco_engine",
     "numba_available",
     "prepare_reference_batch",
+    "prepare_scenario",
     "run",
     "simulate_batch",
     "warm_up",
@@ -213,7 +214,9 @@ def warm_up(engines: Sequence[str] = COMPILED_ENGINES) -> dict[str, float]:
 # one scenario, prepared
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True, eq=False)
-class _Setup:
+class PreparedScenario:
+    """A scenario ready for the compiled path (see :func:`prepare_scenario`)."""
+
     scenario: Scenario
     plant: Plant
     gains: Gains | None
@@ -232,23 +235,30 @@ class _Setup:
         return self.n_steps // self.scenario.simulation.record_steps + 1
 
 
-def _setup(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
-           disturbance=None, controller=None) -> _Setup:
+def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
+                     gains: Gains | None = None, disturbance=None,
+                     controller=None) -> PreparedScenario:
+    """Everything a compiled run of ``scenario`` needs: plant, gains, σ2, coefficients.
+
+    ``controller`` may be a :class:`twin.controller.DobcController` (its coefficients are
+    used); otherwise the DOBC of ``gains`` (default: the scenario's).
+    """
     sim = scenario.simulation
     plant = make_plant(scenario.plant) if plant is None else plant
     dist = realize_disturbance(scenario) if disturbance is None else disturbance
     if controller is not None:  # a DobcController: its coefficients, as the Python loop
-        return _Setup(scenario=scenario, plant=plant, gains=gains, dist=dist, co=controller.co,
-                      n=controller.n_eps, label=controller.name, z0=controller.z0)
+        return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist,
+                                co=controller.co, n=controller.n_eps, label=controller.name,
+                                z0=controller.z0)
     if gains is None:
         gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
     co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                            sim.control_period)
-    return _Setup(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
-                  n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0)
+    return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
+                            n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0)
 
 
-def _pack(buf: np.ndarray, s: _Setup) -> None:
+def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
     from twin import kernels
 
     sim = s.scenario.simulation
@@ -258,7 +268,7 @@ def _pack(buf: np.ndarray, s: _Setup) -> None:
                         rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0)
 
 
-def _trajectory(s: _Setup, rows: np.ndarray, engine: str, wall: float, extras: dict,
+def _trajectory(s: PreparedScenario, rows: np.ndarray, engine: str, wall: float, extras: dict,
                 start: int = 0) -> Trajectory | dict[str, np.ndarray]:
     """Rows ``start:`` as a Trajectory (``start`` = 0) or as a chunk dict (``start`` > 0)."""
     n = s.n
@@ -268,7 +278,7 @@ def _trajectory(s: _Setup, rows: np.ndarray, engine: str, wall: float, extras: d
                       controller=s.label, wall_time=wall, extras=dict(extras))
 
 
-def _chunks(s: _Setup, rows: np.ndarray, count: int, sent: int, chunk_size: int,
+def _chunks(s: PreparedScenario, rows: np.ndarray, count: int, sent: int, chunk_size: int,
             on_chunk, final: bool) -> int:
     """Send the rows recorded since ``sent`` in chunks of ``chunk_size`` (as the Python loop)."""
     n = s.n
@@ -301,7 +311,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None =
     """
     from twin.engines.reference import ReferenceEngine
 
-    s = _setup(scenario, plant=plant, gains=gains, disturbance=disturbance,
+    s = prepare_scenario(scenario, plant=plant, gains=gains, disturbance=disturbance,
                controller=controller)
     extras = {"path": "compiled", "path_reason": reason}
     if type(engine) is ReferenceEngine or (engine is None
@@ -312,7 +322,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None =
     return _run_mujoco(s, engine, progress, on_chunk, chunk_size, extras)
 
 
-def _run_reference(s: _Setup, plant: Plant, dt: float, progress, on_chunk, chunk_size,
+def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_chunk, chunk_size,
                    extras) -> Trajectory:
     from twin import kernels
     from twin.engines.reference import reference_step_coefficients
@@ -351,7 +361,7 @@ def _run_reference(s: _Setup, plant: Plant, dt: float, progress, on_chunk, chunk
     return _trajectory(s, recs[0, :count], "reference", wall, extras)
 
 
-def _run_mujoco(s: _Setup, engine, progress, on_chunk, chunk_size, extras) -> Trajectory:
+def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, extras) -> Trajectory:
     from twin import kernels
     from twin.engines import native
 
@@ -385,7 +395,7 @@ def _run_mujoco(s: _Setup, engine, progress, on_chunk, chunk_size, extras) -> Tr
                     done += nstep
                     if out[kernels.OUT_STATUS] == kernels.STATUS_DIVERGED:
                         break
-                    engine._check_warnings()  # PhysicsError, as the Python engine's state()
+                    engine.check_warnings()  # PhysicsError, as the Python engine's state()
                     if on_chunk is not None:
                         sent = _chunks(s, rec, int(out[kernels.OUT_REC_COUNT]), sent,
                                        chunk_size, on_chunk, final=False)
@@ -411,7 +421,7 @@ def _run_mujoco(s: _Setup, engine, progress, on_chunk, chunk_size, extras) -> Tr
             engine.close()
 
 
-def _pack_mujoco(ud: np.ndarray, s: _Setup, engine, sig: np.ndarray, rec: np.ndarray,
+def _pack_mujoco(ud: np.ndarray, s: PreparedScenario, engine, sig: np.ndarray, rec: np.ndarray,
                  out: np.ndarray) -> None:
     from twin import kernels
 
@@ -501,7 +511,7 @@ class ReferenceBatch:
         return bufs, time.perf_counter() - start
 
 
-def prepare_reference_batch(setups: Sequence[_Setup]) -> ReferenceBatch:
+def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatch:
     """Pack prepared scenarios for the reference kernel (σ2 and records preallocated)."""
     from twin import kernels
     from twin.engines.reference import reference_step_coefficients
@@ -537,7 +547,7 @@ def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> 
     return out
 
 
-def _mujoco_results(setups: Sequence[_Setup], threads: int, progress) -> list:
+def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) -> list:
     from twin import kernels
     from twin.engines import native
 
@@ -660,7 +670,7 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
     for engine in COMPILED_ENGINES:
         idx = [i for i, s in enumerate(scenarios) if s.simulation.engine == engine]
         for group in _groups(idx, scenarios):
-            setups = [_setup(scenarios[i], gains=gains_list[i]) for i in group]
+            setups = [prepare_scenario(scenarios[i], gains=gains_list[i]) for i in group]
             if engine == "reference":
                 batch = prepare_reference_batch(setups)
                 bufs, wall = batch.run(threads, progress)

@@ -510,6 +510,10 @@ class _MujocoMechanics(Engine):
                       self.readout)
         return x
 
+    def check_warnings(self) -> None:
+        """Raise :class:`PhysicsError` if MuJoCo has warned since the reset (unstable run)."""
+        self._check_warnings()
+
     def _check_warnings(self) -> None:
         counts = self._warnings.tolist()
         if not any(counts):

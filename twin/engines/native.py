@@ -196,11 +196,6 @@ def warning_names(counts: Sequence[int]) -> list[str]:
             if name != "mjNWARNING" and counts[int(w)]]
 
 
-def raise_if_warned(engine: MujocoEngine) -> None:
-    """Raise :class:`PhysicsError` if MuJoCo warned on ``engine`` (see the engine's check)."""
-    engine._check_warnings()
-
-
 class NativeBatch:
     """A persistent ``mujoco.batch.Batch``: simulation i runs on ``models[i]``.
 
