@@ -178,6 +178,9 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "x2d": s.reference.x2d,
         "wall_time_s": traj.wall_time,
         "real_time_factor": traj.real_time_factor if traj.wall_time > 0 else None,
+        "path": traj.extras.get("path", "python"),
+        "path_reason": traj.extras.get("path_reason"),
+        "jit_s": traj.extras.get("jit_s"),
         "twin_version": twin.__version__,
     })
     return out
@@ -200,7 +203,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     failure: SimulationError | None = None
     with _rerun_recording(args, scenario, out) as recorder:
         try:
-            traj = simulate(scenario, progress=progress, on_chunk=recorder)
+            traj = simulate(scenario, progress=progress, on_chunk=recorder, fast=args.fast)
         except SimulationError as e:
             failure = e
             if recorder is not None and e.trajectory is not None:
@@ -231,7 +234,13 @@ def _format_summary(s: dict[str, Any]) -> str:
             "real_time_factor")
     head = (f"{s['scenario']}: plant {s['plant']}, disturbance {s['disturbance']}, "
             f"gains {s['gains']}, observer {s['observer']}, engine {s['engine']}")
-    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys)])
+    path = s.get("path", "python")
+    how = f"  {'path':26s} {path}"
+    if path == "compiled" and s.get("jit_s") is not None:
+        how += f" (JIT compile or cache load {s['jit_s']:.2f} s)"
+    elif s.get("path_reason"):
+        how += f" ({s['path_reason']})"
+    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys), how])
 
 
 # ----------------------------------------------------------------------------------------
@@ -475,6 +484,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
+                   help="compiled loop (numba) instead of the Python one [default: compiled "
+                        "when numba is installed, the controller is the DOBC, the engine is "
+                        "reference or mujoco and the run has >= 50000 steps]")
     _add_rerun_options(p)
     p.set_defaults(handler=_cmd_simulate)
 
@@ -759,6 +772,48 @@ def _register_campaign(sub: argparse._SubParsersAction) -> None:
 _EXTRA_COMMANDS.append(_register_campaign)
 # ========================================================================================
 # end of twin campaign block
+# ========================================================================================
+
+
+# ========================================================================================
+# twin bench (issue 7, branch speed) -- self-contained block, registered through
+# _EXTRA_COMMANDS.
+# ========================================================================================
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from twin.bench import BenchConfig, format_report, run_bench
+    from twin.io import write_json
+
+    cfg = BenchConfig.quick() if args.quick else BenchConfig()
+    if args.repeats is not None:
+        if args.repeats < 1:
+            raise ConfigError(f"twin bench: --repeats must be >= 1; got {args.repeats}")
+        cfg = dataclasses.replace(cfg, repeats=args.repeats)
+    out = Path(args.out) if args.out else Path("twin-runs") / "bench"
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+    report = run_bench(cfg, log=log)
+    path = write_json(out / "bench.json", report)
+    print(format_report(report))
+    print(f"results written to {path}")
+    return EXIT_OK
+
+
+def _register_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure µs per physics step of every path (bench.json)")
+    p.add_argument("--quick", action="store_true",
+                   help="short rows, 3 repeats, no cold-compile subprocess (a few seconds)")
+    p.add_argument("--repeats", type=int, help="interleaved repeats per row [5; 3 with --quick]")
+    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/bench]")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(handler=_cmd_bench)
+
+
+_EXTRA_COMMANDS.append(_register_bench)
+# ========================================================================================
+# end of twin bench block
 # ========================================================================================
 
 
