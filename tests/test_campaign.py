@@ -311,7 +311,7 @@ levels = [-0.2, 0.2]
     assert main(["campaign", "--config", str(cfg), "--out", str(out), "--workers", "1",
                  "--quiet"]) == 0
     for name in ("results.csv", "results.parquet", "summary.md", "campaign.json",
-                 "boxplots.png", "success-vs-error.png"):
+                 "boxplots.png", "success-vs-error.png", "success-by-error-set.png"):
         assert (out / name).stat().st_size > 0, name
     table = pyarrow_parquet.read_table(out / "results.parquet").to_pylist()
     assert [list(r) for r in table] == [list(COLUMN_NAMES)] * 24
@@ -432,3 +432,14 @@ def test_shipped_campaigns_load_and_the_robustness_one_has_200_runs(gains_file):
     assert len(expand(load_campaign("tiny", gains=str(gains_file)))) == 8
     # without the override they use the shipped synthesized gains
     assert load_campaign("robustness").gains.name == load_campaign("tiny").gains.name == "blmi-ah"
+
+
+def test_success_by_error_set_counts_each_controller_and_set():
+    from twin.campaign import success_by_error_set
+
+    rows = [{"controller": c, "error_set": e, "success": ok}
+            for c, e, ok in (("dobc", "nominal", True), ("dobc", "ψ+20%", False),
+                             ("dobc", "ψ+20%", True), ("pid", "nominal", False))]
+    sets, grid = success_by_error_set(rows)
+    assert sets == ["nominal", "ψ+20%"]
+    assert grid == {"dobc": [(1, 1), (1, 2)], "pid": [(0, 1), (0, 0)]}

@@ -1138,6 +1138,22 @@ def success_by_error(rows: Sequence[Mapping[str, Any]], n_bins: int = 4
     return labels, {k: [(s, n) for s, n in v] for k, v in counts.items()}
 
 
+def success_by_error_set(rows: Sequence[Mapping[str, Any]]
+                         ) -> tuple[list[str], dict[str, list[tuple[int, int]]]]:
+    """(successes, runs) per controller and parameter-error set, sets in first-seen order.
+
+    Returns ``(sets, grid)`` with ``grid[controller][i]`` for ``sets[i]``: the view that
+    traces a failure to the parameter that causes it (one-at-a-time levels).
+    """
+    sets = list(dict.fromkeys(r["error_set"] for r in rows))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    grid = {c: [(sum(bool(r["success"]) for r in rows
+                     if r["controller"] == c and r["error_set"] == e),
+                 sum(r["controller"] == c and r["error_set"] == e for r in rows))
+                for e in sets] for c in controllers}
+    return sets, grid
+
+
 def _fmt(v: Any) -> str:
     if v is None:
         return "–"
@@ -1205,6 +1221,9 @@ def render_summary(result: CampaignResult) -> str:
     labels, counts = success_by_error(rows)
     err_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in counts[c])]
                 for c in counts]
+    sets, grid = success_by_error_set(rows)
+    set_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in cells)]
+                for c, cells in grid.items()]
     return "\n".join([
         *head,
         "## Per controller × disturbance class",
@@ -1221,6 +1240,10 @@ def render_summary(result: CampaignResult) -> str:
         "## Success rate against the parameter error max |δ| (runs)",
         "",
         _markdown(["controller", *labels], err_rows),
+        "",
+        "## Success rate per parameter-error set (runs)",
+        "",
+        _markdown(["controller", *sets], set_rows),
         "",
     ])
 

@@ -711,6 +711,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         load_campaign,
         run_campaign,
         success_by_error,
+        success_by_error_set,
         write_results,
     )
     from twin.io import write_with
@@ -729,14 +730,16 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     result = run_campaign(spec, out, executor=executor, progress=bar)
     written = write_results(out, result)
     if not args.no_plots:
-        from twin.plotting import campaign_box_figure, success_rate_figure
+        from twin.plotting import campaign_box_figure, success_grid_figure, success_rate_figure
 
         title = f"campaign {spec.name}: {len(result.rows)} runs, gains {spec.gains.name}"
         labels, counts = success_by_error(result.rows)
+        sets, grid = success_by_error_set(result.rows)
         for stem, fig in (
                 ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
                                                  title=title)),
-                ("success-vs-error", success_rate_figure(labels, counts, title=title))):
+                ("success-vs-error", success_rate_figure(labels, counts, title=title)),
+                ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
             written.append(write_with(out / f"{stem}.png",
                                       lambda p, fig=fig: fig.savefig(p, format="png", dpi=100)))
     if not args.quiet:

@@ -20,6 +20,7 @@ __all__ = [
     "output_figure",
     "overlay_figure",
     "states_figure",
+    "success_grid_figure",
     "success_rate_figure",
     "weights_figure",
 ]
@@ -217,5 +218,27 @@ def success_rate_figure(labels, counts, *, title: str) -> Figure:
     ax.set_ylim(-5, 105)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower left")
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def success_grid_figure(sets, grid, *, title: str) -> Figure:
+    """Success rate per controller (rows) and parameter-error set (columns), as a heat map.
+
+    ``sets`` and ``grid`` as returned by :func:`twin.campaign.success_by_error_set`; each cell
+    is annotated with successes/runs.
+    """
+    controllers = list(grid)
+    rate = np.array([[s / n if n else np.nan for s, n in grid[c]] for c in controllers])
+    fig = Figure(figsize=(max(6.0, 0.7 * len(sets) + 2), 0.5 * len(controllers) + 2),
+                 layout="constrained")
+    ax = fig.subplots()
+    im = ax.imshow(100 * rate, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+    for i, c in enumerate(controllers):
+        for j, (s, n) in enumerate(grid[c]):
+            ax.text(j, i, f"{s}/{n}" if n else "–", ha="center", va="center", fontsize=8)
+    ax.set_xticks(np.arange(len(sets)), sets, rotation=45, ha="right")
+    ax.set_yticks(np.arange(len(controllers)), controllers)
+    fig.colorbar(im, ax=ax, label="success rate [%]")
     fig.suptitle(title, fontsize=9)
     return fig
