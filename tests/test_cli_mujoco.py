@@ -106,3 +106,15 @@ def test_first_order_verdict_rejects_a_difference_that_does_not_shrink_with_dt()
     assert _first_order(0.05, {"max": 0.025})["pass"] is True  # O(h): halves with dt
     assert _first_order(0.05, {"max": 0.049})["pass"] is False  # O(1): refinement is useless
     assert _first_order(0.05, {"max": 0.005})["pass"] is False  # faster than O(h): not the model
+
+
+@pytest.mark.slow
+def test_default_crosscheck_passes_with_the_shipped_gains(tmp_path):
+    """The shipped design feeds the dcmotor's O(h) current error back: checked by its order."""
+    assert main(["crosscheck", "--no-plots", "--quiet", "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "crosscheck.json").read_text())
+    ratios = [e["first_order_ratio"] for c in report["cases"].values()
+              for p in c["pairs"].values() for e in p["channels"].values()
+              if "first_order_ratio" in e]
+    assert ratios  # the convergence path was exercised
+    assert all(1.6 <= r <= 2.5 for r in ratios)

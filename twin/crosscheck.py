@@ -313,8 +313,13 @@ def _half_step_runs(s: Scenario, gains: Gains, plant: Plant, dt: float, integrat
     return out
 
 
-def _first_order(at_h: float, at_half: dict[str, float]) -> dict[str, Any]:
-    """Convergence verdict for a dcmotor closed-loop u difference beyond its 1 % tolerance."""
+def _first_order(at_h: float, at_half: dict[str, float], channel: str = "u") -> dict[str, Any]:
+    """Convergence verdict for a dcmotor closed-loop difference beyond its tolerance.
+
+    The tolerances of :func:`tolerances` are open-loop bounds; in closed loop the controller
+    feeds the dcmotor's O(h) current error back (through u and the observer), so a channel
+    beyond its bound is checked for the order of its error instead.
+    """
     ratio = at_h / at_half["max"] if at_half["max"] > 0 else math.inf
     lo, hi = FIRST_ORDER_RATIO
     return {
@@ -322,9 +327,9 @@ def _first_order(at_h: float, at_half: dict[str, float]) -> dict[str, Any]:
         "first_order_ratio": ratio,
         "pass": bool(lo <= ratio <= hi),
         "reason": (
-            "beyond 1 % of max |u|, so checked as the dcmotor's first-order error: the "
-            "controller turns its O(h) current error into an O(h) u error, so the difference "
-            f"must halve with dt (ratio {ratio:.3g}, required {lo:g}..{hi:g})"),
+            f"beyond its open-loop bound, so {channel} is checked as the dcmotor's first-order "
+            "error: the controller feeds its O(h) current error back, so the difference must "
+            f"halve with dt (ratio {ratio:.3g}, required {lo:g}..{hi:g})"),
     }
 
 
@@ -422,10 +427,11 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
                 ok = d["max"] <= tol[ch]["value"]
                 entry[ch] = {**d, "tolerance": tol[ch]["value"], "pass": ok,
                              "reason": tol[ch]["reason"]}
-                if kind == "dcmotor" and ch == "u" and not ok and not case.startswith("open"):
+                if kind == "dcmotor" and not ok and not case.startswith("open"):
                     if half is None:
                         half = _half_step_runs(s, gains, plant, dt, integrator, progress)
-                    entry[ch].update(_first_order(d["max"], compare(half[a], half[b])["u"]))
+                    entry[ch].update(_first_order(d["max"], compare(half[a], half[b])[ch],
+                                                  ch))
                     ok = entry[ch]["pass"]
                 if not ok:
                     failures.append(f"{case}/{a}-vs-{b}/{ch}")
