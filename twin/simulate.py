@@ -14,6 +14,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 
@@ -110,7 +111,8 @@ class Trajectory:
 
 ProgressFn = Callable[[float], None]
 #: ``on_chunk(arrays)`` receives the newly recorded samples as a dict shaped like
-#: :meth:`Trajectory.arrays` (time series of the chunk only).
+#: :meth:`Trajectory.arrays` (time series of the chunk only, read-only arrays: the loop
+#: reuses them to assemble the Trajectory).
 ChunkFn = Callable[[dict[str, np.ndarray]], None]
 
 
@@ -178,9 +180,11 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
     bound = sim.divergence_limit
     sig = dist.sigma.tolist()
     eps_true = dist.eps
-    rec: list[tuple] = []
-    rec_eps_hat: list[list[float]] = []
-    rec_aleph: list[list[list[float]]] = []
+    # One flat tuple of floats per sample (the layout of _columns), converted to arrays once
+    # per chunk; the chunks already streamed are reused by _assemble.
+    rec: list[tuple[float, ...]] = []
+    chunks: list[dict[str, np.ndarray]] = []
+    flatten = chain.from_iterable
     engine.reset(sim.x0)
     sample = ctl.sample
     step = engine.step
@@ -208,8 +212,8 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
             if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
                     and abs(x[3]) < bound and abs(x[4]) < bound):
                 wall = time.perf_counter() - start
-                partial = _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
-                                    gains, engine, ctl, wall)
+                partial = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
+                                    engine, ctl, wall)
                 raise SimulationError(
                     f"simulation diverged at t = {k * dt:.6g} s: a state component left "
                     f"simulation.divergence_limit = {bound:g} or became non-finite; "
@@ -217,13 +221,11 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
                     time=k * dt, state=list(x), trajectory=partial,
                 )
             rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
-                        ctl.reference))
-            rec_eps_hat.append(list(ctl.eps_hat))
-            rec_aleph.append([list(r) for r in ctl.aleph_hat])
+                        ctl.reference, *ctl.eps_hat, *flatten(ctl.aleph_hat)))
             r_count = r_steps
             if on_chunk is not None and len(rec) - sent >= chunk_size:
-                on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario,
-                                  ctl.n_eps, sent))
+                chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
+                on_chunk(chunks[-1])
                 sent = len(rec)
         r_count -= 1
         if k < n_steps:
@@ -232,20 +234,29 @@ def _loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_s
             progress(k / n_steps)
     wall = time.perf_counter() - start
     if on_chunk is not None and len(rec) > sent:
-        on_chunk(_columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, ctl.n_eps,
-                          sent))
+        chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
+        on_chunk(chunks[-1])
+        sent = len(rec)
     if progress is not None:
         progress(1.0)
-    return _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine,
-                     ctl, wall)
+    return _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl, wall)
 
 
-def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, n_obs,
-             start: int = 0) -> dict[str, np.ndarray]:
-    """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`)."""
-    rec = rec[start:]
-    n = len(rec)
-    data = np.array(rec, dtype=float).reshape(n, 12)
+#: Leading fields of a record tuple: t, x (5), ∫e, u, applied, σ2, σ̂2, r; then ε̂ (n) and
+#: ℵ̂ (n², row-major).
+_FIXED = 12
+
+
+def _columns(rec, eps_true, r_steps, scenario, n_obs, start: int = 0) -> dict[str, np.ndarray]:
+    """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`).
+
+    ``rec`` holds one flat tuple per sample (see :data:`_FIXED`); ``np.fromiter`` over the
+    flattened tuples is about twice as fast as ``np.array`` of nested lists.
+    """
+    n = len(rec) - start
+    width = _FIXED + n_obs + n_obs * n_obs
+    data = np.fromiter(chain.from_iterable(rec[start:]), dtype=float,
+                       count=n * width).reshape(n, width)
     idx = (start + np.arange(n)) * r_steps
     return {
         "t": data[:, 0],
@@ -256,15 +267,27 @@ def _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, n_obs,
         "sigma": data[:, 9],
         "sigma_hat": data[:, 10],
         "eps": eps_true[idx] if eps_true.shape[1] else np.zeros((n, 0)),
-        "eps_hat": np.array(rec_eps_hat[start:], dtype=float).reshape(n, n_obs),
-        "aleph_hat": np.array(rec_aleph[start:], dtype=float).reshape(n, n_obs, n_obs),
+        "eps_hat": data[:, _FIXED:_FIXED + n_obs],
+        "aleph_hat": data[:, _FIXED + n_obs:].reshape(n, n_obs, n_obs),
         "y_d": np.full(n, scenario.reference.y_d),
         "reference": data[:, 11],
     }
 
 
-def _assemble(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, gains, engine, ctl,
+def _chunk(rec, eps_true, r_steps, scenario, n_obs, start: int) -> dict[str, np.ndarray]:
+    """:func:`_columns` as read-only arrays: what ``on_chunk`` gets and ``_assemble`` reuses."""
+    cols = _columns(rec, eps_true, r_steps, scenario, n_obs, start)
+    for a in cols.values():
+        a.flags.writeable = False
+    return cols
+
+
+def _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl,
               wall) -> Trajectory:
-    cols = _columns(rec, rec_eps_hat, rec_aleph, eps_true, r_steps, scenario, ctl.n_eps)
+    """The Trajectory of all samples: the chunks already converted plus the rest of ``rec``."""
+    rest = _columns(rec, eps_true, r_steps, scenario, ctl.n_eps, sent)
+    # Concatenation copies: the Trajectory never shares memory with a chunk handed out.
+    cols = rest if not chunks else {k: np.concatenate([*(c[k] for c in chunks), rest[k]])
+                                    for k in rest}
     return Trajectory(**cols, scenario=scenario, gains=gains, engine=engine.name,
                       controller=ctl.name, wall_time=wall)
