@@ -10,6 +10,7 @@ __all__ = [
     "ConfigError",
     "ParameterError",
     "PhysicsError",
+    "RecordingError",
     "SimulationError",
     "SynthesisError",
     "TwinError",
@@ -83,3 +84,12 @@ class PhysicsError(SimulationError):
     """The physics engine reported a problem (e.g. a MuJoCo warning)."""
 
     exit_code = 4
+
+
+class RecordingError(TwinError, RuntimeError):
+    """A Rerun recording could not be completed (its process failed, died or did not finish).
+
+    The run itself may have succeeded; the recording file is then absent, never truncated.
+    """
+
+    exit_code = 6

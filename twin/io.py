@@ -16,13 +16,28 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "write_json", "write_npz", "write_text"]
+__all__ = ["atomic_path", "temporary_path", "write_json", "write_npz", "write_text"]
 
 
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def temporary_path(path: str | Path) -> Path:
+    """Create an empty temporary file ``.<name>.<random>.part`` next to ``path``; return it.
+
+    The same folder as ``path``, so that ``os.replace(tmp, path)`` is an atomic rename; the
+    usual file mode (umask applied). The caller renames or removes it.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+    return tmp_path
 
 
 @contextlib.contextmanager
@@ -33,11 +48,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     ``path`` is left untouched.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+    tmp_path = temporary_path(path)
     try:
         yield tmp_path
         os.replace(tmp_path, path)

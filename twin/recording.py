@@ -31,7 +31,9 @@ Two entry points:
 
 - :func:`save_trajectory` writes a finished :class:`twin.simulate.Trajectory` to an ``.rrd``;
 - :func:`live_recording` opens a :class:`Recorder` that is a ``simulate(..., on_chunk=...)``
-  callback streaming to a file, a spawned viewer or a running one while the run goes on.
+  callback streaming to a file, a spawned viewer or a running one while the run goes on;
+  :func:`twin.sidecar.sidecar_recording` does the same in a separate process (what
+  ``twin simulate --rerun`` uses), so that encoding costs the simulation almost nothing.
 
 Files are written atomically: to a temporary name in the same folder, renamed when the stream
 is flushed and closed (with its footer); an interrupted run leaves nothing under the final name.
@@ -64,9 +66,11 @@ __all__ = [
     "Recorder",
     "RecordingTarget",
     "Signal",
+    "check_target",
     "default_blueprint",
     "live_recording",
     "new_recording_id",
+    "open_recording",
     "save_trajectory",
 ]
 
@@ -472,15 +476,80 @@ def _describe(s) -> str:
     ])
 
 
+def check_target(target: RecordingTarget) -> None:
+    """Check, without loading Rerun, that the target's viewer can be reached.
+
+    ``connect``: something accepts connections at the address; ``spawn``: a display exists.
+    Called by :func:`live_recording` and before a recording process is started
+    (:mod:`twin.sidecar`), so that a missing viewer is one ConfigError before any work.
+
+    Raises
+    ------
+    ConfigError
+    """
+    if target.mode == "connect":
+        _require_listener(*_host_port(target.address), f"the Rerun viewer at {target.address}")
+    if target.mode == "spawn":
+        _require_display()
+
+
+@contextlib.contextmanager
+def open_recording(scenario, target: RecordingTarget, file: Path | None, *,
+                   recording_id: str | None = None) -> Iterator[Recorder]:
+    """Open a run's stream to the viewer of ``target`` and/or ``file``; yield its Recorder.
+
+    The building block of :func:`live_recording` and of the recording process of
+    :mod:`twin.sidecar`: ``file`` is written in place (no rename). On normal exit the stream
+    is flushed and disconnected, so ``file`` is complete (footer included); on an exception
+    it is only disconnected. :func:`check_target` is not called here.
+
+    Parameters
+    ----------
+    scenario
+        The :class:`twin.params.Scenario` being run.
+    target
+        Mode and viewer address (``target.path`` is not used: ``file`` is).
+    file
+        The ``.rrd`` file to write, or None (live modes only).
+    recording_id
+        Rerun recording id; default :func:`new_recording_id`.
+
+    Yields
+    ------
+    Recorder
+    """
+    import rerun as rr
+
+    stream = rr.RecordingStream(APP_ID, recording_id=recording_id or new_recording_id(scenario),
+                                send_properties=True)
+    try:
+        sinks = []
+        if target.mode == "spawn":
+            port = _host_port(target.address)[1]
+            stream.spawn(port=port, connect=False, hide_welcome_screen=True)
+            _require_listener("127.0.0.1", port, "the spawned Rerun viewer (needs a display)")
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+        elif target.mode == "connect":
+            sinks.append(rr.GrpcSink(target.address))
+        if file is not None:
+            sinks.append(rr.FileSink(file))
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+        yield Recorder(stream, scenario)
+        stream.flush(timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        stream.disconnect()
+
+
 @contextlib.contextmanager
 def live_recording(scenario, target: RecordingTarget, *,
                    recording_id: str | None = None) -> Iterator[Recorder]:
-    """Open a run's recording, yield its :class:`Recorder`, and close it.
+    """Open a run's recording, yield its :class:`Recorder`, and close it (in this process).
 
     On normal exit the stream is flushed and disconnected (the file gets its footer) and the
     file is renamed to ``target.path``. On any exception, KeyboardInterrupt included, the
     stream is disconnected and the temporary file removed: nothing appears under
-    ``target.path``.
+    ``target.path``. :func:`twin.sidecar.sidecar_recording` does the same in a separate
+    process, off the simulation's critical path.
 
     Parameters
     ----------
@@ -500,32 +569,11 @@ def live_recording(scenario, target: RecordingTarget, *,
     ConfigError
         ``connect``: no viewer at the address; ``spawn``: the viewer did not start.
     """
-    import rerun as rr
-
-    if target.mode == "connect":
-        _require_listener(*_host_port(target.address), f"the Rerun viewer at {target.address}")
-    if target.mode == "spawn":
-        _require_display()
+    check_target(target)
     with contextlib.ExitStack() as files:
         tmp = files.enter_context(atomic_path(target.path)) if target.path is not None else None
-        stream = rr.RecordingStream(APP_ID, recording_id=recording_id or
-                                    new_recording_id(scenario), send_properties=True)
-        try:
-            sinks = []
-            if target.mode == "spawn":
-                port = _host_port(target.address)[1]
-                stream.spawn(port=port, connect=False, hide_welcome_screen=True)
-                _require_listener("127.0.0.1", port, "the spawned Rerun viewer (needs a display)")
-                sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
-            elif target.mode == "connect":
-                sinks.append(rr.GrpcSink(target.address))
-            if tmp is not None:
-                sinks.append(rr.FileSink(tmp))
-            stream.set_sinks(*sinks, default_blueprint=default_blueprint())
-            yield Recorder(stream, scenario)
-            stream.flush(timeout_sec=FLUSH_TIMEOUT)
-        finally:
-            stream.disconnect()
+        with open_recording(scenario, target, tmp, recording_id=recording_id) as rec:
+            yield rec
 
 
 def save_trajectory(traj, path: str | Path, *, recording_id: str | None = None,
