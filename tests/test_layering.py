@@ -13,7 +13,7 @@ HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "dask")
 @pytest.mark.parametrize("module", ["twin.params", "twin.model", "twin.disturbance",
                                     "twin.observer", "twin.controller", "twin.simulate",
                                     "twin.baselines", "twin.metrics", "twin.cli",
-                                    "twin.reproduce"])
+                                    "twin.reproduce", "twin.recording", "twin.sidecar"])
 def test_core_modules_import_no_heavy_dependency(module):
     code = (f"import sys, {module}; "
             f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))")

@@ -23,7 +23,7 @@ from helpers import with_sim
 
 import twin
 from twin.cli import main
-from twin.errors import ConfigError, SimulationError
+from twin.errors import ConfigError, RecordingError, SimulationError
 from twin.params import load_scenario
 from twin.recording import (
     SIGNALS,
@@ -32,6 +32,7 @@ from twin.recording import (
     live_recording,
     save_trajectory,
 )
+from twin.sidecar import PROCESS_NAME, fork_unsafe_reason, sidecar_recording
 from twin.simulate import simulate
 
 pytest.importorskip("rerun.chunk", reason="reading .rrd files needs rerun-sdk[catalog]")
@@ -313,6 +314,166 @@ def test_importing_the_library_does_not_load_rerun():
 
 
 # ----------------------------------------------------------------------------------------
+# recording process (twin.sidecar)
+# ----------------------------------------------------------------------------------------
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
+                                reason="finding the recording process needs Linux /proc")
+
+
+def _static(path: Path):
+    return RrdReader(path).stream().collect().reader(index=None).to_pandas()
+
+
+def _layout(path: Path) -> list[tuple]:
+    """The blueprint's views and containers without their random ids, sorted."""
+    bp = _blueprint_table(path)
+    items: dict[str, list[tuple[str, str]]] = {}
+    for col in bp.columns:
+        kind, _, rest = col.lstrip("/").partition("/")
+        if kind not in ("view", "container"):
+            continue
+        entity, _, component = rest.partition(":")
+        uid, _, sub = entity.partition("/")
+        for cell in bp[col].dropna():
+            # A container's contents name its children by id: keep only their number.
+            value = (len(cell) if component.endswith(":contents") else
+                     [str(v) for v in np.atleast_1d(cell)])
+            items.setdefault(f"{kind}/{uid}", []).append((f"{sub}:{component}", str(value)))
+    return sorted(tuple(sorted(v)) for v in items.values())
+
+
+def assert_same_recording(got: Path, expected: Path) -> None:
+    """Same samples, static content and layout (recording ids and chunking may differ)."""
+    a, b = _table(got), _table(expected)
+    assert list(a.columns) == list(b.columns)
+    np.testing.assert_array_equal(a["sim_time"], b["sim_time"])
+    for col in a.columns:
+        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion")):
+            x = np.stack([_flat(v) for v in a[col].dropna()])
+            y = np.stack([_flat(v) for v in b[col].dropna()])
+            # Exact: the same deterministic samples, stored with the same dtypes.
+            np.testing.assert_array_equal(x, y, err_msg=col)
+    sa, sb = _static(got), _static(expected)
+    assert list(sa.columns) == list(sb.columns)
+    for col in sa.columns:
+        assert str(sa[col].tolist()) == str(sb[col].tolist()), col
+    assert _layout(got) == _layout(expected)
+
+
+def test_sidecar_recording_equals_the_in_process_recording(run, tmp_path):
+    traj, saved, _ = run
+    path = tmp_path / "sidecar.rrd"
+    with sidecar_recording(traj.scenario, RecordingTarget(mode="save", path=path)) as rec:
+        # This test session has imported Rerun: fork would be unsafe, spawn is used.
+        assert rec.start_method == "spawn"
+        live_traj = simulate(traj.scenario, on_chunk=rec, chunk_size=97)
+        assert rec.n_sent == live_traj.t.size
+    assert_same_recording(path, saved)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left
+    # Negative control: one sample one ulp off is a different recording.
+    x = traj.x.copy()
+    x[-1, 0] = np.nextafter(x[-1, 0], np.inf)
+    other = save_trajectory(dataclasses.replace(traj, x=x), tmp_path / "other" / "run.rrd")
+    with pytest.raises(AssertionError, match="link/q"):
+        assert_same_recording(other, saved)
+    with pytest.raises(ProcessLookupError):  # the recording process has exited (and is reaped)
+        os.kill(rec.pid, 0)
+
+
+#: Run in a fresh interpreter, like the CLI: the sidecar is forked (nothing unsafe loaded).
+_FORKED_RUN = """
+import dataclasses, sys
+from pathlib import Path
+from twin.params import load_scenario
+from twin.recording import RecordingTarget
+from twin.sidecar import fork_unsafe_reason, sidecar_recording
+s = load_scenario("paper-ah")
+s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, gains="paper"))
+s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration={duration}))
+assert fork_unsafe_reason() is None, fork_unsafe_reason()
+with sidecar_recording(s, RecordingTarget(mode="save", path=Path(sys.argv[1]))) as rec:
+    from twin.simulate import simulate
+    simulate(s, on_chunk=rec, chunk_size=97)
+print(rec.start_method, "rerun" in sys.modules)
+"""
+
+
+def test_forked_sidecar_recording_equals_the_in_process_recording(run, tmp_path):
+    _, saved, _ = run
+    path = tmp_path / "forked.rrd"
+    out = subprocess.run([sys.executable, "-c", _FORKED_RUN.format(duration=DURATION),
+                          str(path)], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert out.returncode == 0, out.stderr
+    # Forked, and the simulating process never imported Rerun.
+    assert out.stdout.split() == ["fork", "False"]
+    assert_same_recording(path, saved)
+
+
+def test_fork_is_refused_where_it_is_unsafe(tmp_path):
+    assert "rerun" in fork_unsafe_reason()  # this session imported Rerun (RrdReader)
+    target = RecordingTarget(mode="save", path=tmp_path / "run.rrd")
+    with pytest.raises(ConfigError, match="start_method fork must be safe in this process"), \
+            sidecar_recording(_scenario(), target, start_method="fork"):
+        pass
+    with pytest.raises(ConfigError, match="start_method must be one of"), \
+            sidecar_recording(_scenario(), target, start_method="thread"):
+        pass
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sidecar_failure_is_one_error_and_leaves_no_file(tmp_path):
+    path = tmp_path / "run.rrd"
+    pids = []
+
+    def send_a_bad_chunk():
+        with sidecar_recording(_scenario(), RecordingTarget(mode="save", path=path)) as rec:
+            pids.append(rec.pid)
+            rec({"t": np.zeros(3)})
+
+    # Injected failure inside the recording process: a chunk holding only its times (the
+    # recorder first looks up the model orders, in "eps").
+    with pytest.raises(RecordingError, match=r"recording process failed: KeyError: 'eps'") \
+            as info:
+        send_a_bad_chunk()
+    assert "\n" not in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ProcessLookupError):
+        os.kill(pids[0], 0)
+
+
+def test_interrupt_in_the_parent_aborts_the_sidecar(tmp_path):
+    path = tmp_path / "run.rrd"
+    calls = []
+
+    def interrupt_after_two_chunks(arrays):
+        rec(arrays)
+        calls.append(len(arrays["t"]))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), \
+            sidecar_recording(_scenario(), RecordingTarget(mode="save", path=path)) as rec:
+        simulate(_scenario(), on_chunk=interrupt_after_two_chunks, chunk_size=100)
+    assert calls == [100, 100]
+    assert list(tmp_path.iterdir()) == []  # neither run.rrd nor its temporary file
+    with pytest.raises(ProcessLookupError):
+        os.kill(rec.pid, 0)
+
+
+def test_diverged_run_through_the_sidecar_keeps_the_samples_before_divergence(tmp_path):
+    scenario = with_sim(_scenario(duration=5.0), divergence_limit=20.0)  # as the test above
+    path = tmp_path / "run.rrd"
+    with sidecar_recording(scenario, RecordingTarget(mode="save", path=path)) as rec:
+        with pytest.raises(SimulationError) as info:
+            simulate(scenario, on_chunk=rec, chunk_size=40)
+        partial = info.value.trajectory
+        assert 0 < rec.n_sent < partial.t.size
+        rec.send_rest(partial)
+    np.testing.assert_array_equal(_scalars(_table(path), "link/q")[:, 0], partial.x[:, 0])
+
+
+# ----------------------------------------------------------------------------------------
 # CLI
 # ----------------------------------------------------------------------------------------
 def test_cli_save_writes_a_complete_run_rrd(tmp_path):
@@ -419,33 +580,87 @@ def _partial_files(out: Path) -> list[Path]:
     return found
 
 
+def _proc_stat(pid: int) -> tuple[str, str, int] | None:
+    """(comm, state, ppid) of a process from /proc, or None once it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    comm = text[text.index("(") + 1:text.rindex(")")]
+    state, ppid = text[text.rindex(")") + 2:].split()[:2]
+    return comm, state, int(ppid)
+
+
+def _sidecar_of(pid: int) -> int:
+    """The recording process started by ``pid`` (waits for it to be named)."""
+    found: list[int] = []
+
+    def look() -> bool:
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            info = _proc_stat(int(stat.parent.name))
+            if info is not None and info[0] == PROCESS_NAME and info[2] == pid:
+                found.append(int(stat.parent.name))
+        return bool(found)
+
+    _wait_for(look, 60, "the recording process")
+    (child,) = found
+    # Started by fork (the parent had nothing fork-unsafe loaded), not by spawn.
+    assert b"spawn_main" not in Path(f"/proc/{child}/cmdline").read_bytes()
+    return child
+
+
+def _gone(pid: int) -> bool:
+    info = _proc_stat(pid)
+    return info is None or info[1] in ("Z", "X")  # exited (a zombie waits for its reaper)
+
+
+@needs_proc
 @pytest.mark.parametrize("sig", [pytest.param(signal.SIGKILL, id="SIGKILL"),
                                  pytest.param(signal.SIGINT, id="SIGINT")])
-def test_killed_run_leaves_no_truncated_file_under_the_final_name(tmp_path, sig):
+def test_killed_run_leaves_no_file_and_no_recording_process(tmp_path, sig):
     out = tmp_path / "out"
     proc = _start_long_cli_run(out)
     try:
+        sidecar = _sidecar_of(proc.pid)
         # Kill it once it has written samples into the recording.
         _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
                   "the run to start writing run.rrd")
         assert proc.poll() is None, "the run ended before it could be killed"
         proc.send_signal(sig)
         _, stderr = proc.communicate(timeout=60)
+        # The recording process notices (abort, or EOF when its parent died) and exits.
+        _wait_for(lambda: _gone(sidecar), 60, "the recording process to exit")
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
     assert not (out / "run.rrd").exists()
+    # Neither side leaves the temporary file: after SIGKILL the recording process removes it.
+    assert list(out.glob(".run.rrd.*")) == []
     if sig == signal.SIGINT:
-        # Ctrl-C: documented exit code, and the temporary file is cleaned up as well.
-        assert proc.returncode == 130, stderr
-        assert list(out.glob(".run.rrd.*")) == []
+        assert proc.returncode == 130, stderr  # Ctrl-C: the documented exit code
     else:
-        # SIGKILL cannot be caught: the partial file stays, but only under its temporary name,
-        # and it really is truncated (no footer), i.e. it would have been a broken run.rrd.
-        parts = list(out.glob(".run.rrd.*.part"))
-        assert len(parts) == 1, parts
-        if RERUN_CLI is not None:
-            check = subprocess.run([RERUN_CLI, "rrd", "verify", str(parts[0])],
-                                   capture_output=True, text=True, timeout=60)
-            assert check.returncode != 0, (parts[0].stat().st_size, check.stdout, check.stderr)
+        assert proc.returncode == -signal.SIGKILL
+
+
+@needs_proc
+def test_dead_recording_process_is_one_line_exit_6_and_no_file(tmp_path):
+    out = tmp_path / "out"
+    proc = _start_long_cli_run(out)
+    try:
+        sidecar = _sidecar_of(proc.pid)
+        _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
+                  "the run to start writing run.rrd")
+        assert proc.poll() is None, "the run ended before its recording process was killed"
+        os.kill(sidecar, signal.SIGKILL)  # injected failure: e.g. the OOM killer
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 6, stderr
+    assert stderr.count("\n") == 1, stderr
+    assert stderr.startswith("twin: error: the Rerun recording process")
+    assert "killed by signal 9" in stderr
+    assert not (out / "run.rrd").exists()
+    assert list(out.glob(".run.rrd.*")) == []  # the parent removed the temporary file

@@ -12,6 +12,7 @@ code  meaning
 3     synthesis failed: infeasible LMI, inaccurate solve, failed verification
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
+6     recording failed: the Rerun recording process failed, died or did not finish
 130   interrupted (Ctrl-C); no partial file is left under a final name
 ====  ==================================================================
 """
@@ -192,28 +193,36 @@ def _default_out(kind: str, scenario) -> Path:
 # ----------------------------------------------------------------------------------------
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from twin.progress import Progress
-    from twin.simulate import simulate
 
     scenario = scenario_from_args(args)
     out = Path(args.out) if args.out else _default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
+    # The recording process starts first: it imports Rerun while this one imports the
+    # engine, and it is forked before MuJoCo or numba exist here.
     with _rerun_recording(args, scenario, out) as recorder:
+        from twin.simulate import simulate
+
         try:
             traj = simulate(scenario, progress=progress, on_chunk=recorder)
         except SimulationError as e:
             failure = e
             if recorder is not None and e.trajectory is not None:
                 recorder.send_rest(e.trajectory)
+        if recorder is not None:
+            recorder.end()  # the recording closes while the other files are written
+        if failure is not None:
+            e = failure
+            if e.trajectory is not None and e.trajectory.t.size:
+                write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
+                                                         error=str(e)),
+                          plots=not args.no_plots)
+                print(f"partial results of the diverged run written to {out}", file=sys.stderr)
+        else:
+            summary = run_summary(traj, diverged=False)
+            write_run(out, traj, summary, plots=not args.no_plots)
     if failure is not None:
-        e = failure
-        if e.trajectory is not None and e.trajectory.t.size:
-            write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True, error=str(e)),
-                      plots=not args.no_plots)
-            print(f"partial results of the diverged run written to {out}", file=sys.stderr)
         raise failure
-    summary = run_summary(traj, diverged=False)
-    write_run(out, traj, summary, plots=not args.no_plots)
     if not args.quiet:
         print(_format_summary(summary))
     print(f"results written to {out}")
@@ -254,7 +263,11 @@ def _add_rerun_options(p: argparse.ArgumentParser) -> None:
 
 
 def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
-    """Context manager yielding the live Recorder asked for on the command line, or None."""
+    """Context manager yielding the recorder asked for on the command line, or None.
+
+    The recording runs in a separate process (:func:`twin.sidecar.sidecar_recording`), so
+    that importing Rerun and encoding cost the simulation loop almost nothing.
+    """
     import contextlib
 
     mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
@@ -263,11 +276,12 @@ def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
             raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
                               f"with --rrd {args.rrd}")
         return contextlib.nullcontext(None)
-    from twin.recording import RRD_NAME, RecordingTarget, live_recording
+    from twin.recording import RRD_NAME, RecordingTarget
+    from twin.sidecar import sidecar_recording
 
     path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
     target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
-    return live_recording(scenario, target)
+    return sidecar_recording(scenario, target)
 
 
 # ----------------------------------------------------------------------------------------
