@@ -8,15 +8,21 @@ ratio. Two clocks are reported:
 - end to end: the whole command (interpreter start, imports, loop, flush, files written);
 - loop: ``wall_time_s`` of summary.json, the simulation loop including the chunks streamed;
 
-and the CPU time (user + system, all threads) of the end-to-end process, which a shared
-machine disturbs less than wall time; Rerun encodes and writes on background threads, so
-its CPU cost can exceed its wall-clock cost on a machine with an idle core.
+and the CPU time (user + system, all threads) of the end-to-end process and of its recording
+process (twin.sidecar: Rerun is imported and encodes there, on another core), which a shared
+machine disturbs less than wall time. The CPU cost of recording can therefore exceed its
+wall-clock cost on a machine with an idle core, and a machine without one (load average >=
+cores) turns that CPU into wall time: the 1-minute load average is reported with the ratios.
+
+``--baseline DIR`` also runs ``--rerun save`` with the ``twin`` package found in DIR (e.g.
+``git archive main | tar -x -C DIR``), interleaved with the others, to compare implementations.
 
 Usage::
 
     python scripts/bench_rerun.py                       # 20 s run, reference engine, 5 pairs
     python scripts/bench_rerun.py --engine mujoco --repeats 7
     python scripts/bench_rerun.py --duration 60         # also shows the size of a 60 s run.rrd
+    python scripts/bench_rerun.py --baseline /tmp/main  # vs the recording of another checkout
 
 Not a test: timings depend on the machine. Target (issue 5): end-to-end ratio <= 1.10.
 """
@@ -35,22 +41,37 @@ import time
 from pathlib import Path
 
 TARGET_RATIO = 1.10
+#: The checkout this script belongs to: its ``twin`` is the one timed (``python -m`` puts the
+#: working directory first on sys.path, so each run starts in the checkout it measures).
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_average() -> float:
+    """The 1-minute load average (NaN where /proc/loadavg does not exist)."""
+    try:
+        return float(Path("/proc/loadavg").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return float("nan")
 
 
 def run_once(mode: str, args: argparse.Namespace, out: Path) -> dict[str, float]:
     """One `twin simulate` process; returns its end-to-end and loop wall times [s]."""
+    rerun_mode, checkout = ("save", args.baseline) if mode == "baseline" else (mode, REPO)
     cmd = [sys.executable, "-m", "twin.cli", "simulate", "--scenario", args.scenario,
            "--gains", args.gains, "--engine", args.engine, "--duration", str(args.duration),
-           "--no-plots", "--quiet", "--rerun", mode, "--out", str(out)]
+           "--no-plots", "--quiet", "--rerun", rerun_mode, "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(checkout)}
+    load = load_average()
+    # RUSAGE_CHILDREN counts every waited-for descendant: the recording process too.
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=os.environ.copy())
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env, cwd=checkout)
     total = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     rrd = out / "run.rrd"
-    return {"total": total, "loop": summary["wall_time_s"], "cpu": cpu,
+    return {"total": total, "loop": summary["wall_time_s"], "cpu": cpu, "load": load,
             "rrd_bytes": rrd.stat().st_size if rrd.exists() else 0}
 
 
@@ -61,31 +82,49 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=5, help="pairs of runs (off, save)")
     p.add_argument("--scenario", default="paper-ah")
     p.add_argument("--gains", default="paper")
+    p.add_argument("--baseline", type=Path, metavar="DIR",
+                   help="also time --rerun save with the twin package in DIR (interleaved)")
     args = p.parse_args(argv)
     if args.repeats < 1:
         p.error(f"--repeats must be >= 1; got {args.repeats}")
+    if args.baseline is not None:
+        args.baseline = args.baseline.resolve()
+        if not (args.baseline / "twin" / "cli.py").is_file():
+            p.error(f"--baseline must be a folder holding twin/cli.py; got {args.baseline}")
 
-    times: dict[str, list[dict[str, float]]] = {"off": [], "save": []}
+    modes = ("off", "save", "baseline") if args.baseline is not None else ("off", "save")
+    times: dict[str, list[dict[str, float]]] = {m: [] for m in modes}
     with tempfile.TemporaryDirectory(prefix="bench-rerun-") as tmp:
         for k in range(args.repeats):
-            order = ("off", "save") if k % 2 == 0 else ("save", "off")
+            order = modes if k % 2 == 0 else modes[::-1]
             for mode in order:
                 times[mode].append(run_once(mode, args, Path(tmp) / f"{mode}-{k}"))
                 r = times[mode][-1]
-                print(f"  pair {k + 1}/{args.repeats} {mode:4s}: {r['total']:.3f} s end to end, "
-                      f"{r['loop']:.3f} s loop, {r['cpu']:.3f} s CPU", file=sys.stderr, flush=True)
+                print(f"  round {k + 1}/{args.repeats} {mode:8s}: {r['total']:.3f} s end to "
+                      f"end, {r['loop']:.3f} s loop, {r['cpu']:.3f} s CPU, load {r['load']:.2f}",
+                      file=sys.stderr, flush=True)
 
     def med(mode: str, key: str) -> float:
         return statistics.median(r[key] for r in times[mode])
 
     size = med("save", "rrd_bytes")
+    loads = [r["load"] for rs in times.values() for r in rs]
     print(file=sys.stderr, flush=True)
     print(f"run: {args.scenario}, gains {args.gains}, engine {args.engine}, "
-          f"{args.duration:g} s simulated, {args.repeats} interleaved pairs (medians)")
-    print(f"{'median':12s}{'off [s]':>10s}{'save [s]':>10s}{'ratio':>8s}")
+          f"{args.duration:g} s simulated, {args.repeats} interleaved rounds (medians)")
+    print(f"machine: {os.cpu_count()} cores, 1-min load average {min(loads):.2f} .. "
+          f"{max(loads):.2f} (median {statistics.median(loads):.2f}) before the runs")
+    head = f"{'median':12s}{'off [s]':>10s}{'save [s]':>10s}{'ratio':>8s}"
+    if args.baseline is not None:
+        head += f"{'baseline [s]':>14s}{'ratio':>8s}"
+    print(head)
     for key, label in (("total", "end to end"), ("loop", "loop"), ("cpu", "CPU")):
         off, save = med("off", key), med("save", key)
-        print(f"{label:12s}{off:10.3f}{save:10.3f}{save / off:8.3f}")
+        line = f"{label:12s}{off:10.3f}{save:10.3f}{save / off:8.3f}"
+        if args.baseline is not None:
+            base = med("baseline", key)
+            line += f"{base:14.3f}{base / off:8.3f}"
+        print(line)
     ratio = med("save", "total") / med("off", "total")
     print(f"run.rrd: {size / 1e6:.2f} MB ({size / max(args.duration, 1e-12) / 1e3:.0f} kB per "
           "simulated second)")
