@@ -485,6 +485,20 @@ def test_cli_save_writes_a_complete_run_rrd(tmp_path):
     assert not list(tmp_path.glob(".*.part"))
 
 
+def test_cli_diverged_run_exits_4_and_records_the_samples_before_divergence(tmp_path, capsys):
+    config = tmp_path / "div.toml"
+    config.write_text('extends = "paper-ah"\n[simulation]\ndivergence_limit = 20.0\n',
+                      encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(config), *QUICK, "--rerun", "save",
+                 "--out", str(out)]) == 4
+    assert "diverged at t =" in capsys.readouterr().err
+    with np.load(out / "trajectory.npz") as data:  # the partial trajectory
+        t, q = data["t"], data["x"][:, 0]
+    assert 0 < t.size < 201
+    np.testing.assert_array_equal(_scalars(_table(out / "run.rrd"), "link/q")[:, 0], q)
+
+
 def test_cli_rrd_flag_chooses_the_file_and_implies_save(tmp_path):
     target = tmp_path / "elsewhere" / "mine.rrd"
     assert main(["simulate", *QUICK, "--rrd", str(target), "--out", str(tmp_path / "o")]) == 0

@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from twin.errors import ConfigError, SimulationError, TwinError
+from twin.errors import ConfigError, RecordingError, SimulationError, TwinError
 
 __all__ = ["EXIT_CHECK_FAILED", "main"]
 
@@ -200,27 +200,34 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     failure: SimulationError | None = None
     # The recording process starts first: it imports Rerun while this one imports the
     # engine, and it is forked before MuJoCo or numba exist here.
-    with _rerun_recording(args, scenario, out) as recorder:
-        from twin.simulate import simulate
+    try:
+        with _rerun_recording(args, scenario, out) as recorder:
+            from twin.simulate import simulate
 
-        try:
-            traj = simulate(scenario, progress=progress, on_chunk=recorder)
-        except SimulationError as e:
-            failure = e
-            if recorder is not None and e.trajectory is not None:
-                recorder.send_rest(e.trajectory)
-        if recorder is not None:
-            recorder.end()  # the recording closes while the other files are written
-        if failure is not None:
-            e = failure
-            if e.trajectory is not None and e.trajectory.t.size:
-                write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
-                                                         error=str(e)),
-                          plots=not args.no_plots)
-                print(f"partial results of the diverged run written to {out}", file=sys.stderr)
-        else:
-            summary = run_summary(traj, diverged=False)
-            write_run(out, traj, summary, plots=not args.no_plots)
+            try:
+                traj = simulate(scenario, progress=progress, on_chunk=recorder)
+            except SimulationError as e:
+                failure = e
+                if recorder is not None and e.trajectory is not None:
+                    recorder.send_rest(e.trajectory)
+            if recorder is not None:
+                recorder.end()  # the recording closes while the other files are written
+            if failure is not None:
+                e = failure
+                if e.trajectory is not None and e.trajectory.t.size:
+                    write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
+                                                             error=str(e)),
+                              plots=not args.no_plots)
+                    print(f"partial results of the diverged run written to {out}",
+                          file=sys.stderr)
+            else:
+                summary = run_summary(traj, diverged=False)
+                write_run(out, traj, summary, plots=not args.no_plots)
+    except RecordingError as e:
+        if failure is None:
+            raise
+        # The divergence is the error to report (exit 4); the lost recording is a note.
+        print(f"twin: recording not written: {e}", file=sys.stderr)
     if failure is not None:
         raise failure
     if not args.quiet:
