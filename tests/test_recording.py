@@ -422,6 +422,17 @@ def test_fork_is_refused_where_it_is_unsafe(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_sidecar_is_refused_in_a_daemonic_process(tmp_path, monkeypatch):
+    import multiprocessing
+
+    # A pool worker may not start children: a clear ConfigError instead of an assertion.
+    monkeypatch.setattr(multiprocessing.current_process(), "daemon", True, raising=False)
+    with pytest.raises(ConfigError, match="got a daemonic process"), \
+            sidecar_recording(_scenario(), RecordingTarget(mode="save", path=tmp_path / "r.rrd")):
+        pass
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_sidecar_failure_is_one_error_and_leaves_no_file(tmp_path):
     path = tmp_path / "run.rrd"
     pids = []

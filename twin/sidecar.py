@@ -99,6 +99,10 @@ def fork_unsafe_reason() -> str | None:
 
 
 def _start_method(requested: str | None) -> str:
+    if multiprocessing.current_process().daemon:
+        raise ConfigError("sidecar_recording must run in a process that may start children; "
+                          "got a daemonic process (e.g. a multiprocessing pool worker): use "
+                          "twin.recording.live_recording there")
     if requested is None:
         return "spawn" if fork_unsafe_reason() else "fork"
     if requested not in _START_METHODS:
