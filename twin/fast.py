@@ -47,7 +47,7 @@ from twin.errors import ConfigError, SimulationError
 from twin.gains import Gains, resolve_gains
 from twin.model import Plant, make_plant
 from twin.params import Scenario
-from twin.simulate import Trajectory, _columns, divergence_error, realize_disturbance
+from twin.simulate import Trajectory, columns_from_array, divergence_error, realize_disturbance
 
 __all__ = [
     "COMPILED_ENGINES",
@@ -272,8 +272,8 @@ def _trajectory(s: PreparedScenario, rows: np.ndarray, engine: str, wall: float,
                 start: int = 0) -> Trajectory | dict[str, np.ndarray]:
     """Rows ``start:`` as a Trajectory (``start`` = 0) or as a chunk dict (``start`` > 0)."""
     n = s.n
-    cols = _columns(rows[:, :12], rows[:, 12:12 + n], rows[:, 12 + n:12 + n + n * n],
-                    s.dist.eps, s.scenario.simulation.record_steps, s.scenario, n, start)
+    cols = columns_from_array(rows[start:, :12 + n + n * n], s.dist.eps,
+                              s.scenario.simulation.record_steps, s.scenario, n, start)
     return Trajectory(**cols, scenario=s.scenario, gains=s.gains, engine=engine,
                       controller=s.label, wall_time=wall, extras=dict(extras))
 
@@ -284,9 +284,8 @@ def _chunks(s: PreparedScenario, rows: np.ndarray, count: int, sent: int, chunk_
     n = s.n
     while count - sent >= chunk_size or (final and count > sent):
         end = min(count, sent + chunk_size)
-        part = rows[:end]
-        on_chunk(_columns(part[:, :12], part[:, 12:12 + n], part[:, 12 + n:12 + n + n * n],
-                          s.dist.eps, s.scenario.simulation.record_steps, s.scenario, n, sent))
+        on_chunk(columns_from_array(rows[sent:end, :12 + n + n * n], s.dist.eps,
+                                    s.scenario.simulation.record_steps, s.scenario, n, sent))
         sent = end
     return sent
 
