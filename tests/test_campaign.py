@@ -443,3 +443,21 @@ def test_success_by_error_set_counts_each_controller_and_set():
     sets, grid = success_by_error_set(rows)
     assert sets == ["nominal", "ψ+20%"]
     assert grid == {"dobc": [(1, 1), (1, 2)], "pid": [(0, 1), (0, 0)]}
+
+
+@pytest.mark.mujoco
+def test_a_campaign_runs_on_the_mujoco_engine_and_matches_the_reference(tmp_path, gains_file):
+    """Same runs on both engines: rows agree to the engines' cross-check accuracy."""
+    pytest.importorskip("mujoco")
+    cfg = write_config(tmp_path, gains_file, controllers='["dobc", "pid"]', seeds="[0]",
+                       top='engines = ["reference", "mujoco"]')
+    rows = [execute_run(r) for r in expand(load_campaign(cfg))]
+    by = {(r["controller"], r["disturbance"], r["engine"]): r for r in rows}
+    assert {r["engine"] for r in rows} == {"reference", "mujoco"}
+    assert all(r["status"] == "ok" for r in rows)
+    for (ctl, dist, eng), r in by.items():
+        if eng == "mujoco":
+            ref = by[(ctl, dist, "reference")]
+            # twin crosscheck: |Δq| <= 3e-4 rad between the engines over such runs
+            assert r["final_abs_error"] == pytest.approx(ref["final_abs_error"], abs=1e-3)
+            assert r["max_abs_x2"] == pytest.approx(ref["max_abs_x2"], abs=1e-2)
