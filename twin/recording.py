@@ -353,7 +353,22 @@ def _axis_quaternions(angle: np.ndarray) -> np.ndarray:
     return np.column_stack([ax[0] * s, ax[1] * s, ax[2] * s, c])
 
 
-class Recorder:
+class ChunkSink:
+    """What simulate's ``on_chunk`` feeds: ``sink(arrays)`` per chunk, counted in ``n_sent``."""
+
+    n_sent: int = 0
+
+    def __call__(self, arrays) -> None:  # pragma: no cover - implemented by subclasses
+        raise NotImplementedError
+
+    def send_rest(self, traj) -> None:
+        """Send the samples of ``traj`` after the first :attr:`n_sent` (e.g. of a diverged run)."""
+        arrays = traj.arrays()
+        if len(arrays["t"]) > self.n_sent:
+            self({k: v[self.n_sent:] for k, v in arrays.items()})
+
+
+class Recorder(ChunkSink):
     """A run's recording stream: call it with chunks (usable as ``simulate``'s ``on_chunk``).
 
     Build it with :func:`live_recording`, which opens the sinks and closes them; chunks are
@@ -456,11 +471,6 @@ class Recorder:
 
     send = __call__
 
-    def send_rest(self, traj) -> None:
-        """Send the samples of ``traj`` after the first :attr:`n_sent` (e.g. of a diverged run)."""
-        arrays = traj.arrays()
-        if len(arrays["t"]) > self.n_sent:
-            self({k: v[self.n_sent:] for k, v in arrays.items()})
 
 
 def _describe(s) -> str:

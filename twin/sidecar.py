@@ -41,7 +41,7 @@ import numpy as np
 
 from twin.errors import ConfigError, RecordingError, TwinError
 from twin.io import temporary_path
-from twin.recording import RecordingTarget, check_target, new_recording_id
+from twin.recording import ChunkSink, RecordingTarget, check_target, new_recording_id
 
 __all__ = [
     "FORK_UNSAFE_MODULES",
@@ -116,7 +116,7 @@ def _start_method(requested: str | None) -> str:
 # ----------------------------------------------------------------------------------------
 # the parent's side
 # ----------------------------------------------------------------------------------------
-class SidecarRecorder:
+class SidecarRecorder(ChunkSink):
     """``simulate``'s ``on_chunk`` callback that hands chunks to the recording process.
 
     Build it with :func:`sidecar_recording`, which also finishes or aborts it. The interface
@@ -184,11 +184,6 @@ class SidecarRecorder:
 
     send = __call__
 
-    def send_rest(self, traj) -> None:
-        """Send the samples of ``traj`` after the first :attr:`n_sent` (e.g. of a diverged run)."""
-        arrays = traj.arrays()
-        if len(arrays["t"]) > self.n_sent:
-            self({k: v[self.n_sent:] for k, v in arrays.items()})
 
     def end(self) -> None:
         """No more samples: the child flushes and closes the file while this process goes on."""
