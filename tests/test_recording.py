@@ -573,7 +573,7 @@ def test_cli_connect_streams_the_run_to_a_running_viewer(tmp_path):
                      "--out", str(tmp_path / "out")]) == 0
     finally:
         server.send_signal(signal.SIGINT)
-        server.wait(timeout=20)
+        server.wait(timeout=120)  # a generous bound: the server saves on exit, slowly under load
     data = np.load(tmp_path / "out" / "trajectory.npz")
     assert not (tmp_path / "out" / "run.rrd").exists()  # streamed, not saved
     # The server writes what it receives as a plain stream, without the footer of a saved file.
@@ -583,9 +583,13 @@ def test_cli_connect_streams_the_run_to_a_running_viewer(tmp_path):
 
 
 def _start_long_cli_run(out: Path) -> subprocess.Popen:
-    """`twin simulate --rerun save` of a 60 s run (~6 s of work) in a subprocess."""
+    """`twin simulate --rerun save` of a 60 s run (~6 s of work) in a subprocess.
+
+    ``--no-fast``: the plain-Python loop, so that the run lasts long enough to be killed in
+    the middle (the compiled loop finishes 60 s in ~0.1 s).
+    """
     cmd = [sys.executable, "-m", "twin.cli", "simulate", "--gains", "paper", "--duration", "60",
-           "--quiet", "--no-plots", "--rerun", "save", "--out", str(out)]
+           "--no-fast", "--quiet", "--no-plots", "--rerun", "save", "--out", str(out)]
     return subprocess.Popen(cmd, env={**os.environ, "PYTHONPATH": str(REPO)},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
