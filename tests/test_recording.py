@@ -565,7 +565,8 @@ def test_cli_connect_streams_the_run_to_a_running_viewer(tmp_path):
     port = _free_port()
     received = tmp_path / "received.rrd"
     server = subprocess.Popen([RERUN_CLI, "--port", str(port), "--save", str(received)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              preexec_fn=_default_sigint)
     try:
         _wait_for(lambda: _listening(port), 20, "the rerun gRPC server")
         address = f"rerun+http://127.0.0.1:{port}/proxy"
@@ -591,7 +592,18 @@ def _start_long_cli_run(out: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "twin.cli", "simulate", "--gains", "paper", "--duration", "60",
            "--no-fast", "--quiet", "--no-plots", "--rerun", "save", "--out", str(out)]
     return subprocess.Popen(cmd, env={**os.environ, "PYTHONPATH": str(REPO)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default action.
+
+    A test runner started in the background by a non-interactive shell inherits SIGINT as
+    *ignored*, and so would the children; then Python installs no KeyboardInterrupt handler
+    and the Ctrl-C tests would test nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 #: A partial run.rrd this large holds samples, not just the stream header (12 bytes) and the
