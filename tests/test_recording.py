@@ -650,6 +650,15 @@ def _sidecar_of(pid: int) -> int:
     return child
 
 
+def _recording_in_progress(proc: subprocess.Popen, out: Path) -> int:
+    """Wait until ``proc``'s recording process has written samples; return its pid."""
+    sidecar = _sidecar_of(proc.pid)
+    _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
+              "the run to start writing run.rrd")
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    return sidecar
+
+
 def _gone(pid: int) -> bool:
     info = _proc_stat(pid)
     return info is None or info[1] in ("Z", "X")  # exited (a zombie waits for its reaper)
@@ -662,11 +671,7 @@ def test_killed_run_leaves_no_file_and_no_recording_process(tmp_path, sig):
     out = tmp_path / "out"
     proc = _start_long_cli_run(out)
     try:
-        sidecar = _sidecar_of(proc.pid)
-        # Kill it once it has written samples into the recording.
-        _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
-                  "the run to start writing run.rrd")
-        assert proc.poll() is None, "the run ended before it could be killed"
+        sidecar = _recording_in_progress(proc, out)
         proc.send_signal(sig)
         _, stderr = proc.communicate(timeout=60)
         # The recording process notices (abort, or EOF when its parent died) and exits.
@@ -689,10 +694,7 @@ def test_dead_recording_process_is_one_line_exit_6_and_no_file(tmp_path):
     out = tmp_path / "out"
     proc = _start_long_cli_run(out)
     try:
-        sidecar = _sidecar_of(proc.pid)
-        _wait_for(lambda: _partial_files(out) or proc.poll() is not None, 60,
-                  "the run to start writing run.rrd")
-        assert proc.poll() is None, "the run ended before its recording process was killed"
+        sidecar = _recording_in_progress(proc, out)
         os.kill(sidecar, signal.SIGKILL)  # injected failure: e.g. the OOM killer
         _, stderr = proc.communicate(timeout=60)
     finally:

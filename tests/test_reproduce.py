@@ -130,3 +130,9 @@ def test_quick_verdicts_agree_with_the_committed_full_report():
     quick = reproduce(quick=True).verdicts()
     assert {c["id"]: c["verdict"] for c in quick["claims"]} == {
         c["id"]: c["verdict"] for c in full["claims"]}
+
+
+def test_unknown_engine_is_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["reproduce", "--quick", "--engines", "warp", "--no-plots", "--quiet",
+                 "--out", str(tmp_path)]) == 2
+    assert "--engines must be a comma-separated subset" in capsys.readouterr().err

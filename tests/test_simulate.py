@@ -27,9 +27,11 @@ def test_paper_scenarios_with_printed_gains_run_to_completion(variant, case):
     assert traj.t[-1] == pytest.approx(3.0)
     assert np.all(np.isfinite(traj.x))
     m = summarize(traj)
-    # reported, not assumed: ERRATA measured saturation > 99 % of the time for printed gains
-    assert 0.0 <= m["saturated_fraction"] <= 1.0
+    # ERRATA measured the input saturated > 99 % of the time with the printed gains; the
+    # 90 % bound leaves room for the first 3 s only, but fails for any design that works
+    assert m["saturated_fraction"] > 0.9
     assert m["max_abs_u_applied"] <= s.plant.voltage_limit
+    assert np.max(np.abs(traj.sigma_hat)) < 1e-6  # the blind observer (L B* = 0)
 
 
 def test_trajectory_shapes_and_timing(short_scenario):

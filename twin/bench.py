@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from twin.baselines import lqr_observer_gains
-from twin.errors import ConfigError
+from twin.errors import ConfigError, TwinError
 from twin.params import Scenario, SineParams, default_disturbance, load_scenario, paper_exogenous
 
 __all__ = ["BenchConfig", "format_report", "run_bench"]
@@ -334,7 +334,7 @@ def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
     try:
         synthesize(base.plant, base.disturbance, reference=base.reference,
                    x0=base.simulation.x0)
-    except Exception as e:  # any solver failure is reported, the benchmark goes on
+    except TwinError as e:  # a solver failure is reported, the benchmark goes on; bugs raise
         return {"name": name, "available": True, "unit": "s", "error": f"{type(e).__name__}: "
                 f"{e}", "seconds": time.perf_counter() - t}
     return {"name": name, "available": True, "unit": "s", "seconds": time.perf_counter() - t}
@@ -357,7 +357,7 @@ def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str,
         t = time.perf_counter()
         try:
             save(traj, Path(tmp) / "bench.rrd")
-        except Exception as e:  # reported, not fatal
+        except TwinError as e:  # a recording failure is reported, not fatal; bugs raise
             return {"name": name, "available": True, "unit": "us/step",
                     "error": f"{type(e).__name__}: {e}"}
         secs = time.perf_counter() - t

@@ -666,6 +666,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("twin-runs") / "reproduce"
     bar = Progress("reproduce", quiet=args.quiet)
     engines = tuple(e for e in args.engines.split(",") if e)
+    from twin.params import ENGINES
+
+    unknown = [e for e in engines if e not in ENGINES]
+    if unknown:
+        raise ConfigError(f"twin reproduce: --engines must be a comma-separated subset of "
+                          f"{', '.join(ENGINES)}; got {unknown[0]!r}")
     rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
     md_figs: dict[str, list[str]] = {}
     html_figs: dict[str, list[tuple[str, str]]] = {}

@@ -191,6 +191,9 @@ def build_dobc_sample(jit=None):
         x0 = x[0]
         if mem[MEM_STARTED] == 0.0:
             mem[MEM_R0] = x0
+        # Departs from (6) as printed when ramp_rate > 0: the reference is a ramp r(t) from
+        # x1(0) to y_d instead of the step y_d, so that ∫e does not wind up in the long
+        # saturated transient (measured: all three cases fail with the step)
         r_new = ref(mem[MEM_K] * co.T, mem[MEM_R0], co.y_d, co.ramp_rate)
         e_new = x0 - r_new  # e = y - r (r = y_d as printed), eq. (6)
         h_new = -co.gravity_torque * math.sin(x0)  # h = -M g l sin(x1), eq. (4)
@@ -217,7 +220,9 @@ def build_dobc_sample(jit=None):
         for j in range(len(eps_hat)):
             sigma_hat += M2[j] * eps_hat[j]  # σ̂2 = M2 ε̂, eq. (9)
         K, r = co.K, co.chi_ref
-        # u = K (χ̄ - χ̄_ref) - σ̂2, eq. (10)
+        # u = K (χ̄ - χ̄_ref) - σ̂2, eq. (10). Departs from (10) as printed for error
+        # coordinates (χ̄_ref = [r, 0, r, 0, 0, 0]): the same law about the target
+        # equilibrium, equal to (10) with a shifted ∫e(0) in the linear region
         u = (K[0] * (x0 - r[0] * r_new) + K[1] * (x[1] - r[1] * r_new)
              + K[2] * (x[2] - r[2] * r_new) + K[3] * (x[3] - r[3] * r_new)
              + K[4] * (x[4] - r[4] * r_new) + K[5] * (z_new - r[5] * r_new) - sigma_hat)

@@ -71,7 +71,8 @@ def build_observer_step(jit=None):
         c0, c1, c2, c3, c4, c5 = (chi_prev[0], chi_prev[1], chi_prev[2], chi_prev[3],
                                   chi_prev[4], chi_prev[5])
         for i in range(n):
-            rate = co.LB[i] * w_prev + co.LCbar[i] * r_mid  # L B* w + L C̄ y_d, eq. (9)
+            # L B* w + L C̄ r (r = y_d as printed), eq. (9)
+            rate = co.LB[i] * w_prev + co.LCbar[i] * r_mid
             Fo_i = Fo[i]
             al_i = aleph_hat[i]
             for j in range(n):
