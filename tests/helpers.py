@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
+import sys
+from pathlib import Path
 
 from twin.baselines import OBSERVER_POLES
 from twin.baselines import lqr_observer_gains as _lqr_observer_gains
 from twin.gains import Gains
 from twin.params import ExogenousParams, PlantParams, Scenario
 
-__all__ = ["OBSERVER_POLES", "lqr_observer_gains", "with_sim"]
+__all__ = ["OBSERVER_POLES", "console_script", "lqr_observer_gains", "with_sim"]
 
 
 def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
@@ -22,3 +25,14 @@ def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
 def with_sim(s: Scenario, **changes) -> Scenario:
     """``s`` with its simulation parameters replaced."""
     return dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, **changes))
+
+
+def console_script(name: str) -> str | None:
+    """Path of an installed console script: next to ``sys.executable`` first, then PATH.
+
+    A venv used without activation has its scripts beside its interpreter but not on PATH.
+    """
+    here = Path(sys.executable).parent / name
+    if here.is_file():
+        return str(here)
+    return shutil.which(name)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -19,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import with_sim
+from helpers import console_script, with_sim
 
 import twin
 from twin.cli import main
@@ -39,9 +38,10 @@ pytest.importorskip("rerun.chunk", reason="reading .rrd files needs rerun-sdk[ca
 from rerun.chunk import RrdReader
 from rerun.error_utils import RerunWarning
 
-RERUN_CLI = shutil.which("rerun")
+RERUN_CLI = console_script("rerun")
 needs_cli = pytest.mark.skipif(RERUN_CLI is None,
-                               reason="the `rerun` CLI of rerun-sdk is not on PATH")
+                               reason="the `rerun` CLI of rerun-sdk is neither beside the "
+                                      "interpreter nor on PATH")
 
 #: Short run: 0.5 s at the 1 ms record period = 501 samples; ~0.1 s to simulate.
 DURATION = 0.5

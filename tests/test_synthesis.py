@@ -7,6 +7,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
@@ -31,11 +32,65 @@ CASES = ("ah", "itw", "wn")
 PAPER_V3_T_STAR = {"paper": 2.430, "table1": 52.6}
 #: Relative agreement asked of t*: the prototype's two scalings differed by 1.3e-3 (Table 1).
 T_STAR_RTOL = 5e-3
-#: Regeneration tolerance. Clarabel stops at 1e-8 gaps; the optimum of the last step is not
-#: unique (t sits on its floor), and the centre of that face the solver returns is fixed to
-#: roughly the square root of its tolerance, 1e-4. Measured: bitwise identical on one machine.
-REGEN_RTOL = 1e-4
-REGEN_ATOL = 1e-6
+#: The centre of the optimal face that Clarabel returns is reproducible to about the square
+#: root of its 1e-8 tolerance, 1e-4 relative in the solver's coordinates, on one dependency
+#: set (there it is bitwise reproducible; see test_regeneration_is_bitwise_on_the_pinned_set).
+FACE_RTOL = 1e-4
+#: Relative change of a verification margin allowed on another dependency set: a margin is
+#: linear in the solution to first order, so the gains' bound applies (1e-2 covers it with
+#: the worst cond(P2) = 106 of the shipped files). Measured, numpy 2.5.5 / scipy 1.18.1:
+#: 3.7e-3 (ITW, vertex 2 of (16)).
+MARGIN_RTOL = 1e-2
+#: Relative change of a closed-loop metric allowed with regenerated gains: the metrics move
+#: with the gains at first order with a sensitivity below 1 (measured 6e-4 relative for ITW's
+#: tail error against 1.5e-3 in its L), so the gains' bound of 1e-2 covers them.
+METRIC_RTOL = 1e-2
+#: Absolute floor of the metric comparison: below 1e-6 rad (or V) a metric is numerical noise.
+METRIC_ATOL = 1e-6
+#: Settling times are read off the 1 ms record grid: allow two record periods. [s]
+SETTLING_ATOL = 2e-3
+#: Closed-loop metrics compared between the shipped and the regenerated gains.
+PROMISED_METRICS = ("tail_max_abs_error", "max_abs_x2", "iae", "overshoot",
+                    "tail_sigma_est_rms_error", "saturated_fraction")
+#: Distributions whose versions decide the synthesis numbers (the pinned set must match).
+SYNTHESIS_DISTRIBUTIONS = ("numpy", "scipy", "cvxpy", "clarabel")
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _gain_tolerance(shipped) -> float:
+    """Norm-wise relative tolerance of regenerated gains, from the LMI's conditioning.
+
+    L = P2⁻¹V3 (and K, G1 through Q1 = P1⁻¹ likewise) amplify the solver's 1e-4 by up to the
+    condition number of the factor that is inverted; P2 is the worst conditioned one in the
+    shipped files (cond 64-106), so the bound is FACE_RTOL·cond(P2): 6e-3 to 1.1e-2. Measured
+    on numpy 2.5.5 / scipy 1.18.1 (Python 3.13): at most 1.5e-3 (ITW's L).
+    """
+    return FACE_RTOL * float(np.linalg.cond(np.asarray(shipped.P2)))
+
+
+def _pinned_versions() -> dict[str, str]:
+    """``name -> version`` of constraints.txt (the pinned dependency set)."""
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text(encoding="utf-8").splitlines():
+        line = line.split("#", 1)[0].strip()
+        if "==" in line:
+            name, version = line.split("==", 1)
+            pins[name.strip().lower().replace("_", "-")] = version.strip()
+    return pins
+
+
+def _pinned_mismatch() -> str | None:
+    """Why the installed set is not the pinned one, or None when it is."""
+    from importlib import metadata
+
+    pins = _pinned_versions()
+    if sys.version_info[:2] != (3, 11):
+        return f"the pinned set is for Python 3.11; this is {sys.version.split()[0]}"
+    for name in SYNTHESIS_DISTRIBUTIONS:
+        have = metadata.version(name)
+        if pins.get(name) != have:
+            return f"{name} {have} is installed; constraints.txt pins {pins.get(name)}"
+    return None
 
 
 def _numbers(g):
@@ -194,14 +249,48 @@ def test_numpy_and_cvxpy_assemblies_of_16_agree(cli_gains):
 # shipped default gains
 # ----------------------------------------------------------------------------------------
 @pytest.mark.parametrize("case", CASES)
-def test_regeneration_matches_the_shipped_gains(cli_gains, case):
+def test_regeneration_keeps_what_the_shipped_gains_promise(cli_gains, case):
+    """On any supported dependency set: every verification passes with margins close to the
+    shipped ones, the gains are within the conditioning-derived tolerance, and the closed
+    loop of the scenario gives the shipped gains' metrics."""
     shipped = resolve_gains("default", case)
     new = cli_gains[case]
     assert shipped.name == new.name == f"blmi-{case}"
-    np.testing.assert_allclose(_numbers(new), _numbers(shipped), rtol=REGEN_RTOL,
-                               atol=REGEN_ATOL)
     assert new.info["synthesis_params"] == shipped.info["synthesis_params"]
-    synthesis.check(shipped, PlantParams())
+    synthesis.check(new, PlantParams())
+    assert new.info["verification"]["passed"]
+    for name, margin in shipped.info["margins"].items():
+        assert new.info["margins"][name] > 0.0, name
+        assert new.info["margins"][name] == pytest.approx(margin, rel=MARGIN_RTOL), name
+    tol = _gain_tolerance(shipped)
+    for name in ("K", "L_matrix", "G1", "P1", "P2"):
+        a, b = np.ravel(getattr(shipped, name)), np.ravel(getattr(new, name))
+        assert np.max(np.abs(b - a)) <= tol * np.max(np.abs(a)), (name, tol)
+    s = load_scenario(f"paper-{case}")
+    promised, got = summarize(simulate(s, gains=shipped)), summarize(simulate(s, gains=new))
+    for name in PROMISED_METRICS:
+        assert got[name] == pytest.approx(promised[name], rel=METRIC_RTOL, abs=METRIC_ATOL), name
+    assert got["settling_time"] == pytest.approx(promised["settling_time"], abs=SETTLING_ATOL)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_regeneration_is_bitwise_on_the_pinned_set(cli_gains, case):
+    """On the pinned set of constraints.txt the regeneration is exact (CI runs that set)."""
+    why = _pinned_mismatch()
+    if why is not None:
+        pytest.skip(f"bitwise regeneration is checked on the pinned set only: {why}")
+    shipped, new = resolve_gains("default", case), cli_gains[case]
+    np.testing.assert_array_equal(_numbers(new), _numbers(shipped))
+
+
+def test_shipped_gains_record_the_pinned_dependency_set():
+    """Every shipped gains file says which dependency set made it, and that is the pinned one."""
+    pins = _pinned_versions()
+    for case in CASES:
+        deps = resolve_gains("default", case).info["dependencies"]
+        assert deps["python"].startswith("3.11."), case
+        for name in SYNTHESIS_DISTRIBUTIONS:
+            assert deps[name] == pins[name], (case, name)
 
 
 def test_shipped_gains_record_the_failing_certificate_conditions():

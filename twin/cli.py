@@ -155,6 +155,7 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
     """summary.json content: metrics plus what was run."""
     import twin
     from twin.metrics import summarize
+    from twin.versions import dependency_versions
 
     s = traj.scenario
     out: dict[str, Any] = {}
@@ -183,6 +184,7 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "path_reason": traj.extras.get("path_reason"),
         "jit_s": traj.extras.get("jit_s"),
         "twin_version": twin.__version__,
+        "dependencies": dependency_versions(),
     })
     return out
 

@@ -56,6 +56,7 @@ from twin.params import (
     ReferenceParams,
     SynthesisParams,
 )
+from twin.versions import dependency_versions
 
 __all__ = [
     "ACCEPTED_STATUS",
@@ -844,6 +845,7 @@ def synthesize(plant: PlantParams, model: ExogenousParams,
         "status": ACCEPTED_STATUS,
         "solver": params.solver,
         "cvxpy_version": cp.__version__,
+        "dependencies": dependency_versions(),
         "iterations": len(history),
         "history": history,
         "t": vals["t"],
