@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import platform
 
 import numpy as np
 import pytest
@@ -25,6 +26,9 @@ def test_simulate_writes_the_promised_files(tmp_path):
         assert key in summary, key
     assert summary["gains"] == "paper-ah"
     assert summary["diverged"] is False
+    # provenance: the dependency set that produced the numbers
+    assert summary["dependencies"]["numpy"] == np.__version__
+    assert summary["dependencies"]["python"] == platform.python_version()
     data = np.load(tmp_path / "trajectory.npz")
     for key in ("t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
                 "aleph_hat", "y_d"):
