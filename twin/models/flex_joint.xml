@@ -1,1 +1,0 @@
-../../models/flex_joint.xml

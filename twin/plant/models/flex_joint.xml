@@ -1,0 +1,1 @@
+../../../models/flex_joint.xml
