@@ -7,7 +7,7 @@ consistent plant, dt = 1e-4 s):
 - ``engine.step``: the MujocoEngine step (PMSM current update + ctrl write + mj_step);
 - ``engine.state``: one state read (cached views, staggered velocity, warning check);
 - ``controller``: one plain-Python DOBC sample (observer + adaptive law + (10));
-- ``closed@1e-4`` / ``closed@1e-3``: :func:`twin.simulate.simulate` with the MuJoCo engine,
+- ``closed@1e-4`` / ``closed@1e-3``: :func:`twin.sim.simulate.simulate` with the MuJoCo engine,
   controller at 10 kHz and 1 kHz; ``reference@1e-4``: the same with the reference engine.
 
 The real-time factor (RTF) is simulated seconds per wall second; the headline number is
@@ -30,12 +30,12 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 from scipy.signal import place_poles
 
-from twin.controller import DobcController, dobc_coefficients
-from twin.engines import make_engine
-from twin.gains import Gains, load_gains
-from twin.model import extended_system, make_plant
-from twin.params import load_scenario, paper_exogenous
-from twin.simulate import simulate
+from twin.config import load_scenario, paper_exogenous
+from twin.control.controller import DobcController, dobc_coefficients
+from twin.control.gains import Gains, load_gains
+from twin.plant.engines import make_engine
+from twin.plant.model import extended_system, make_plant
+from twin.sim.simulate import simulate
 
 
 def lqr_gains(plant) -> Gains:

@@ -9,7 +9,7 @@ ratio. Two clocks are reported:
 - loop: ``wall_time_s`` of summary.json, the simulation loop including the chunks streamed;
 
 and the CPU time (user + system, all threads) of the end-to-end process and of its recording
-process (twin.sidecar: Rerun is imported and encodes there, on another core), which a shared
+process (twin.io.sidecar: Rerun is imported and encodes there, on another core), which a shared
 machine disturbs less than wall time. The CPU cost of recording can therefore exceed its
 wall-clock cost on a machine with an idle core, and a machine without one (load average >=
 cores) turns that CPU into wall time: the 1-minute load average is reported with the ratios.
@@ -89,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--repeats must be >= 1; got {args.repeats}")
     if args.baseline is not None:
         args.baseline = args.baseline.resolve()
-        if not (args.baseline / "twin" / "cli.py").is_file():
-            p.error(f"--baseline must be a folder holding twin/cli.py; got {args.baseline}")
+        cli = args.baseline / "twin"
+        if not ((cli / "cli.py").is_file() or (cli / "cli" / "__init__.py").is_file()):
+            p.error(f"--baseline must be a folder holding the twin package; got {args.baseline}")
 
     modes = ("off", "save", "baseline") if args.baseline is not None else ("off", "save")
     times: dict[str, list[dict[str, float]]] = {m: [] for m in modes}

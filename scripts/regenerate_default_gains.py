@@ -1,8 +1,8 @@
-"""Regenerate the shipped default gains twin/data/gains-{ah,itw,wn}.json.
+"""Regenerate the shipped default gains twin/control/data/gains-{ah,itw,wn}.json.
 
 Each file is exactly what
 
-    twin synthesize --disturbance <case> --out twin/data/gains-<case>.json
+    twin synthesize --disturbance <case> --out twin/control/data/gains-<case>.json
 
 writes: the working design (SynthesisParams defaults: (16) per vertex with V3 free, beta 0.5,
 varpi4 1e3, printed varpi1..3, ramp column, gain bounds 100) on the scenario paper-<case>
@@ -20,7 +20,7 @@ from pathlib import Path
 from twin.cli import main
 
 CASES = ("ah", "itw", "wn")
-DATA = Path(__file__).resolve().parent.parent / "twin" / "data"
+DATA = Path(__file__).resolve().parent.parent / "twin" / "control" / "data"
 
 
 def regenerate(folder: Path = DATA) -> list[Path]:

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from twin.params import load_scenario
+from twin.config import load_scenario
 
 
 @pytest.fixture

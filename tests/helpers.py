@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 
-from twin.baselines import OBSERVER_POLES
-from twin.baselines import lqr_observer_gains as _lqr_observer_gains
-from twin.gains import Gains
-from twin.params import ExogenousParams, PlantParams, Scenario
+from twin.config import ExogenousParams, PlantParams, Scenario
+from twin.control.baselines import OBSERVER_POLES
+from twin.control.baselines import lqr_observer_gains as _lqr_observer_gains
+from twin.control.gains import Gains
 
 __all__ = ["OBSERVER_POLES", "lqr_observer_gains", "with_sim"]
 
 
 def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
                        poles=OBSERVER_POLES) -> Gains:
-    """:func:`twin.baselines.lqr_observer_gains`, named ``test-lqr``."""
+    """:func:`twin.control.baselines.lqr_observer_gains`, named ``test-lqr``."""
     return dataclasses.replace(_lqr_observer_gains(plant_params, model, poles), name="test-lqr",
-                               info={"source": "twin.baselines.lqr_observer_gains"})
+                               info={"source": "twin.control.baselines.lqr_observer_gains"})
 
 
 def with_sim(s: Scenario, **changes) -> Scenario:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains, with_sim
 
-from twin.baselines import (
+from twin.config import load_scenario
+from twin.control.baselines import (
     PID_CROSSOVER,
     AdrcController,
     PidController,
@@ -16,9 +17,8 @@ from twin.baselines import (
     without_observer,
 )
 from twin.errors import ConfigError
-from twin.metrics import summarize
-from twin.params import load_scenario
-from twin.simulate import simulate
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
 
 
 def test_pid_crossover_is_where_the_rigid_body_loop_gain_is_one():

@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("numba", reason="twin bench measures the compiled paths (twin[fast])")
 
-from twin import bench
 from twin.cli import main
-from twin.params import load_scenario
+from twin.config import load_scenario
+from twin.studies import bench
 
 PROMISED = ("bare mj_step (C loop)", "bare mj_step (Python loop)",
             "mujoco closed loop, python", "mujoco closed loop, compiled",
@@ -47,14 +47,14 @@ def test_bench_quick_writes_bench_json_with_the_promised_rows(tmp_path, capsys):
 
 
 def test_optional_rows_say_not_available_when_their_module_is_missing(monkeypatch):
-    monkeypatch.setitem(sys.modules, "twin.synthesis", None)  # import raises ImportError
-    monkeypatch.setitem(sys.modules, "twin.recording", None)
+    monkeypatch.setitem(sys.modules, "twin.control.synthesis", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "twin.io.recording", None)
     s = load_scenario("paper-ah")
     syn = bench._synthesis_row(s, lambda _m: None)
     rr = bench._rerun_row(s, None, 1, 1.0, lambda _m: None)
     assert (syn["available"], rr["available"]) == (False, False)
-    assert "twin.synthesis" in syn["reason"]
-    assert "twin.recording" in rr["reason"]
+    assert "twin.control.synthesis" in syn["reason"]
+    assert "twin.io.recording" in rr["reason"]
 
 
 def test_bench_rejects_bad_repeats(capsys):

@@ -16,8 +16,17 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains
 
-from twin.baselines import PidController
-from twin.campaign import (
+from twin.cli import main
+from twin.config import PlantParams, paper_exogenous
+from twin.control.baselines import PidController
+from twin.control.controller import dobc_coefficients
+from twin.control.gains import gains_to_dict
+from twin.errors import ConfigError
+from twin.io import write_json
+from twin.plant.model import make_plant
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
+from twin.studies.campaign import (
     COLUMN_NAMES,
     DETERMINISTIC_COLUMNS,
     PARTS_DIR,
@@ -35,15 +44,6 @@ from twin.campaign import (
     summary_table,
     write_results,
 )
-from twin.cli import main
-from twin.controller import dobc_coefficients
-from twin.errors import ConfigError
-from twin.gains import gains_to_dict
-from twin.io import write_json
-from twin.metrics import summarize
-from twin.model import make_plant
-from twin.params import PlantParams, paper_exogenous
-from twin.simulate import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -435,7 +435,7 @@ def test_shipped_campaigns_load_and_the_robustness_one_has_200_runs(gains_file):
 
 
 def test_success_by_error_set_counts_each_controller_and_set():
-    from twin.campaign import success_by_error_set
+    from twin.studies.campaign import success_by_error_set
 
     rows = [{"controller": c, "error_set": e, "success": ok}
             for c, e, ok in (("dobc", "nominal", True), ("dobc", "ψ+20%", False),

@@ -129,11 +129,11 @@ def test_atomic_outputs_get_the_usual_file_mode(tmp_path):
 
 def test_no_fast_runs_the_python_loop_and_fast_the_compiled_one(tmp_path, monkeypatch):
     pytest.importorskip("numba", reason="the compiled path needs numba (twin[fast])")
-    import twin.fast
-    import twin.simulate
+    import twin.sim.fast
+    import twin.sim.loop
 
     calls = {"python": 0}
-    loop = twin.simulate._loop
+    loop = twin.sim.loop.run_loop
 
     def counting_loop(*args, **kwargs):
         calls["python"] += 1
@@ -142,9 +142,9 @@ def test_no_fast_runs_the_python_loop_and_fast_the_compiled_one(tmp_path, monkey
     def no_compiled(*_args, **_kwargs):
         raise AssertionError("--no-fast must not run the compiled path")
 
-    monkeypatch.setattr(twin.simulate, "_loop", counting_loop)
+    monkeypatch.setattr(twin.sim.loop, "run_loop", counting_loop)
     with monkeypatch.context() as m:
-        m.setattr(twin.fast, "run", no_compiled)
+        m.setattr(twin.sim.fast, "run", no_compiled)
         assert main(["simulate", *QUICK, "--no-fast", "--no-plots", "--out",
                      str(tmp_path / "py")]) == 0
     assert calls["python"] == 1

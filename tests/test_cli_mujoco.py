@@ -12,10 +12,10 @@ pytest.importorskip("mujoco")
 from helpers import lqr_observer_gains
 
 from twin.cli import EXIT_CHECK_FAILED, main
-from twin.crosscheck import CASES, mechanical_frequency
-from twin.gains import gains_to_dict
-from twin.model import make_plant
-from twin.params import PlantParams, paper_exogenous
+from twin.config import PlantParams, paper_exogenous
+from twin.control.gains import gains_to_dict
+from twin.plant.model import make_plant
+from twin.studies.crosscheck import CASES, mechanical_frequency
 
 pytestmark = pytest.mark.mujoco
 
@@ -101,7 +101,7 @@ def test_crosscheck_rejects_engine_and_duration_flags(capsys):
 
 
 def test_first_order_verdict_rejects_a_difference_that_does_not_shrink_with_dt():
-    from twin.crosscheck import _first_order
+    from twin.studies.crosscheck import _first_order
 
     assert _first_order(0.05, {"max": 0.025})["pass"] is True  # O(h): halves with dt
     assert _first_order(0.05, {"max": 0.049})["pass"] is False  # O(1): refinement is useless

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains
 
-from twin.controller import MEM_W, DobcController, dobc_coefficients, reference_value
-from twin.gains import paper_gains
-from twin.model import make_plant
-from twin.params import ObserverParams, PlantParams, ReferenceParams, paper_exogenous
+from twin.config import ObserverParams, PlantParams, ReferenceParams, paper_exogenous
+from twin.control.controller import MEM_W, DobcController, dobc_coefficients, reference_value
+from twin.control.gains import paper_gains
+from twin.plant.model import make_plant
 
 X0 = [2.0, -2.0, -3.0, 0.0, 0.0]
 

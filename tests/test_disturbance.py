@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.disturbance import activation, activation_scalar, exogenous_derivative, realize
-from twin.params import (
+from twin.config import (
     NoiseParams,
     SineParams,
     StepParams,
     TriangleParams,
     paper_exogenous,
 )
+from twin.plant.disturbance import activation, activation_scalar, exogenous_derivative, realize
 
 
 def _rk4(p, t_end, h):

@@ -1,4 +1,4 @@
-"""Compiled path (twin.fast, twin.kernels, twin.engines.native) against the Python oracle.
+"""Compiled path (twin.sim.fast, .kernels, twin.plant.engines.native) against the Python oracle.
 
 The compiled kernels are built from the same restricted-style sources as the Python path and
 perform the same IEEE operations in the same order (numba calls the same libm), so the
@@ -19,14 +19,14 @@ from helpers import lqr_observer_gains, with_sim
 
 numba = pytest.importorskip("numba", reason="the compiled path needs numba (twin[fast])")
 
-from twin import fast, kernels  # noqa: E402
-from twin.baselines import make_controller  # noqa: E402
-from twin.engines import native  # noqa: E402
-from twin.engines.mujoco import MujocoEngine  # noqa: E402
+from twin.config import SineParams, default_disturbance, load_scenario, paper_exogenous  # noqa: E402
+from twin.control.baselines import make_controller  # noqa: E402
 from twin.errors import ConfigError, SimulationError  # noqa: E402
-from twin.model import make_plant  # noqa: E402
-from twin.params import SineParams, default_disturbance, load_scenario, paper_exogenous  # noqa: E402
-from twin.simulate import simulate  # noqa: E402
+from twin.plant.engines import native  # noqa: E402
+from twin.plant.engines.mujoco import MujocoEngine  # noqa: E402
+from twin.plant.model import make_plant  # noqa: E402
+from twin.sim import fast, kernels  # noqa: E402
+from twin.sim.simulate import simulate  # noqa: E402
 
 #: Relative tolerance of the oracle comparisons (module docstring).
 ORACLE_RTOL = 1e-12

@@ -10,7 +10,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from twin.engines.mujoco import (  # noqa: E402
+from twin.config import PlantParams  # noqa: E402
+from twin.errors import ConfigError  # noqa: E402
+from twin.plant.engines.mujoco import (  # noqa: E402
     LINK_JOINT,
     MOTOR_ACTUATOR,
     ROTOR_JOINT,
@@ -20,9 +22,7 @@ from twin.engines.mujoco import (  # noqa: E402
     link_inertial,
     model_resource,
 )
-from twin.errors import ConfigError  # noqa: E402
-from twin.model import make_plant  # noqa: E402
-from twin.params import PlantParams  # noqa: E402
+from twin.plant.model import make_plant  # noqa: E402
 
 pytestmark = pytest.mark.mujoco
 

@@ -7,15 +7,15 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from twin.engines.reference import ReferenceEngine
-from twin.model import (
+from twin.config import PlantParams
+from twin.plant.engines.reference import ReferenceEngine
+from twin.plant.model import (
     extended_system,
     make_plant,
     saturate,
     state_derivative,
     step_matrices,
 )
-from twin.params import PlantParams
 
 # Hand values from Table 1 (typed here, not computed by the code under test):
 # K/F = 1.15/0.023 = 50, H/F = 0.047/0.023 = 2.0434783, K/J = 1.15/0.0226 = 50.884956,

@@ -12,13 +12,13 @@ pytest.importorskip("mujoco")
 
 from helpers import lqr_observer_gains
 
-from twin.crosscheck import chirp_voltage, drive, rotor_acceleration, step_voltage
-from twin.engines import make_engine
-from twin.engines.mujoco import INTEGRATORS, MujocoEngine, d_axis_pi_gains
+from twin.config import PlantParams, load_scenario, paper_exogenous
 from twin.errors import ConfigError, PhysicsError
-from twin.model import make_plant
-from twin.params import PlantParams, load_scenario, paper_exogenous
-from twin.simulate import simulate
+from twin.plant.engines import make_engine
+from twin.plant.engines.mujoco import INTEGRATORS, MujocoEngine, d_axis_pi_gains
+from twin.plant.model import make_plant
+from twin.sim.simulate import simulate
+from twin.studies.crosscheck import chirp_voltage, drive, rotor_acceleration, step_voltage
 
 pytestmark = pytest.mark.mujoco
 
@@ -108,7 +108,7 @@ def test_rk4_matches_reference_to_second_order_terms(plant):
 def test_euler_error_is_first_order_only_because_of_joint_damping():
     """Halving dt halves the Euler error with link friction H, quarters it without.
 
-    The staggered reading (module doc of twin.engines.mujoco) makes Euler second order except
+    The staggered reading (module doc of twin.plant.engines.mujoco) makes Euler second order except
     for MuJoCo's implicit joint damping; ratios 2 and 4 are the orders, ±20 % for the
     higher-order terms of a 0.5 s run.
     """
@@ -290,7 +290,7 @@ def test_paper_plant_and_bad_options_are_refused():
 def test_dcmotor_under_rk4_stretches_the_electrical_time_constant():
     """The documented reason not to use the dcmotor engine with RK4 (DcMotorEngine doc)."""
     mujoco = pytest.importorskip("mujoco")
-    from twin.engines.mujoco import MOTOR_ACTUATOR, compile_model
+    from twin.plant.engines.mujoco import MOTOR_ACTUATOR, compile_model
 
     p = PlantParams(gravity=False)
     tau = p.inductance / p.resistance

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains, with_sim
 
-from twin.disturbance import activation
-from twin.gains import paper_gains
-from twin.model import extended_system, make_plant, saturate
-from twin.params import ObserverParams, PlantParams, load_scenario
-from twin.simulate import simulate
+from twin.config import ObserverParams, PlantParams, load_scenario
+from twin.control.gains import paper_gains
+from twin.plant.disturbance import activation
+from twin.plant.model import extended_system, make_plant, saturate
+from twin.sim.simulate import simulate
 
 
 @pytest.mark.parametrize("variant", ["paper", "table1", "consistent"])

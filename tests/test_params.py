@@ -7,8 +7,7 @@ import math
 
 import pytest
 
-from twin.errors import ConfigError, ParameterError
-from twin.params import (
+from twin.config import (
     PlantParams,
     SimulationParams,
     available_scenarios,
@@ -16,6 +15,7 @@ from twin.params import (
     paper_exogenous,
     uniform_rod_com,
 )
+from twin.errors import ConfigError, ParameterError
 
 
 def test_table1_values_with_units():

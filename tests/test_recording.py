@@ -23,17 +23,17 @@ from helpers import with_sim
 
 import twin
 from twin.cli import main
+from twin.config import load_scenario
 from twin.errors import ConfigError, RecordingError, SimulationError
-from twin.params import load_scenario
-from twin.recording import (
+from twin.io.recording import (
     SIGNALS,
     RecordingTarget,
     default_blueprint,
     live_recording,
     save_trajectory,
 )
-from twin.sidecar import PROCESS_NAME, fork_unsafe_reason, sidecar_recording
-from twin.simulate import simulate
+from twin.io.sidecar import PROCESS_NAME, fork_unsafe_reason, sidecar_recording
+from twin.sim.simulate import simulate
 
 pytest.importorskip("rerun.chunk", reason="reading .rrd files needs rerun-sdk[catalog]")
 from rerun.chunk import RrdReader
@@ -306,7 +306,7 @@ def test_recording_target_rejects_bad_values():
 
 
 def test_importing_the_library_does_not_load_rerun():
-    code = ("import sys, twin.simulate, twin.recording, twin.cli; "
+    code = ("import sys, twin.sim.simulate, twin.io.recording, twin.cli; "
             "twin.cli.build_parser(); print('rerun' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60, check=True)
@@ -314,7 +314,7 @@ def test_importing_the_library_does_not_load_rerun():
 
 
 # ----------------------------------------------------------------------------------------
-# recording process (twin.sidecar)
+# recording process (twin.io.sidecar)
 # ----------------------------------------------------------------------------------------
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                                 reason="finding the recording process needs Linux /proc")
@@ -384,15 +384,15 @@ def test_sidecar_recording_equals_the_in_process_recording(run, tmp_path):
 _FORKED_RUN = """
 import dataclasses, sys
 from pathlib import Path
-from twin.params import load_scenario
-from twin.recording import RecordingTarget
-from twin.sidecar import fork_unsafe_reason, sidecar_recording
+from twin.config import load_scenario
+from twin.io.recording import RecordingTarget
+from twin.io.sidecar import fork_unsafe_reason, sidecar_recording
 s = load_scenario("paper-ah")
 s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, gains="paper"))
 s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration={duration}))
 assert fork_unsafe_reason() is None, fork_unsafe_reason()
 with sidecar_recording(s, RecordingTarget(mode="save", path=Path(sys.argv[1]))) as rec:
-    from twin.simulate import simulate
+    from twin.sim.simulate import simulate
     simulate(s, on_chunk=rec, chunk_size=97)
 print(rec.start_method, "rerun" in sys.modules)
 """

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from twin.cli import README_END, README_START, main
-from twin.gains import paper_gains
-from twin.metrics import summarize
-from twin.model import derived_matrices, paper_matrices
-from twin.params import PlantParams
-from twin.reproduce import (
+from twin.config import PlantParams
+from twin.control.gains import paper_gains
+from twin.plant.model import derived_matrices, paper_matrices
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
+from twin.studies.reproduce import (
     NOT_REPRODUCED,
     REPRODUCED,
     RunSpec,
@@ -22,7 +23,6 @@ from twin.reproduce import (
     readme_section,
     reproduce,
 )
-from twin.simulate import simulate
 
 
 def _by_id(claims):

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from helpers import lqr_observer_gains, with_sim
 
-from twin.engines.reference import ReferenceEngine
+from twin.config import PlantParams, load_scenario
 from twin.errors import SimulationError
-from twin.metrics import settling_time, summarize
-from twin.model import make_plant
-from twin.params import PlantParams, load_scenario
-from twin.simulate import simulate
+from twin.plant.engines.reference import ReferenceEngine
+from twin.plant.model import make_plant
+from twin.sim.metrics import settling_time, summarize
+from twin.sim.simulate import simulate
 
 
 @pytest.mark.parametrize("variant", ["paper", "table1"])

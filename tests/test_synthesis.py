@@ -12,18 +12,18 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-import twin.synthesis as synthesis
+import twin.control.synthesis as synthesis
 from twin.cli import main
-from twin.errors import SynthesisError
-from twin.gains import gains_to_dict, load_gains, resolve_gains
-from twin.metrics import summarize
-from twin.params import (
+from twin.config import (
     PlantParams,
     SynthesisParams,
     load_scenario,
     paper_exogenous,
 )
-from twin.simulate import simulate
+from twin.control.gains import gains_to_dict, load_gains, resolve_gains
+from twin.errors import SynthesisError
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
 
 CASES = ("ah", "itw", "wn")
 #: Printed-V3 certificates measured by the independent prototype (min t s.t. (16) <= t I):
@@ -237,7 +237,7 @@ def test_json_round_trip_keeps_the_certificate(cli_gains, tmp_path):
 
 
 def test_model_and_simulate_do_not_import_cvxpy():
-    code = "import sys, twin.model, twin.simulate; sys.exit('cvxpy' in sys.modules)"
+    code = "import sys, twin.plant.model, twin.sim.simulate; sys.exit('cvxpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 

@@ -30,11 +30,11 @@ import math
 import numpy as np
 import scipy.linalg as sl
 
-from twin.controller import Controller, DobcController, dobc_coefficients, reference_value
+from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
+from twin.control.controller import Controller, DobcController, dobc_coefficients, reference_value
+from twin.control.gains import Gains
 from twin.errors import ConfigError
-from twin.gains import Gains
-from twin.model import extended_system, make_plant, saturate
-from twin.params import ExogenousParams, ObserverParams, PlantParams, Scenario
+from twin.plant.model import extended_system, make_plant, saturate
 
 __all__ = [
     "BASELINES",
@@ -267,7 +267,7 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     (7); the rigid-body b0 of PID and ADRC): to study model error, build the controller from
     the nominal scenario and simulate the perturbed one with it,
     ``simulate(perturbed, controller=make_controller(name, nominal, gains))``, as
-    :mod:`twin.campaign` does.
+    :mod:`twin.studies.campaign` does.
     """
     plant = make_plant(scenario.plant)
     sim = scenario.simulation

@@ -4,13 +4,13 @@ Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (6), (9), (1
 readings per ``paper/ERRATA.md`` items 10-15.
 
 At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid), the observer
-(:mod:`twin.observer`) and the adaptive weight, and outputs
+(:mod:`twin.control.observer`) and the adaptive weight, and outputs
 
     u_k = K (χ̄_k - χ̄_ref) - σ̂2_k,    σ̂2 = M2 ε̂,                        eq. (10)
 
 held until the next sample; χ̄_ref = 0 for the printed ``raw`` coordinates and
-[r, 0, r, 0, 0, 0] for ``error`` coordinates (see :data:`twin.gains.COORDINATES`). The plant
-receives sat(u + σ2) (saturation in :func:`twin.model.saturate`).
+[r, 0, r, 0, 0, 0] for ``error`` coordinates (see :data:`twin.control.gains.COORDINATES`). The plant
+receives sat(u + σ2) (saturation in :func:`twin.plant.model.saturate`).
 
 The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
 from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
@@ -29,11 +29,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from twin.disturbance import ACTIVATION_CODES
-from twin.gains import Gains
-from twin.model import Plant, extended_system
-from twin.observer import build_observer_step
-from twin.params import ObserverParams, ReferenceParams
+from twin.config import ObserverParams, ReferenceParams
+from twin.control.gains import Gains
+from twin.control.observer import build_observer_step
+from twin.plant.disturbance import ACTIVATION_CODES
+from twin.plant.model import Plant, extended_system
 
 __all__ = [
     "MEM_SIZE",
@@ -102,7 +102,7 @@ class DobcCoefficients(NamedTuple):
     aleph_sign
         Sign of the ℵ̂Ψ(ε̂) term in ε̂' (-1 as printed in (9)).
     act_code
-        Activation code (:data:`twin.disturbance.ACTIVATION_CODES`).
+        Activation code (:data:`twin.plant.disturbance.ACTIVATION_CODES`).
     aware
         1.0 for the saturation-aware observer input, 0.0 for the printed one.
     limit

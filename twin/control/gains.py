@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from twin.config import PAPER_PRESETS, ExogenousParams, paper_exogenous
 from twin.errors import ConfigError
-from twin.params import PAPER_PRESETS, ExogenousParams, paper_exogenous
 
 __all__ = [
     "COORDINATES",
@@ -235,9 +235,9 @@ def load_gains(path: str | Path) -> Gains:
 
 
 def _shipped_gains(case: str) -> Gains:
-    res = resources.files("twin.data").joinpath(f"gains-{case}.json")
+    res = resources.files("twin.control.data").joinpath(f"gains-{case}.json")
     if not res.is_file():
-        raise ConfigError(f"default gains for {case!r} must be shipped as twin/data/"
+        raise ConfigError(f"default gains for {case!r} must be shipped as twin/control/data/"
                           f"gains-{case}.json; it is missing (run `twin synthesize`)")
     return gains_from_dict(json.loads(res.read_text("utf-8")), label=f"gains-{case}.json")
 

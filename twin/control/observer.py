@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from twin.disturbance import activation
+from twin.plant.disturbance import activation
 
 __all__ = [
     "build_observer_step",
@@ -50,9 +50,9 @@ def build_observer_step(jit=None):
     - ``w_prev`` the observer's model input held over the period;
     - ``h_sum`` h(χ̄_prev) + h(χ̄_new) [N·m];
     - ``r_mid`` the reference at the middle of the period, (r_prev + r_new)/2 [rad];
-    - ``co`` the coefficients (:class:`twin.controller.DobcCoefficients`).
+    - ``co`` the coefficients (:class:`twin.control.controller.DobcCoefficients`).
     """
-    from twin.disturbance import activation_scalar
+    from twin.plant.disturbance import activation_scalar
 
     act = activation_scalar if jit is None else jit(activation_scalar)
 

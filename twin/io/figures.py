@@ -1,6 +1,6 @@
 """Figures of a run, of the kinds in Sec. V (Figs. 2-16). Only this module imports matplotlib.
 
-Each function takes a finished :class:`twin.simulate.Trajectory` and returns a
+Each function takes a finished :class:`twin.sim.trajectory.Trajectory` and returns a
 ``matplotlib.figure.Figure`` built without pyplot (no global state, headless).
 """
 
@@ -176,8 +176,8 @@ CAMPAIGN_BOX_METRICS = (
 def campaign_box_figure(rows, *, controllers, title: str) -> Figure:
     """Box plots per controller of the finished runs of a campaign (one panel a metric).
 
-    ``rows`` are result rows of :func:`twin.campaign.run_campaign` (dicts); runs that did not
-    finish are left out of the boxes and counted in the x labels.
+    ``rows`` are result rows of :func:`twin.studies.campaign.run_campaign` (dicts); runs that
+    did not finish are left out of the boxes and counted in the x labels.
     """
     fig = Figure(figsize=(12, 7), layout="constrained")
     axes = np.atleast_1d(fig.subplots(2, 3)).ravel()
@@ -203,7 +203,7 @@ def campaign_box_figure(rows, *, controllers, title: str) -> Figure:
 def success_rate_figure(labels, counts, *, title: str) -> Figure:
     """Success rate per controller against parameter-error bins.
 
-    ``labels`` and ``counts`` as returned by :func:`twin.campaign.success_by_error`
+    ``labels`` and ``counts`` as returned by :func:`twin.studies.campaign.success_by_error`
     (``counts[controller][bin] = (successes, runs)``); empty bins are not drawn.
     """
     fig = Figure(figsize=(9, 4.5), layout="constrained")
@@ -225,8 +225,8 @@ def success_rate_figure(labels, counts, *, title: str) -> Figure:
 def success_grid_figure(sets, grid, *, title: str) -> Figure:
     """Success rate per controller (rows) and parameter-error set (columns), as a heat map.
 
-    ``sets`` and ``grid`` as returned by :func:`twin.campaign.success_by_error_set`; each cell
-    is annotated with successes/runs.
+    ``sets`` and ``grid`` as returned by :func:`twin.studies.campaign.success_by_error_set`;
+    each cell is annotated with successes/runs.
     """
     controllers = list(grid)
     rate = np.array([[s / n if n else np.nan for s, n in grid[c]] for c in controllers])

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "temporary_path", "write_json", "write_npz", "write_text"]
+__all__ = ["atomic_path", "temporary_path", "write_json", "write_npz", "write_text", "write_with"]
 
 
 def _umask() -> int:

@@ -1,7 +1,7 @@
 """Trajectory or live chunks -> Rerun recordings: ``.rrd`` files, a spawned or a running viewer.
 
 The only module importing ``rerun``; it does so inside the functions that need it, so
-``import twin.recording`` (and everything to its left) never loads the Rerun SDK.
+``import twin.io.recording`` (and everything to its left) never loads the Rerun SDK.
 
 One run is one explicit :class:`rerun.RecordingStream` (application ``"twin"``) on a
 ``sim_time`` timeline (a duration). Entity paths mirror the model of Zhou, Lin, Yi (IEEE
@@ -29,14 +29,17 @@ fixed-size chunks through ``send_columns`` (never one ``log`` per sample).
 
 Two entry points:
 
-- :func:`save_trajectory` writes a finished :class:`twin.simulate.Trajectory` to an ``.rrd``;
+- :func:`save_trajectory` writes a finished :class:`twin.sim.trajectory.Trajectory` to an ``.rrd``;
 - :func:`live_recording` opens a :class:`Recorder` that is a ``simulate(..., on_chunk=...)``
   callback streaming to a file, a spawned viewer or a running one while the run goes on;
-  :func:`twin.sidecar.sidecar_recording` does the same in a separate process (what
+  :func:`twin.io.sidecar.sidecar_recording` does the same in a separate process (what
   ``twin simulate --rerun`` uses), so that encoding costs the simulation almost nothing.
 
 Files are written atomically: to a temporary name in the same folder, renamed when the stream
 is flushed and closed (with its footer); an interrupted run leaves nothing under the final name.
+
+Length (about 620 lines): what is logged, the blueprint, the targets and the recorder are
+one concept (a recording); the Rerun SDK is imported inside functions only.
 """
 
 from __future__ import annotations
@@ -99,7 +102,7 @@ _SCHEMES = ("rerun", "rerun+http", "rerun+https")
 _Arrays = Mapping[str, np.ndarray]
 
 # Colours (RGB): matplotlib's default 'tab10' cycle, so the viewer matches the PNG figures of
-# :mod:`twin.plotting`.
+# :mod:`twin.io.figures`.
 _BLUE, _ORANGE, _GREEN, _RED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
 _PURPLE, _GREY, _BLACK = (148, 103, 189), (127, 127, 127), (20, 20, 20)
 _PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -372,7 +375,7 @@ class Recorder(ChunkSink):
     """A run's recording stream: call it with chunks (usable as ``simulate``'s ``on_chunk``).
 
     Build it with :func:`live_recording`, which opens the sinks and closes them; chunks are
-    dicts shaped like :meth:`twin.simulate.Trajectory.arrays` holding only new samples.
+    dicts shaped like :meth:`twin.sim.trajectory.Trajectory.arrays` holding only new samples.
 
     Attributes
     ----------
@@ -491,7 +494,7 @@ def check_target(target: RecordingTarget) -> None:
 
     ``connect``: something accepts connections at the address; ``spawn``: a display exists.
     Called by :func:`live_recording` and before a recording process is started
-    (:mod:`twin.sidecar`), so that a missing viewer is one ConfigError before any work.
+    (:mod:`twin.io.sidecar`), so that a missing viewer is one ConfigError before any work.
 
     Raises
     ------
@@ -509,14 +512,14 @@ def open_recording(scenario, target: RecordingTarget, file: Path | None, *,
     """Open a run's stream to the viewer of ``target`` and/or ``file``; yield its Recorder.
 
     The building block of :func:`live_recording` and of the recording process of
-    :mod:`twin.sidecar`: ``file`` is written in place (no rename). On normal exit the stream
+    :mod:`twin.io.sidecar`: ``file`` is written in place (no rename). On normal exit the stream
     is flushed and disconnected, so ``file`` is complete (footer included); on an exception
     it is only disconnected. :func:`check_target` is not called here.
 
     Parameters
     ----------
     scenario
-        The :class:`twin.params.Scenario` being run.
+        The :class:`twin.config.Scenario` being run.
     target
         Mode and viewer address (``target.path`` is not used: ``file`` is).
     file
@@ -558,13 +561,13 @@ def live_recording(scenario, target: RecordingTarget, *,
     On normal exit the stream is flushed and disconnected (the file gets its footer) and the
     file is renamed to ``target.path``. On any exception, KeyboardInterrupt included, the
     stream is disconnected and the temporary file removed: nothing appears under
-    ``target.path``. :func:`twin.sidecar.sidecar_recording` does the same in a separate
+    ``target.path``. :func:`twin.io.sidecar.sidecar_recording` does the same in a separate
     process, off the simulation's critical path.
 
     Parameters
     ----------
     scenario
-        The :class:`twin.params.Scenario` being run (names, bounds, geometry).
+        The :class:`twin.config.Scenario` being run (names, bounds, geometry).
     target
         Where the recording goes.
     recording_id
@@ -593,7 +596,7 @@ def save_trajectory(traj, path: str | Path, *, recording_id: str | None = None,
     Parameters
     ----------
     traj
-        A :class:`twin.simulate.Trajectory`.
+        A :class:`twin.sim.trajectory.Trajectory`.
     path
         The ``.rrd`` file.
     recording_id

@@ -3,7 +3,7 @@
 ``twin simulate --rerun`` records through :func:`sidecar_recording`. It starts a child
 process before the simulation loop (by ``fork`` where that is safe, see
 :func:`fork_unsafe_reason`); the child imports Rerun, opens the stream with
-:func:`twin.recording.open_recording` and converts, encodes and writes every chunk on the
+:func:`twin.io.recording.open_recording` and converts, encodes and writes every chunk on the
 other core while the loop runs. The loop's own cost per chunk is pickling its arrays into a
 pipe (~0.2 ms for 2000 samples, measured); this process never imports ``rerun``.
 
@@ -41,7 +41,7 @@ import numpy as np
 
 from twin.errors import ConfigError, RecordingError, TwinError
 from twin.io import temporary_path
-from twin.recording import ChunkSink, RecordingTarget, check_target, new_recording_id
+from twin.io.recording import ChunkSink, RecordingTarget, check_target, new_recording_id
 
 __all__ = [
     "FORK_UNSAFE_MODULES",
@@ -60,7 +60,7 @@ FORK_UNSAFE_MODULES = ("rerun", "rerun_bindings", "pyarrow", "mujoco", "numba")
 PROCESS_NAME = "twin-recording"
 #: How long the parent waits, after the last sample, for the child to close the recording.
 #: [s] Normally milliseconds: the child encodes while the loop runs. The bound covers the
-#: child's own flush bound (:data:`twin.recording.FLUSH_TIMEOUT`, 60 s) plus a backlog.
+#: child's own flush bound (:data:`twin.io.recording.FLUSH_TIMEOUT`, 60 s) plus a backlog.
 FINISH_TIMEOUT = 120.0
 #: How long the parent waits for the child to exit after it closed or was told to abort
 #: before killing it. [s] It exits within milliseconds; a loaded machine may take longer.
@@ -102,7 +102,7 @@ def _start_method(requested: str | None) -> str:
     if multiprocessing.current_process().daemon:
         raise ConfigError("sidecar_recording must run in a process that may start children; "
                           "got a daemonic process (e.g. a multiprocessing pool worker): use "
-                          "twin.recording.live_recording there")
+                          "twin.io.recording.live_recording there")
     if requested is None:
         return "spawn" if fork_unsafe_reason() else "fork"
     if requested not in _START_METHODS:
@@ -120,7 +120,7 @@ class SidecarRecorder(ChunkSink):
     """``simulate``'s ``on_chunk`` callback that hands chunks to the recording process.
 
     Build it with :func:`sidecar_recording`, which also finishes or aborts it. The interface
-    is that of :class:`twin.recording.Recorder` (call, :meth:`send_rest`, :attr:`n_sent`),
+    is that of :class:`twin.io.recording.Recorder` (call, :meth:`send_rest`, :attr:`n_sent`),
     plus :meth:`end` to let the child close the file while this process goes on.
 
     Attributes
@@ -275,7 +275,7 @@ class SidecarRecorder(ChunkSink):
 @contextlib.contextmanager
 def sidecar_recording(scenario, target: RecordingTarget, *, recording_id: str | None = None,
                       start_method: str | None = None) -> Iterator[SidecarRecorder]:
-    """:func:`twin.recording.live_recording`, with the Rerun work in a separate process.
+    """:func:`twin.io.recording.live_recording`, with the Rerun work in a separate process.
 
     Start it before the loop (and, for ``fork``, before importing MuJoCo or numba). On
     normal exit it waits for the recording to be closed and renames the file to
@@ -286,11 +286,11 @@ def sidecar_recording(scenario, target: RecordingTarget, *, recording_id: str | 
     Parameters
     ----------
     scenario
-        The :class:`twin.params.Scenario` being run.
+        The :class:`twin.config.Scenario` being run.
     target
         Where the recording goes.
     recording_id
-        Rerun recording id; default :func:`twin.recording.new_recording_id`.
+        Rerun recording id; default :func:`twin.io.recording.new_recording_id`.
     start_method
         ``None``: ``fork`` when :func:`fork_unsafe_reason` finds nothing, else ``spawn``
         (which re-imports the ``__main__`` module: guard scripts with
@@ -392,7 +392,7 @@ def _read_pipe(conn, inbox: queue.SimpleQueue) -> None:
 
 def _record(inbox: queue.SimpleQueue, scenario, target, file, recording_id) -> int:
     """Open the stream, send every chunk until ``end``, close it; return the samples written."""
-    from twin.recording import open_recording
+    from twin.io.recording import open_recording
 
     with contextlib.ExitStack() as stack:
         with _pandas_blocked():  # import rerun, blueprint and static content

@@ -17,8 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, sosfilt
 
-from twin.errors import SimulationError
-from twin.params import (
+from twin.config import (
     DisturbanceParams,
     ExogenousParams,
     NoDisturbanceParams,
@@ -27,6 +26,7 @@ from twin.params import (
     StepParams,
     TriangleParams,
 )
+from twin.errors import SimulationError
 
 __all__ = [
     "ACTIVATION_CODES",

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from twin.config import PlantParams
 from twin.errors import ConfigError
-from twin.params import PlantParams
 
 __all__ = [
     "N_STATE",

@@ -1,20 +1,20 @@
-"""Compiled closed loop: :func:`twin.simulate.simulate` without Python per step, and batches.
+"""Compiled closed loop: :func:`twin.sim.simulate.simulate` without Python per step, and batches.
 
 Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): the loop runs the plant (4)
 (reference engine) or MuJoCo with the PMSM q-axis equation (3), the disturbance (5), the
 observer (9), the controller (10) and the adaptive law (17) — all built from the same
-restricted-style sources as the Python oracles (see :mod:`twin.kernels`); the timing contract
-is that of :func:`twin.simulate._loop`.
+restricted-style sources as the Python oracles (see :mod:`twin.sim.kernels`); the timing contract
+is that of :func:`twin.sim.loop.run_loop`.
 
 Paths (the optional extra ``fast``, i.e. numba; without it everything runs in Python)
     reference engine
-        A compiled loop over scenarios and steps (:func:`twin.kernels.reference_kernel`);
+        A compiled loop over scenarios and steps (:func:`twin.sim.kernels.reference_kernel`);
         a single run is a batch of one. Scenario-major: each scenario's state stays in
         cache while it runs, and σ2 is read sequentially.
     MuJoCo engine
         A numba ``@cfunc`` installed as MuJoCo's native ``mjcb_control`` callback, with the
         run's state in ``MjData.userdata``; ``mj_step(m, d, nstep)`` then runs whole
-        segments in C (:mod:`twin.engines.native`). Batches use ``mujoco.batch.Batch``
+        segments in C (:mod:`twin.plant.engines.native`). Batches use ``mujoco.batch.Batch``
         (persistent, one ``MjData`` per simulation) with the same callback on the batch's
         threads.
 
@@ -27,6 +27,11 @@ What runs compiled: the DOBC (the default controller) on the ``reference`` engin
 controllers, the ``dcmotor`` engine, the dq electrical model and caller-built engines without
 room in ``userdata`` run on the Python path, with the reason in
 ``trajectory.extras["path_reason"]``.
+
+Length (about 700 lines, above the ~600 of STYLE.md): one concept, the compiled driver, in
+four sections (kernel timing, scenario preparation, single runs, batches) that share the
+buffer packing and the segment loop of both engines; splitting them would export those
+internals between modules.
 """
 
 from __future__ import annotations
@@ -42,12 +47,17 @@ from typing import Any
 
 import numpy as np
 
-from twin.controller import DobcCoefficients, dobc_coefficients
+from twin.config import Scenario
+from twin.control.controller import DobcCoefficients, dobc_coefficients
+from twin.control.gains import Gains, resolve_gains
 from twin.errors import ConfigError, SimulationError
-from twin.gains import Gains, resolve_gains
-from twin.model import Plant, make_plant
-from twin.params import Scenario
-from twin.simulate import Trajectory, columns_from_array, divergence_error, realize_disturbance
+from twin.plant.model import Plant, make_plant
+from twin.sim.trajectory import (
+    Trajectory,
+    columns_from_array,
+    divergence_error,
+    realize_disturbance,
+)
 
 __all__ = [
     "COMPILED_ENGINES",
@@ -100,7 +110,7 @@ class PathChoice:
 def _unsupported(scenario: Scenario, engine, controller, n_eps: int | None) -> str | None:
     if not numba_available():
         return "numba is not installed (optional extra: pip install 'twin[fast]')"
-    from twin.controller import DobcController
+    from twin.control.controller import DobcController
 
     if controller is not None and type(controller) is not DobcController:
         return (f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not "
@@ -110,28 +120,28 @@ def _unsupported(scenario: Scenario, engine, controller, n_eps: int | None) -> s
         if name not in COMPILED_ENGINES:
             return (f"engine {name} has no compiled path (only {', '.join(COMPILED_ENGINES)})")
         return None
-    from twin.engines.reference import ReferenceEngine
+    from twin.plant.engines.reference import ReferenceEngine
 
     # exact types: a subclass may override step() or state(), which the kernels do not call
     if type(engine) is ReferenceEngine:
         return None
     if type(engine).__name__ == "MujocoEngine" and type(engine).__module__ == \
-            "twin.engines.mujoco":
+            "twin.plant.engines.mujoco":
         if getattr(engine, "electrical", "q") != "q":
             return "the MuJoCo engine's dq electrical model has no compiled path"
-        from twin.kernels import buffer_size
+        from twin.sim.kernels import buffer_size
 
         need = buffer_size(n_eps if n_eps is not None else 2)
         if engine.model.nuserdata < need:
             return (f"a caller-built mujoco engine needs nuserdata >= {need} for the compiled "
-                    "path (build it with twin.fast.mujoco_engine)")
+                    "path (build it with twin.sim.fast.mujoco_engine)")
         return None
     return f"engine {getattr(engine, 'name', type(engine).__name__)} has no compiled path"
 
 
 def choose_path(scenario: Scenario, *, engine=None, controller=None, fast: bool | None = None,
                 n_eps: int | None = None) -> PathChoice:
-    """Decide between the compiled and the Python loop (see :func:`twin.simulate.simulate`).
+    """Decide between the compiled and the Python loop (see :func:`twin.sim.simulate.simulate`).
 
     Raises
     ------
@@ -157,13 +167,13 @@ def choose_path(scenario: Scenario, *, engine=None, controller=None, fast: bool 
 
 
 def mujoco_engine(plant: Plant, dt: float, n_eps: int = 2, **options):
-    """A :class:`twin.engines.mujoco.MujocoEngine` with room for the compiled path's state.
+    """A :class:`twin.plant.engines.mujoco.MujocoEngine` with room for the compiled path's state.
 
     ``options`` as for the engine (``integrator``, ``current_sample``); ``n_eps`` is the
     observer order of the gains it will run with.
     """
-    from twin.engines.mujoco import MujocoEngine
-    from twin.kernels import buffer_size
+    from twin.plant.engines.mujoco import MujocoEngine
+    from twin.sim.kernels import buffer_size
 
     return MujocoEngine(plant, dt, nuserdata=buffer_size(n_eps), **options)
 
@@ -173,7 +183,7 @@ def mujoco_engine(plant: Plant, dt: float, n_eps: int = 2, **options):
 # ----------------------------------------------------------------------------------------
 def _reference_kernel():
     start = time.perf_counter()
-    from twin import kernels
+    from twin.sim import kernels
 
     kernel = kernels.reference_kernel()
     if "reference" not in _JIT_SECONDS:
@@ -187,7 +197,7 @@ def _reference_kernel():
 
 def _control_callback(layout):
     start = time.perf_counter()
-    from twin import kernels
+    from twin.sim import kernels
 
     cb = kernels.control_callback(layout)
     _JIT_SECONDS.setdefault("mujoco", time.perf_counter() - start)
@@ -197,13 +207,13 @@ def _control_callback(layout):
 def warm_up(engines: Sequence[str] = COMPILED_ENGINES) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of ``engines``; seconds per kernel."""
     if not numba_available():
-        raise ConfigError("twin.fast.warm_up must have numba installed (pip install "
+        raise ConfigError("twin.sim.fast.warm_up must have numba installed (pip install "
                           "'twin[fast]'); it is not")
     if "reference" in engines:
         _reference_kernel()
     if "mujoco" in engines:
-        from twin.engines import native
-        from twin.params import PlantParams
+        from twin.config import PlantParams
+        from twin.plant.engines import native
 
         eng = mujoco_engine(make_plant(PlantParams()), 1e-4)
         _control_callback(native.native_layout(eng.model, eng.data))
@@ -220,7 +230,7 @@ class PreparedScenario:
     scenario: Scenario
     plant: Plant
     gains: Gains | None
-    dist: Any  # twin.disturbance.DisturbanceTrace
+    dist: Any  # twin.plant.disturbance.DisturbanceTrace
     co: DobcCoefficients
     n: int
     label: str
@@ -240,7 +250,7 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                      controller=None) -> PreparedScenario:
     """Everything a compiled run of ``scenario`` needs: plant, gains, σ2, coefficients.
 
-    ``controller`` may be a :class:`twin.controller.DobcController` (its coefficients are
+    ``controller`` may be a :class:`twin.control.controller.DobcController` (its coefficients are
     used); otherwise the DOBC of ``gains`` (default: the scenario's).
     """
     sim = scenario.simulation
@@ -259,7 +269,7 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
 
 
 def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
-    from twin import kernels
+    from twin.sim import kernels
 
     sim = s.scenario.simulation
     kernels.pack_common(buf, co=s.co, n=s.n, n_steps=sim.n_steps, dt=sim.dt,
@@ -301,14 +311,15 @@ def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None =
         disturbance=None, engine=None, controller=None,
         progress: Callable[[float], None] | None = None, on_chunk=None, chunk_size: int = 2000,
         reason: str = "") -> Trajectory:
-    """One scenario on the compiled path (called by :func:`twin.simulate.simulate`).
+    """One scenario on the compiled path (called by :func:`twin.sim.simulate.simulate`).
 
-    Arguments as for :func:`twin.simulate.simulate`; ``plant``, ``gains`` and
+    Arguments as for :func:`twin.sim.simulate.simulate`; ``plant``, ``gains`` and
     ``disturbance`` may be given precomputed. ``engine`` is None (built from the scenario), a
     ReferenceEngine (its plant and dt are used) or a MuJoCo engine from :func:`mujoco_engine`;
-    ``controller`` None (the DOBC of ``gains``) or a :class:`twin.controller.DobcController`.
+    ``controller`` None (the DOBC of ``gains``) or a
+    :class:`twin.control.controller.DobcController`.
     """
-    from twin.engines.reference import ReferenceEngine
+    from twin.plant.engines.reference import ReferenceEngine
 
     s = prepare_scenario(scenario, plant=plant, gains=gains, disturbance=disturbance,
                controller=controller)
@@ -323,8 +334,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None =
 
 def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_chunk, chunk_size,
                    extras) -> Trajectory:
-    from twin import kernels
-    from twin.engines.reference import reference_step_coefficients
+    from twin.plant.engines.reference import reference_step_coefficients
+    from twin.sim import kernels
 
     kernel = _reference_kernel()
     extras["jit_s"] = _JIT_SECONDS["reference"]
@@ -361,8 +372,8 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
 
 
 def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, extras) -> Trajectory:
-    from twin import kernels
-    from twin.engines import native
+    from twin.plant.engines import native
+    from twin.sim import kernels
 
     sim = s.scenario.simulation
     own = engine is None
@@ -422,7 +433,7 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
 
 def _pack_mujoco(ud: np.ndarray, s: PreparedScenario, engine, sig: np.ndarray, rec: np.ndarray,
                  out: np.ndarray) -> None:
-    from twin import kernels
+    from twin.sim import kernels
 
     _pack(ud, s)
     m = engine.model
@@ -434,7 +445,7 @@ def _pack_mujoco(ud: np.ndarray, s: PreparedScenario, engine, sig: np.ndarray, r
 
 
 def _check_finished(status: float, out: np.ndarray, dt: float) -> None:
-    from twin import kernels
+    from twin.sim import kernels
 
     if status == kernels.STATUS_DONE:
         return
@@ -459,7 +470,7 @@ class ReferenceBatch:
     setups
         The prepared scenarios.
     bufs : (N, S)
-        Run buffers (:mod:`twin.kernels`); :meth:`run` advances a copy.
+        Run buffers (:mod:`twin.sim.kernels`); :meth:`run` advances a copy.
     sigs : (N, n_steps_max + 1)
         σ2 on each scenario's physics grid. [V]
     recs : (N, rec_cap_max, row_length_max)
@@ -478,7 +489,7 @@ class ReferenceBatch:
 
     def run(self, threads: int = 1, progress=None) -> tuple[np.ndarray, float]:
         """Run every scenario from the start; returns (final buffers, wall time [s])."""
-        from twin import kernels
+        from twin.sim import kernels
 
         kernel = _reference_kernel()
         bufs = self.bufs.copy()
@@ -512,8 +523,8 @@ class ReferenceBatch:
 
 def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatch:
     """Pack prepared scenarios for the reference kernel (σ2 and records preallocated)."""
-    from twin import kernels
-    from twin.engines.reference import reference_step_coefficients
+    from twin.plant.engines.reference import reference_step_coefficients
+    from twin.sim import kernels
 
     n_max = max(s.n for s in setups)
     bufs = np.zeros((len(setups), kernels.buffer_size(n_max)))
@@ -528,7 +539,7 @@ def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatc
 
 
 def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> list:
-    from twin import kernels
+    from twin.sim import kernels
 
     out = []
     extras = {"path": "compiled", "path_reason": "simulate_batch", "batch_size":
@@ -547,8 +558,8 @@ def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> 
 
 
 def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) -> list:
-    from twin import kernels
-    from twin.engines import native
+    from twin.plant.engines import native
+    from twin.sim import kernels
 
     n_max = max(s.n for s in setups)
     engines: dict[Any, Any] = {}

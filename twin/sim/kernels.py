@@ -1,12 +1,13 @@
-"""Numba kernels of the compiled closed loop (:mod:`twin.fast`); the only module importing numba.
+"""Numba kernels of the compiled closed loop (:mod:`twin.sim.fast`); the only numba importer.
 
 Nothing here restates the model: the kernels are built from the restricted-style sources
-that the Python oracles run — :func:`twin.controller.build_dobc_sample` (observer (9),
-adaptive law (17), controller (10)), :func:`twin.engines.reference.build_reference_step`,
-:func:`twin.engines.mujoco.build_pmsm_step` and :func:`twin.engines.mujoco.build_state_readout`
+that the Python oracles run — :func:`twin.control.controller.build_dobc_sample` (observer (9),
+adaptive law (17), controller (10)), :func:`twin.plant.engines.reference.build_reference_step`,
+:func:`twin.plant.engines.mujoco.build_pmsm_step` and
+:func:`twin.plant.engines.mujoco.build_state_readout`
 — compiled with :func:`jit`. What this module adds is the loop contract of
-:func:`twin.simulate._loop` (sample every ``control_steps``, v_k = sat(u + σ2[k]) held over the
-step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
+:func:`twin.sim.loop.run_loop` (sample every ``control_steps``, v_k = sat(u + σ2[k]) held over
+the step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
 
 - :func:`reference_kernel`: a loop over scenarios, each run for a range of steps with the
   reference engine (single runs are a batch of one);
@@ -55,7 +56,7 @@ from numba import types
 from numba.core.dispatcher import Dispatcher
 from numba.extending import _Intrinsic, intrinsic
 
-from twin.controller import (
+from twin.control.controller import (
     MEM_R,
     MEM_SIGMA_HAT,
     MEM_SIZE,
@@ -63,7 +64,7 @@ from twin.controller import (
     DobcCoefficients,
     build_dobc_sample,
 )
-from twin.engines.reference import ReferenceStepCoefficients, build_reference_step
+from twin.plant.engines.reference import ReferenceStepCoefficients, build_reference_step
 
 __all__ = [
     "MAGIC",
@@ -275,7 +276,7 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
                 rec_cap: int, x0, z0: float = 0.0) -> None:
     """Fill the loop header and the DOBC part of ``buf`` (zeros elsewhere are expected).
 
-    The DOBC state starts as :meth:`twin.controller.DobcController.reset` leaves it:
+    The DOBC state starts as :meth:`twin.control.controller.DobcController.reset` leaves it:
     ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``.
     """
     buf[H_MAGIC] = MAGIC
@@ -385,7 +386,7 @@ def build_views(jit_fn):
 def build_tick(jit_fn):
     """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
 
-    Physics step k of :func:`twin.simulate._loop` up to (not including) the engine step,
+    Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
     with the measured state ``x`` (5): sample the DOBC if due (u held in the header),
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
@@ -492,7 +493,7 @@ def reference_kernel():
 
 def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc: int,
                    off_ctrl: int, off_userdata: int, off_nuserdata: int):
-    from twin.engines.mujoco import (
+    from twin.plant.engines.mujoco import (
         PmsmCoefficients,
         StateReadout,
         build_pmsm_step,
@@ -571,7 +572,9 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
 
 @functools.cache
 def control_callback(layout):
-    """The native ``mjcb_control`` (a numba cfunc) for a :class:`twin.engines.native.NativeLayout`.
+    """The native ``mjcb_control`` (a numba cfunc) for a native layout.
+
+    ``layout`` is a :class:`twin.plant.engines.native.NativeLayout`.
 
     Pass ``control_callback(layout).ctypes`` to ``mujoco.set_mjcb_control``. Compiles (or
     loads from the cache) on the first call for a layout.

@@ -43,7 +43,7 @@ def _rms(a: np.ndarray) -> float:
 
 
 def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
-    """Metrics of a :class:`twin.simulate.Trajectory` as a JSON-able dict.
+    """Metrics of a :class:`twin.sim.trajectory.Trajectory` as a JSON-able dict.
 
     Keys: ``final_abs_error`` [rad], ``max_abs_x2`` [rad/s], ``max_abs_u_applied`` [V],
     ``saturated_fraction``, ``settling_time`` [s] (2 % band, None if never), ``iae``,

@@ -2,7 +2,7 @@
 
 Every row runs the default scenario (``paper-ah``: consistent plant, dt = 1e-4 s, controller
 sampled every physics step, AH disturbance) with a working DOBC design
-(:func:`twin.baselines.lqr_observer_gains`), in one process. Each repeat runs every row once
+(:func:`twin.control.baselines.lqr_observer_gains`), in one process. Each repeat runs every row once
 (interleaved, so a change in machine load hits all rows alike), after one untimed warm-up
 pass; the report keeps the medians, the best runs and every sample. Rows:
 
@@ -14,23 +14,23 @@ pass; the report keeps the medians, the best runs and every sample. Rows:
 ``bare mj_step (Python loop)``
     ``n`` Python calls of ``mj_step`` (the anchor in FACTS.md).
 ``mujoco closed loop, python`` / ``compiled``
-    :func:`twin.simulate.simulate` on the MuJoCo engine, ``fast=False`` / ``fast=True``; the
+    :func:`twin.sim.simulate.simulate` on the MuJoCo engine, ``fast=False`` / ``fast=True``; the
     loop's wall time (setup and JIT excluded) per physics step.
 ``reference closed loop, python`` / ``compiled``
     The same on the reference engine.
 ``reference batch N=…, 1 thread`` / ``2 threads``
-    :meth:`twin.fast.ReferenceBatch.run` on N scenarios that differ in disturbance (AH with
+    :meth:`twin.sim.fast.ReferenceBatch.run` on N scenarios that differ in disturbance (AH with
     random ε(0), band-limited noise with different seeds, sines with random phase), link
     friction (±10 %) and initial state; µs per *scenario*-step.
 ``mujoco batch N=…, mujoco.batch``
-    :func:`twin.fast.simulate_batch` on MuJoCo scenarios: one persistent
+    :func:`twin.sim.fast.simulate_batch` on MuJoCo scenarios: one persistent
     ``mujoco.batch.Batch`` with the native callback, on 2 threads; µs per scenario-step.
 ``synthesis time``
-    :func:`twin.synthesis.synthesize` of the default design, seconds (when ``twin.synthesis``
-    exists; "not available" otherwise).
+    :func:`twin.control.synthesis.synthesize` of the default design, seconds (when
+    ``twin.control.synthesis`` exists; "not available" otherwise).
 ``Rerun save overhead``
-    :func:`twin.recording.save_trajectory` of the compiled MuJoCo run's trajectory, µs per
-    physics step of that run (when ``twin.recording`` exists).
+    :func:`twin.io.recording.save_trajectory` of the compiled MuJoCo run's trajectory, µs per
+    physics step of that run (when ``twin.io.recording`` exists).
 ``JIT``
     Compile time of the kernels with an empty numba cache, and load time from the cache,
     each in a fresh interpreter (the cold compile is skipped by ``--quick``); plus what this
@@ -58,9 +58,9 @@ from typing import Any
 
 import numpy as np
 
-from twin.baselines import lqr_observer_gains
+from twin.config import Scenario, SineParams, default_disturbance, load_scenario, paper_exogenous
+from twin.control.baselines import lqr_observer_gains
 from twin.errors import ConfigError, TwinError
-from twin.params import Scenario, SineParams, default_disturbance, load_scenario, paper_exogenous
 
 __all__ = ["BenchConfig", "format_report", "run_bench"]
 
@@ -68,7 +68,7 @@ __all__ = ["BenchConfig", "format_report", "run_bench"]
 ACCEPT_MUJOCO_RATIO = 0.8  # compiled MuJoCo closed loop / bare mj_step throughput
 ACCEPT_BATCH_MSTEPS = 5.0  # reference batch, N = 1000, one core [M scenario-steps/s]
 
-_JIT_SNIPPET = ("import json, time; t = time.perf_counter(); from twin import fast; "
+_JIT_SNIPPET = ("import json, time; t = time.perf_counter(); from twin.sim import fast; "
                 "s = fast.warm_up(); s['total_s'] = time.perf_counter() - t; print(json.dumps(s))")
 
 
@@ -157,7 +157,7 @@ def _jit_subprocess(cache_dir: str | None) -> dict[str, Any]:
 def run_bench(config: BenchConfig | None = None, *,
               log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the benchmark rows (module docstring) and return the report (bench.json content)."""
-    from twin import fast
+    from twin.sim import fast
 
     cfg = BenchConfig() if config is None else config
     say = log if log is not None else (lambda _msg: None)
@@ -166,9 +166,9 @@ def run_bench(config: BenchConfig | None = None, *,
                           "measure the compiled paths; it is not")
     import mujoco
 
-    from twin.engines import native
-    from twin.model import make_plant
-    from twin.simulate import simulate
+    from twin.plant.engines import native
+    from twin.plant.model import make_plant
+    from twin.sim.simulate import simulate
 
     started = time.perf_counter()
     load_before = _load()
@@ -323,12 +323,12 @@ def _not_available(name: str, why: str) -> dict[str, Any]:
 def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
     name = "synthesis time"
     try:
-        synthesis = importlib.import_module("twin.synthesis")
+        synthesis = importlib.import_module("twin.control.synthesis")
     except ImportError as e:
-        return _not_available(name, f"twin.synthesis is not importable ({e})")
+        return _not_available(name, f"twin.control.synthesis is not importable ({e})")
     synthesize = getattr(synthesis, "synthesize", None)
     if synthesize is None:
-        return _not_available(name, "twin.synthesis has no synthesize()")
+        return _not_available(name, "twin.control.synthesis has no synthesize()")
     say("synthesis")
     t = time.perf_counter()
     try:
@@ -343,13 +343,13 @@ def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
 def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str, Any]:
     name = "Rerun save overhead"
     try:
-        recording = importlib.import_module("twin.recording")
+        recording = importlib.import_module("twin.io.recording")
     except ImportError as e:
-        return _not_available(name, f"twin.recording is not importable ({e})")
+        return _not_available(name, f"twin.io.recording is not importable ({e})")
     save = getattr(recording, "save_trajectory", None)
     if save is None:
-        return _not_available(name, "twin.recording has no save_trajectory()")
-    from twin.simulate import simulate
+        return _not_available(name, "twin.io.recording has no save_trajectory()")
+    from twin.sim.simulate import simulate
 
     say("Rerun save")
     traj = simulate(scenario, gains=gains, fast=True)

@@ -1,8 +1,8 @@
 """Cross-check of the engines: reference vs MuJoCo vs MuJoCo's dcmotor, open and closed loop.
 
 Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): plant (1)-(4), controller
-(9), (10), (17). The reference engine (:mod:`twin.engines.reference`) is exact for the linear
-part of (4), so it is the oracle; the MuJoCo engines (:mod:`twin.engines.mujoco`) must agree
+(9), (10), (17). The reference engine (:mod:`twin.plant.engines.reference`) is exact for the linear
+part of (4), so it is the oracle; the MuJoCo engines (:mod:`twin.plant.engines.mujoco`) must agree
 with it within tolerances that each have a stated reason (:func:`tolerances`).
 
 Cases (all from the scenario's x0, on its physics and record grids):
@@ -13,19 +13,20 @@ Cases (all from the scenario's x0, on its physics and record grids):
 ``open-step``
     v = 0, then u_max from t = T/20 on.
 ``closed``
-    The scenario's closed loop (disturbance, DOBC, saturation) via :func:`twin.simulate.simulate`.
+    The scenario's closed loop (disturbance, DOBC, saturation) via
+    :func:`twin.sim.simulate.simulate`.
     In its first seconds the default scenario saturates the input all the time, so this case
     mostly exercises the controller's arithmetic, not the feedback.
 ``closed-regulation``
     The same controller without disturbance from x0 = [y_d + 0.5, 0, y_d + 0.5, 0, 0]: the
     feedback is active and (for a reasonable design) unsaturated.
 
-Engines: ``reference``, ``mujoco`` (:class:`~twin.engines.mujoco.MujocoEngine`, reduced q-axis
-model), ``dcmotor`` (:class:`~twin.engines.mujoco.DcMotorEngine`) and ``mujoco-dq`` (the
+Engines: ``reference``, ``mujoco`` (:class:`~twin.plant.engines.mujoco.MujocoEngine`, reduced q-axis
+model), ``dcmotor`` (:class:`~twin.plant.engines.mujoco.DcMotorEngine`) and ``mujoco-dq`` (the
 MuJoCo engine with the full dq model of eq. (1), which checks the reduction i_d = 0). The
 MuJoCo engines share the ``integrator``; with ``rk4`` the dcmotor pairs fail on i_q for a
 documented reason (MuJoCo's dcmotor under RK4 stretches the electrical time constant by 14 %
-at dt = 1e-4 s, see :class:`~twin.engines.mujoco.DcMotorEngine`). No I/O here; :mod:`twin.cli`
+at dt = 1e-4 s, see :class:`~twin.plant.engines.mujoco.DcMotorEngine`). No I/O here; :mod:`twin.cli`
 writes the report and figures.
 """
 
@@ -40,12 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from twin.engines import Engine, make_engine
-from twin.gains import Gains
-from twin.metrics import saturated_mask
-from twin.model import Plant, make_plant
-from twin.params import NoDisturbanceParams, Scenario
-from twin.simulate import simulate
+from twin.config import NoDisturbanceParams, Scenario
+from twin.control.gains import Gains
+from twin.plant.engines import Engine, make_engine
+from twin.plant.model import Plant, make_plant
+from twin.sim.metrics import saturated_mask
+from twin.sim.simulate import simulate
 
 __all__ = [
     "CASES",
@@ -143,7 +144,7 @@ def step_voltage(t: np.ndarray, amplitude: float, start: float) -> np.ndarray:
 def drive(engine: Engine, x0, voltage: np.ndarray, record_steps: int) -> tuple[np.ndarray, ...]:
     """Open-loop run: hold ``voltage[k]`` over physics step k, record every ``record_steps``.
 
-    The timing is that of :func:`twin.simulate.simulate` (record at t_k before stepping),
+    The timing is that of :func:`twin.sim.simulate.simulate` (record at t_k before stepping),
     without controller or disturbance: the voltage is already the applied one.
 
     Parameters
@@ -457,7 +458,7 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
 
 
 def overlay_series(runs: Mapping[str, Run]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``{engine: (t, [x, u])}`` for :func:`twin.plotting.overlay_figure`."""
+    """``{engine: (t, [x, u])}`` for :func:`twin.io.figures.overlay_figure`."""
     return {k: (r.t, r.channels()) for k, r in runs.items()}
 
 

@@ -10,6 +10,10 @@ plants, gravity as printed and off; then the synthesized gains on the default pl
 reference and MuJoCo engines). Each :class:`Claim` carries the paper's statement, the
 measured value, a verdict and the reason; nothing is typed by hand. Rendering (markdown,
 HTML) is here too; writing files is the CLI's job.
+
+Length (about 730 lines): the audit is one table of claims in three sections (model, gains,
+simulation) plus its orchestration and Markdown/HTML rendering; each claim's computation sits
+next to its verdict rule on purpose. A split into audit/ and render modules is possible later.
 """
 
 from __future__ import annotations
@@ -23,12 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from twin.config import PAPER_PRESETS, ObserverParams, PlantParams, Scenario, load_scenario
+from twin.control.gains import Gains, paper_gains
 from twin.errors import SimulationError, TwinError
-from twin.gains import Gains, paper_gains
-from twin.metrics import summarize
-from twin.model import derived_matrices, extended_system, make_plant, paper_matrices
-from twin.params import PAPER_PRESETS, ObserverParams, PlantParams, Scenario, load_scenario
-from twin.simulate import Trajectory, simulate
+from twin.plant.model import derived_matrices, extended_system, make_plant, paper_matrices
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
+from twin.sim.trajectory import Trajectory
 
 __all__ = [
     "NOT_CHECKABLE",
@@ -273,7 +278,7 @@ def gain_audit(case: str, gains: Gains | None = None,
             id=f"gains/{case}/lmi16", section="synthesis",
             statement=f"Sec. V, {case.upper()}: the printed gains solve BLMI (16).",
             measured="the synthesis module is not installed", verdict=NOT_CHECKABLE,
-            reason="needs twin.synthesis (cvxpy)"))
+            reason="needs twin.control.synthesis (cvxpy)"))
     return claims
 
 
@@ -488,12 +493,12 @@ class Reproduction:
 def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
     """The LMI claims of the gain audit, or None without the synthesis module (cvxpy)."""
     try:
-        from twin import synthesis
+        from twin.control import synthesis
     except ImportError:
         return None
+    from twin.config import SynthesisParams
+    from twin.control.gains import resolve_gains
     from twin.errors import SynthesisError
-    from twin.gains import resolve_gains
-    from twin.params import SynthesisParams
 
     def checks(case: str, g: Gains) -> list[Claim]:
         up = case.upper()

@@ -1,12 +1,15 @@
 """Engines: advance the plant by one physics step under a held, saturated voltage.
 
 An engine owns the plant state x = [q, q̇, q_m, q̇_m, i_q] and knows nothing of the
-controller or the disturbance; :mod:`twin.simulate` runs the loop. Engines:
+controller or the disturbance; :mod:`twin.sim` runs the loop. Engines:
 
-- ``reference`` (:class:`twin.engines.reference.ReferenceEngine`): the analytic reference,
+- ``reference`` (:class:`twin.plant.engines.reference.ReferenceEngine`): the analytic reference,
   exact for the linear part of (4) over each step, any plant variant;
-- ``mujoco`` and ``dcmotor`` (:mod:`twin.engines.mujoco`): MuJoCo holds the mechanics
-  (physical variants only); imported lazily so ``import twin`` never loads MuJoCo.
+- ``mujoco`` and ``dcmotor`` (:mod:`twin.plant.engines.mujoco`): MuJoCo holds the mechanics
+  (physical variants only); imported lazily so ``import twin.plant`` never loads MuJoCo;
+- :mod:`twin.plant.engines.native`: MuJoCo's native stepping for the compiled path.
+
+Part of the plant layer (2): may import :mod:`twin.config` and :mod:`twin.plant`, nothing above.
 """
 
 from __future__ import annotations
@@ -52,11 +55,11 @@ def make_engine(name: str, plant, dt: float, **options) -> Engine:
     from twin.errors import ConfigError
 
     if name == "reference":
-        from twin.engines.reference import ReferenceEngine
+        from twin.plant.engines.reference import ReferenceEngine
 
         return ReferenceEngine(plant, dt, **options)
     if name in ("mujoco", "dcmotor"):
-        from twin.engines.mujoco import make_mujoco_engine
+        from twin.plant.engines.mujoco import make_mujoco_engine
 
         return make_mujoco_engine(name, plant, dt, **options)
     raise ConfigError(f"engine must be one of reference, mujoco, dcmotor; got {name!r}")

@@ -5,13 +5,13 @@ misprints per ``paper/ERRATA.md`` items 1-6. This is the only module of `twin` t
 ``mujoco``.
 
 Model
-    ``models/flex_joint.xml`` (shipped as ``twin/models/flex_joint.xml``) is a template: link
+    ``models/flex_joint.xml`` (shipped as ``twin/plant/models/flex_joint.xml``) is a template: link
     and rotor on two world-attached hinges, the torsional spring K as a fixed tendon of length
     q - q_m, the link friction H as hinge damping, a ``motor`` actuator on the rotor whose
     control is i_q and whose gear is l_p ψ. :func:`build_spec` writes a plant's parameters into
-    it, so :class:`twin.params.PlantParams` stays the single source of truth.
+    it, so :class:`twin.config.PlantParams` stays the single source of truth.
 
-Engines (the :class:`twin.engines.Engine` interface; state [q, q̇, q_m, q̇_m, i_q])
+Engines (the :class:`twin.plant.engines.Engine` interface; state [q, q̇, q_m, q̇_m, i_q])
     :class:`MujocoEngine`
         MuJoCo holds the mechanics; a Python PMSM component advances the q-axis current of
         eq. (3) row 5 exactly over each physics step, from the applied (saturated) voltage v
@@ -27,7 +27,7 @@ Engines (the :class:`twin.engines.Engine` interface; state [q, q̇, q_m, q̇_m, 
         second opinion with a documented first-order error (see the class).
 
 Timing and integrators
-    No MuJoCo callback is installed. The outer loop (:mod:`twin.simulate`) holds v over each
+    No MuJoCo callback is installed. The outer loop (:mod:`twin.sim.simulate`) holds v over each
     step; the engine advances the current and writes ``ctrl`` *before* ``mj_step``, so the
     torque is held over the step for every integrator — RK4's four stages and any
     ``mj_forward`` see the same control and cannot advance the PMSM twice.
@@ -43,6 +43,10 @@ Timing and integrators
     initial-condition error leaves ~1e-3 rad of position error; read staggered, everything but
     MuJoCo's implicit joint damping is second order. RK4 states are read as they are; its
     impulse window is the step itself.
+
+Length (about 780 lines): the MJCF built from the plant parameters, the restricted-style
+per-step PMSM math that the compiled path also builds, and the engines share the model's
+names and layout; a split into mjcf.py and the engine is possible later.
 """
 
 from __future__ import annotations
@@ -57,10 +61,10 @@ from typing import NamedTuple
 
 import mujoco
 
-from twin.engines import Engine
+from twin.config import PlantParams
 from twin.errors import ConfigError, PhysicsError
-from twin.model import Plant
-from twin.params import PlantParams
+from twin.plant.engines import Engine
+from twin.plant.model import Plant
 
 __all__ = [
     "CURRENT_SAMPLES",
@@ -105,7 +109,7 @@ ROTOR_JOINT = "rotor_hinge"
 SPRING_TENDON = "spring"
 MOTOR_ACTUATOR = "motor"
 
-_MODEL_PACKAGE = "twin"
+_MODEL_PACKAGE = "twin.plant"
 _MODEL_FILE = "models/flex_joint.xml"
 
 #: MuJoCo integrators the engines accept, by lower-case MJCF name.
@@ -136,7 +140,7 @@ _ROTOR_TRANSVERSE_FRACTION = 0.6
 
 
 def model_resource() -> Traversable:
-    """The shipped MJCF template ``twin/models/flex_joint.xml`` as a package resource."""
+    """The shipped MJCF template ``twin/plant/models/flex_joint.xml`` as a package resource."""
     return resources.files(_MODEL_PACKAGE).joinpath(_MODEL_FILE)
 
 
@@ -249,7 +253,7 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
         ``"dcmotor"``: MuJoCo's dcmotor with control = terminal voltage [V], clipped by
         ``ctrlrange`` to ±voltage_limit (the sat() of eq. (1)), current as its activation.
     nuserdata
-        Size of ``MjData.userdata`` (the compiled path of :mod:`twin.fast` keeps its state
+        Size of ``MjData.userdata`` (the compiled path of :mod:`twin.sim.fast` keeps its state
         there; MuJoCo never touches it).
     """
     check_physical(plant, "dcmotor" if actuator == "dcmotor" else "mujoco")

@@ -1,4 +1,4 @@
-"""MuJoCo's native side of the compiled path (:mod:`twin.fast`): no Python per physics step.
+"""MuJoCo's native side of the compiled path (:mod:`twin.sim.fast`): no Python per physics step.
 
 The compiled path runs the per-step work (PMSM current, observer, adaptive law, controller) as
 a native ``mjcb_control`` callback that keeps all its state in ``MjData.userdata``. This module
@@ -12,7 +12,7 @@ holds the MuJoCo-specific parts it needs, and nothing of the controller:
   mismatch raises, so a changed layout can never be read silently.
 - :func:`control_callback`: install a native ``mjcb_control`` for the duration of a block.
   The callback is process-global (MuJoCo calls it for every model in the process); the
-  callback of :mod:`twin.fast` therefore checks the model's ``nuserdata`` and a magic number
+  callback of :mod:`twin.sim.fast` therefore checks the model's ``nuserdata`` and a magic number
   before touching anything, and is only armed while the compiled path steps.
 - :func:`step`: ``mj_step`` with ``nstep`` (the loop over steps runs in C).
 - :class:`NativeBatch`: ``mujoco.batch.Batch`` (persistent: each simulation keeps its own
@@ -32,8 +32,8 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from twin.engines.mujoco import MujocoEngine
 from twin.errors import ConfigError, PhysicsError
+from twin.plant.engines.mujoco import MujocoEngine
 
 __all__ = [
     "NativeBatch",

@@ -6,15 +6,15 @@ Over one step of length h with the applied voltage v held (zero-order hold),
 
     x(t+h) = Φ x(t) + Γ_B v + Γ_C h(x1(t + h/2)),   x1(t + h/2) ≈ x1 + x2 h/2,
 
-where Φ = e^{A h} and Γ_B, Γ_C are the exact ZOH integrals (:func:`twin.model.step_matrices`).
+where Φ = e^{A h} and Γ_B, Γ_C are the exact ZOH integrals (:func:`twin.plant.model.step_matrices`).
 The linear dynamics, including the stiff electrical pole -R_s/L = -2400 1/s and the
 spring, are exact; only the gravity term is approximated, by its value at the predicted
 midpoint, which makes the scheme second order in h (the first-order error terms cancel).
 Works for every plant variant, including the non-physical printed ``paper`` matrices.
 
-The step is written once in the restricted style of :mod:`twin.observer` (indexing, ``range``
-loops, float arithmetic) and built either as plain Python on lists (the engine below, the
-oracle) or compiled on arrays (:func:`build_reference_step`, used by :mod:`twin.fast`).
+The step is written once in the restricted style of :mod:`twin.control.observer` (indexing,
+``range`` loops, float arithmetic) and built either as plain Python on lists (the engine below, the
+oracle) or compiled on arrays (:func:`build_reference_step`, used by :mod:`twin.sim.fast`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from twin.engines import Engine
-from twin.model import Plant, step_matrices
+from twin.plant.engines import Engine
+from twin.plant.model import Plant, step_matrices
 
 __all__ = [
     "ReferenceEngine",

@@ -1,0 +1,89 @@
+"""``twin campaign``: many runs, resumable, on a local pool or a Dask cluster.
+
+Exit code 5 when the campaign's acceptance fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from twin.cli.common import (
+    EXIT_CHECK_FAILED,
+    EXIT_OK,
+)
+from twin.errors import ConfigError
+
+__all__ = [
+    "register",
+]
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from twin.io import write_with
+    from twin.io.progress import Progress
+    from twin.studies.campaign import (
+        DaskExecutor,
+        LocalExecutor,
+        acceptance_failures,
+        load_campaign,
+        run_campaign,
+        success_by_error,
+        success_by_error_set,
+        write_results,
+    )
+
+    if args.address is not None and args.executor != "dask":
+        raise ConfigError(f"twin campaign: --address needs --executor dask; got --executor "
+                          f"{args.executor} with --address {args.address}")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"twin campaign: --workers must be >= 1; got {args.workers}")
+    spec = load_campaign(args.config, gains=args.gains)
+    out = Path(args.out)
+    executor = (DaskExecutor(args.address, args.workers) if args.executor == "dask"
+                else LocalExecutor(args.workers))
+    bar = Progress(f"campaign {spec.name}", quiet=args.quiet)
+    result = run_campaign(spec, out, executor=executor, progress=bar)
+    written = write_results(out, result)
+    if not args.no_plots:
+        from twin.io.figures import campaign_box_figure, success_grid_figure, success_rate_figure
+
+        title = f"campaign {spec.name}: {len(result.rows)} runs, gains {spec.gains.name}"
+        labels, counts = success_by_error(result.rows)
+        sets, grid = success_by_error_set(result.rows)
+        for stem, fig in (
+                ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
+                                                 title=title)),
+                ("success-vs-error", success_rate_figure(labels, counts, title=title)),
+                ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
+            written.append(write_with(out / f"{stem}.png",
+                                      lambda p, fig=fig: fig.savefig(p, format="png", dpi=100)))
+    if not args.quiet:
+        print((out / "summary.md").read_text(encoding="utf-8"))
+    print(f"{len(result.rows)} runs ({result.executed} executed now) in {result.wall_time:.1f} s;"
+          f" results written to {out}")
+    failures = acceptance_failures(result)
+    if failures:
+        print(f"twin: campaign acceptance failed: {'; '.join(failures)}", file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("campaign", help="many runs: controllers x disturbances x parameter "
+                                        "errors x engines, resumable, local or on Dask")
+    p.add_argument("--config", required=True, metavar="FILE.toml",
+                   help="campaign TOML, or a shipped name (robustness, tiny)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder; rerun with the same DIR to resume")
+    p.add_argument("--gains", help="override the campaign's gains (spec or FILE.json)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local process pool, or a Dask distributed cluster [local]")
+    p.add_argument("--address", metavar="URL",
+                   help="Dask scheduler address (tcp://host:8786) [a new LocalCluster]")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the pool or LocalCluster [all cores]")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.set_defaults(handler=_cmd_campaign)

@@ -1,0 +1,124 @@
+"""``twin crosscheck``: the reference, MuJoCo and dcmotor engines against each other.
+
+Exit code 5 when a tolerance fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from twin.cli.common import (
+    EXIT_CHECK_FAILED,
+    EXIT_OK,
+    add_scenario_options,
+    default_out,
+    float_arg,
+    scenario_from_args,
+)
+from twin.errors import ConfigError
+
+__all__ = [
+    "register",
+]
+
+
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from twin.control.gains import resolve_gains
+    from twin.io import write_json, write_npz, write_with
+    from twin.studies.crosscheck import (
+        CASES,
+        CHANNEL_LABELS,
+        crosscheck,
+        difference_series,
+        overlay_series,
+    )
+
+    for flag, value in (("--engine", args.engine), ("--duration", args.duration)):
+        if value is not None:
+            raise ConfigError(f"twin crosscheck: {flag} must not be given (it runs every engine "
+                              "and uses --open-duration/--closed-duration); got "
+                              f"{flag} {value}")
+    for flag, value in (("--open-duration", args.open_duration),
+                        ("--closed-duration", args.closed_duration)):
+        if not value > 0.0:
+            raise ConfigError(f"twin crosscheck: {flag} must be positive; got {value} s")
+    scenario = scenario_from_args(args)
+    cases = tuple(args.cases.split(",")) if args.cases else CASES
+    bad = [c for c in cases if c not in CASES]
+    if bad:
+        raise ConfigError(f"twin crosscheck: --cases must be among {', '.join(CASES)}; "
+                          f"got {bad[0]!r}")
+    gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+    out = Path(args.out) if args.out else default_out("crosscheck", scenario)
+
+    def progress(label: str) -> None:
+        if not args.quiet:
+            print(f"crosscheck: {label}", file=sys.stderr, flush=True)
+
+    result = crosscheck(scenario, gains, open_duration=args.open_duration,
+                        closed_duration=args.closed_duration, integrator=args.integrator,
+                        cases=cases, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "crosscheck.json", result.report)
+    arrays = {}
+    for case, runs in result.runs.items():
+        for engine, run in runs.items():
+            for name in ("t", "x", "u", "applied"):
+                arrays[f"{case}/{engine}/{name}"] = getattr(run, name)
+    write_npz(out / "crosscheck.npz", arrays)
+    if not args.no_plots:
+        from twin.io.figures import overlay_figure
+
+        for case, runs in result.runs.items():
+            head = (f"{case} — {scenario.name}: plant {scenario.plant.variant}, dt "
+                    f"{scenario.simulation.dt:g} s, integrator {args.integrator}")
+            for stem, series, what in ((f"crosscheck-{case}", overlay_series(runs), "engines"),
+                                       (f"crosscheck-{case}-diff", difference_series(runs),
+                                        "differences")):
+                fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}")
+                write_with(out / f"{stem}.png",
+                           lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
+    if not args.quiet:
+        print(_format_crosscheck(result.report))
+    print(f"results written to {out}")
+    if not result.passed:
+        print(f"twin: crosscheck failed: {', '.join(result.report['failures'])}",
+              file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
+
+
+def _format_crosscheck(report: dict[str, Any]) -> str:
+    lines = [f"crosscheck {report['scenario']}: plant {report['plant']}, dt {report['dt_s']:g} s, "
+             f"integrator {report['integrator']}  (max |difference| / tolerance)"]
+    for case, c in report["cases"].items():
+        lines.append(f"  {case}")
+        for pair, p in c["pairs"].items():
+            cells = [f"{ch} {v['max']:.2e}/{v['tolerance']:.1e}{'' if v['pass'] else ' FAIL'}"
+                     for ch, v in p["channels"].items()]
+            lines.append(f"    {pair:22s} " + "  ".join(cells))
+    lines.append("  passed" if report["passed"] else f"  FAILED: {', '.join(report['failures'])}")
+    return "\n".join(lines)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("crosscheck",
+                       help="compare the reference, MuJoCo and dcmotor engines (exit 5 on failure)")
+    add_scenario_options(p)
+    g = p.add_argument_group("crosscheck")
+    g.add_argument("--open-duration", type=float_arg, default=2.0,
+                   help="length of the open-loop chirp and step runs [s] [2]")
+    g.add_argument("--closed-duration", type=float_arg, default=10.0,
+                   help="length of the closed-loop runs [s] [10]")
+    g.add_argument("--integrator", default="euler",
+                   choices=("euler", "implicitfast", "implicit", "rk4"),
+                   help="MuJoCo integrator of the MuJoCo engines [euler]")
+    g.add_argument("--cases", help="comma-separated subset of open-chirp, open-step, closed, "
+                                   "closed-regulation [all]")
+    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/crosscheck/<scenario>]")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress or table")
+    p.set_defaults(handler=_cmd_crosscheck)

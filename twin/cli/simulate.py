@@ -1,0 +1,148 @@
+"""``twin simulate``: one closed-loop run (trajectory, summary, figures, optional Rerun recording).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from twin.cli.common import (
+    EXIT_OK,
+    add_scenario_options,
+    default_out,
+    run_summary,
+    scenario_from_args,
+    write_run,
+)
+from twin.errors import ConfigError, RecordingError, SimulationError
+
+__all__ = [
+    "register",
+]
+
+
+# ----------------------------------------------------------------------------------------
+# twin simulate
+# ----------------------------------------------------------------------------------------
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from twin.io.progress import Progress
+
+    scenario = scenario_from_args(args)
+    out = Path(args.out) if args.out else default_out("simulate", scenario)
+    progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
+    failure: SimulationError | None = None
+    # The recording process starts first: it imports Rerun while this one imports the
+    # engine, and it is forked before MuJoCo or numba exist here.
+    try:
+        with _rerun_recording(args, scenario, out) as recorder:
+            from twin.sim.simulate import simulate
+
+            try:
+                traj = simulate(scenario, progress=progress, on_chunk=recorder,
+                                fast=args.fast)
+            except SimulationError as e:
+                failure = e
+                if recorder is not None and e.trajectory is not None:
+                    recorder.send_rest(e.trajectory)
+            if recorder is not None:
+                recorder.end()  # the recording closes while the other files are written
+            if failure is not None:
+                e = failure
+                if e.trajectory is not None and e.trajectory.t.size:
+                    write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
+                                                             error=str(e)),
+                              plots=not args.no_plots)
+                    print(f"partial results of the diverged run written to {out}",
+                          file=sys.stderr)
+            else:
+                summary = run_summary(traj, diverged=False)
+                write_run(out, traj, summary, plots=not args.no_plots)
+    except RecordingError as e:
+        if failure is None:
+            raise
+        # The divergence is the error to report (exit 4); the lost recording is a note.
+        print(f"twin: recording not written: {e}", file=sys.stderr)
+    if failure is not None:
+        raise failure
+    if not args.quiet:
+        print(_format_summary(summary))
+    print(f"results written to {out}")
+    return EXIT_OK
+
+
+def _format_summary(s: dict[str, Any]) -> str:
+    def f(v: Any) -> str:
+        if v is None:
+            return "never"
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    keys = ("final_abs_error", "tail_max_abs_error", "max_abs_x2", "max_abs_u_applied",
+            "saturated_fraction", "settling_time", "iae", "tail_sigma_est_rms_error",
+            "real_time_factor")
+    head = (f"{s['scenario']}: plant {s['plant']}, disturbance {s['disturbance']}, "
+            f"gains {s['gains']}, observer {s['observer']}, engine {s['engine']}")
+    path = s.get("path", "python")
+    how = f"  {'path':26s} {path}"
+    if path == "compiled" and s.get("jit_s") is not None:
+        how += f" (JIT compile or cache load {s['jit_s']:.2f} s)"
+    elif s.get("path_reason"):
+        how += f" ({s['path_reason']})"
+    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys), how])
+
+
+# ----------------------------------------------------------------------------------------
+# Rerun recording of a run (issue 5): --rerun off|save|spawn|connect, --rrd, --rerun-address
+# ----------------------------------------------------------------------------------------
+def _add_rerun_options(p: argparse.ArgumentParser) -> None:
+    from twin.io.recording import DEFAULT_ADDRESS, MODES  # does not load the Rerun SDK
+
+    g = p.add_argument_group("rerun")
+    g.add_argument("--rerun", choices=MODES,
+                   help="record the run with Rerun: save = run.rrd in the output folder, "
+                        "spawn = start a viewer and stream to it, connect = stream to a "
+                        "running viewer (--rerun-address) [off; save when --rrd is given]")
+    g.add_argument("--rrd", metavar="PATH",
+                   help="write the recording to PATH (with spawn/connect: as well as "
+                        "streaming) [<out>/run.rrd for save]")
+    g.add_argument("--rerun-address", metavar="URL", default=DEFAULT_ADDRESS,
+                   help="viewer to stream to with connect; spawn starts its viewer on this "
+                        f"URL's port [{DEFAULT_ADDRESS}]")
+
+
+def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
+    """Context manager yielding the recorder asked for on the command line, or None.
+
+    The recording runs in a separate process (:func:`twin.io.sidecar.sidecar_recording`), so
+    that importing Rerun and encoding cost the simulation loop almost nothing.
+    """
+    import contextlib
+
+    mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
+    if mode == "off":
+        if args.rrd:
+            raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
+                              f"with --rrd {args.rrd}")
+        return contextlib.nullcontext(None)
+    from twin.io.recording import RRD_NAME, RecordingTarget
+    from twin.io.sidecar import sidecar_recording
+
+    path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
+    target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
+    return sidecar_recording(scenario, target)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``twin simulate`` to the subcommands."""
+    p = sub.add_parser("simulate", help="run one closed-loop scenario")
+    add_scenario_options(p)
+    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
+                   help="compiled loop (numba) instead of the Python one [default: compiled "
+                        "when numba is installed, the controller is the DOBC, the engine is "
+                        "reference or mujoco and the run has >= 50000 steps]")
+    _add_rerun_options(p)
+    p.set_defaults(handler=_cmd_simulate)

@@ -1,0 +1,81 @@
+"""Configuration layer: the scenario schema and its loading.
+
+Holds the frozen, validated parameter objects the physics code receives (plant, disturbance,
+observer, controller, reference, simulation, scenario, synthesis and certification
+parameters), the field rules that validate them (:mod:`twin.config.schema`), the TOML reader
+with ``extends`` (:mod:`twin.config.loading`) and the shipped scenarios
+(``twin/config/scenarios/*.toml``). This package re-exports the public names of its modules
+(``from twin.config import load_scenario, PlantParams``). Layer 1: it may import only
+:mod:`twin.errors` and the standard library (and numpy-free: nothing numerical lives here).
+"""
+
+from twin.config.control import (
+    ALEPH_SIGNS,
+    OBSERVER_VARIANTS,
+    ControllerParams,
+    ObserverParams,
+    ReferenceParams,
+)
+from twin.config.disturbance import (
+    ACTIVATIONS,
+    DISTURBANCE_KINDS,
+    PAPER_PRESETS,
+    DisturbanceParams,
+    ExogenousParams,
+    NoDisturbanceParams,
+    NoiseParams,
+    SineParams,
+    StepParams,
+    TriangleParams,
+    default_disturbance,
+    paper_exogenous,
+)
+from twin.config.loading import available_scenarios, load_scenario, scenario_from_mapping
+from twin.config.plant import CONSISTENT_LINK_MASS, PLANT_VARIANTS, PlantParams, uniform_rod_com
+from twin.config.scenario import ENGINES, Scenario, SimulationParams
+from twin.config.synthesis import (
+    CBAR_COLUMNS,
+    SET_CONDITIONS,
+    SOLVER_SCALINGS,
+    SOLVERS,
+    SYNTHESIS_MODES,
+    CertificationParams,
+    SynthesisParams,
+)
+
+__all__ = [
+    "ACTIVATIONS",
+    "ALEPH_SIGNS",
+    "CBAR_COLUMNS",
+    "CONSISTENT_LINK_MASS",
+    "DISTURBANCE_KINDS",
+    "ENGINES",
+    "OBSERVER_VARIANTS",
+    "PAPER_PRESETS",
+    "PLANT_VARIANTS",
+    "SET_CONDITIONS",
+    "SOLVERS",
+    "SOLVER_SCALINGS",
+    "SYNTHESIS_MODES",
+    "CertificationParams",
+    "ControllerParams",
+    "DisturbanceParams",
+    "ExogenousParams",
+    "NoDisturbanceParams",
+    "NoiseParams",
+    "ObserverParams",
+    "PlantParams",
+    "ReferenceParams",
+    "Scenario",
+    "SimulationParams",
+    "SineParams",
+    "StepParams",
+    "SynthesisParams",
+    "TriangleParams",
+    "available_scenarios",
+    "default_disturbance",
+    "load_scenario",
+    "paper_exogenous",
+    "scenario_from_mapping",
+    "uniform_rod_com",
+]

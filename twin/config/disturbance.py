@@ -1,0 +1,226 @@
+"""Disturbance parameters: the exogenous model (5), its presets of Sec. V, plain signals.
+
+Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
+Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
+Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
+"ERRATA n").
+
+Matrices are stored as tuples of tuples (hashable, comparable, TOML-friendly); the plant layer
+(:mod:`twin.plant.disturbance`) realises them. Layer: config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from twin.config.schema import _choice, _finite, _matrix, _nonnegative, _positive, _set, _vector
+from twin.errors import ParameterError
+
+__all__ = [
+    "ACTIVATIONS",
+    "DISTURBANCE_KINDS",
+    "PAPER_PRESETS",
+    "DisturbanceParams",
+    "ExogenousParams",
+    "NoDisturbanceParams",
+    "NoiseParams",
+    "SineParams",
+    "StepParams",
+    "TriangleParams",
+    "default_disturbance",
+    "paper_exogenous",
+]
+
+
+#: Names of the exogenous-model presets of Sec. V (Model 1, 2, 3).
+PAPER_PRESETS = ("ah", "itw", "wn")
+DISTURBANCE_KINDS = (*PAPER_PRESETS, "exogenous", "none", "step", "sine", "triangle", "noise")
+ACTIVATIONS = ("ah", "itw", "wn", "identity")
+
+
+# ----------------------------------------------------------------------------------------
+# disturbances
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ExogenousParams:
+    """Exogenous disturbance model (5): ε' = M1 ε + ℵ* Ψ(ε), σ2 = M2 ε.
+
+    Attributes
+    ----------
+    name
+        Label (``"ah"``, ``"itw"``, ``"wn"`` for the paper's presets).
+    M1
+        Known coefficient matrix, n_ε × n_ε.
+    M2
+        Output row, length n_ε (σ2 is a scalar voltage). [V per unit ε]
+    aleph
+        Optimal weight ℵ*, n_ε × n_ε.
+    activation
+        Ψ applied component-wise (ERRATA 8): ``"ah"`` [tanh ε1, arctan ε2],
+        ``"itw"`` 1/(1+e^{-0.2 ε_j}) for ε_j >= 0 and -2.5 below, ``"wn"`` tanh(0.2 ε_j),
+        ``"identity"`` Ψ(ε) = ε.
+    eps0
+        Initial middle state ε(0), length n_ε.
+    """
+
+    name: str = "exogenous"
+    M1: tuple[tuple[float, ...], ...]
+    M2: tuple[float, ...]
+    aleph: tuple[tuple[float, ...], ...]
+    activation: str
+    eps0: tuple[float, ...]
+
+    kind = "exogenous"
+
+    def __post_init__(self) -> None:
+        n = len(_matrix("disturbance.M1", self.M1))
+        _set(self, "M1", _matrix("disturbance.M1", self.M1, (n, n)))
+        _set(self, "M2", _vector("disturbance.M2", self.M2, n))
+        _set(self, "aleph", _matrix("disturbance.aleph", self.aleph, (n, n)))
+        _set(self, "eps0", _vector("disturbance.eps0", self.eps0, n))
+        _choice("disturbance.activation", self.activation, ACTIVATIONS)
+        if self.activation == "ah" and n != 2:
+            raise ParameterError(f"disturbance.activation 'ah' needs n_eps = 2; got {n}")
+
+    @property
+    def order(self) -> int:
+        """Dimension n_ε of the middle state."""
+        return len(self.M1)
+
+
+def paper_exogenous(name: str, eps0: Sequence[float] | None = None) -> ExogenousParams:
+    """The exogenous model of Sec. V, Model 1 (``ah``), 2 (``itw``) or 3 (``wn``).
+
+    Values as printed; ITW's garbled print read as in ERRATA 9. ``eps0`` defaults to the
+    printed initial value of each case.
+    """
+    _choice("disturbance.kind", name, PAPER_PRESETS)
+    data = {
+        "ah": (((-0.25, -1.3), (1.0, -0.01)), (-3.0, 2.0), ((-0.5, 0.5), (-0.004, 0.45)),
+               (-0.2, 1.0)),
+        "itw": (((-0.45, 8.0), (-10.0, 0.0)), (0.43, -2.0), ((-0.3, 5.0), (-0.04, 0.45)),
+                (-0.2, 1.0)),
+        "wn": (((0.25, 0.1), (-8.0, -0.5)), (5.0, -0.3), ((-0.5, 0.8), (3.0, 0.5)),
+               (2.0, 1.0)),
+    }[name]
+    m1, m2, aleph, e0 = data
+    return ExogenousParams(
+        name=name, M1=m1, M2=m2, aleph=aleph, activation=name,
+        eps0=tuple(float(v) for v in (e0 if eps0 is None else eps0)),
+    )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class NoDisturbanceParams:
+    """σ2 ≡ 0."""
+
+    name: str = "none"
+    kind = "none"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class StepParams:
+    """σ2(t) = amplitude for t >= start_time, else 0. [V]"""
+
+    name: str = "step"
+    amplitude: float
+    start_time: float = 0.0
+    kind = "step"
+
+    def __post_init__(self) -> None:
+        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
+        _set(self, "start_time", _nonnegative("disturbance.start_time", self.start_time, "s"))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SineParams:
+    """σ2(t) = offset + amplitude·sin(2π f t + phase). [V]"""
+
+    name: str = "sine"
+    amplitude: float
+    frequency_hz: float
+    phase: float = 0.0
+    offset: float = 0.0
+    kind = "sine"
+
+    def __post_init__(self) -> None:
+        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
+        _set(self, "frequency_hz", _positive("disturbance.frequency_hz", self.frequency_hz, "Hz"))
+        _set(self, "phase", _finite("disturbance.phase", self.phase, "rad"))
+        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TriangleParams:
+    """A literal symmetric triangle wave of peak ``amplitude`` around ``offset``. [V]"""
+
+    name: str = "triangle"
+    amplitude: float
+    frequency_hz: float
+    offset: float = 0.0
+    kind = "triangle"
+
+    def __post_init__(self) -> None:
+        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
+        _set(self, "frequency_hz", _positive("disturbance.frequency_hz", self.frequency_hz, "Hz"))
+        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class NoiseParams:
+    """Band-limited Gaussian white noise, seeded (the simulation's ``seed``).
+
+    Attributes
+    ----------
+    std
+        Standard deviation of σ2. [V]
+    bandwidth_hz
+        Cut-off of the fourth-order Butterworth filter shaping the noise. [Hz]
+    offset
+        Mean value. [V]
+    """
+
+    name: str = "noise"
+    std: float
+    bandwidth_hz: float
+    offset: float = 0.0
+    kind = "noise"
+
+    def __post_init__(self) -> None:
+        _set(self, "std", _nonnegative("disturbance.std", self.std, "V"))
+        _set(self, "bandwidth_hz", _positive("disturbance.bandwidth_hz", self.bandwidth_hz, "Hz"))
+        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
+
+
+DisturbanceParams = (
+    ExogenousParams | NoDisturbanceParams | StepParams | SineParams | TriangleParams | NoiseParams
+)
+
+def default_disturbance(kind: str) -> DisturbanceParams:
+    """A ready disturbance of the given kind, as the CLI's ``--disturbance`` uses it.
+
+    Presets ``ah``/``itw``/``wn`` as printed; signals with documented magnitudes of the
+    order of the voltage limit: step 0.5 V at 1 s, sine 0.5 V at 0.5 Hz, triangle 0.5 V at
+    0.5 Hz, noise 0.2 V RMS band-limited to 5 Hz.
+    """
+    _choice("disturbance.kind", kind, DISTURBANCE_KINDS)
+    if kind in PAPER_PRESETS:
+        return paper_exogenous(kind)
+    return {
+        "none": lambda: NoDisturbanceParams(),
+        "step": lambda: StepParams(amplitude=0.5, start_time=1.0),
+        "sine": lambda: SineParams(amplitude=0.5, frequency_hz=0.5),
+        "triangle": lambda: TriangleParams(amplitude=0.5, frequency_hz=0.5),
+        "noise": lambda: NoiseParams(std=0.2, bandwidth_hz=5.0),
+        "exogenous": lambda: paper_exogenous("ah"),
+    }[kind]()
+
+
+_SIGNAL_TYPES = {
+    "none": NoDisturbanceParams,
+    "step": StepParams,
+    "sine": SineParams,
+    "triangle": TriangleParams,
+    "noise": NoiseParams,
+}

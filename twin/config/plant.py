@@ -1,0 +1,204 @@
+"""Physical parameters of the plant: :class:`PlantParams` (Table 1 and its variants).
+
+Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
+Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
+Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
+"ERRATA n").
+
+A frozen dataclass validated in ``__post_init__``; variants via :func:`dataclasses.replace` or
+:meth:`PlantParams.for_variant`. SI units throughout. Layer: config.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from twin.config.schema import _choice, _nonnegative, _positive, _set
+from twin.errors import ParameterError
+
+__all__ = [
+    "CONSISTENT_LINK_MASS",
+    "PLANT_VARIANTS",
+    "PlantParams",
+    "uniform_rod_com",
+]
+
+
+PLANT_VARIANTS = ("paper", "table1", "consistent")
+
+
+def uniform_rod_com(mass: float, inertia_about_joint: float) -> float:
+    """COM distance of a uniform slender rod pivoted at one end with the given inertia.
+
+    For a rod of mass ``m`` and length ``l``, ``F = m l^2 / 3`` about its end and the COM is
+    at ``l / 2``, so ``l_c = sqrt(3 F / m) / 2``. [m]
+    """
+    return 0.5 * math.sqrt(3.0 * inertia_about_joint / mass)
+
+
+# ----------------------------------------------------------------------------------------
+# plant
+# ----------------------------------------------------------------------------------------
+#: Link mass of the `consistent` plant: light enough for the motor to hold it. [kg]
+CONSISTENT_LINK_MASS = 0.1
+
+
+_PLANT_FLOAT_RULES = (
+    ("spring_stiffness", _positive, "N·m/rad"),
+    ("link_inertia", _positive, "kg·m²"),
+    ("link_friction", _nonnegative, "N·m·s/rad"),
+    ("rotor_inertia", _positive, "kg·m²"),
+    ("flux_linkage", _positive, "Wb"),
+    ("resistance", _positive, "Ω"),
+    ("inductance", _positive, "H"),
+    ("link_mass", _nonnegative, "kg"),
+    ("link_com", _nonnegative, "m"),
+    ("gravity_accel", _nonnegative, "m/s²"),
+    ("reduction_ratio", _positive, ""),
+    ("voltage_limit", _positive, "V"),
+)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlantParams:
+    """Single-joint flexible manipulator with a surface-mounted PMSM, eq. (1)-(3), Table 1.
+
+    Defaults are Table 1 (ERRATA 4 for the units printed wrongly there). Three variants:
+
+    ``paper``
+        The numeric A, B, C printed in Sec. V, used exactly as printed (not a mechanical
+        system; ERRATA 5). Only ``link_mass``, ``link_com``, ``gravity_accel`` (for the
+        gravity amplitude Mgl) and ``voltage_limit`` are read.
+    ``table1``
+        A, B, C derived from eq. (3) with these values. Table 1's link (M = 19.39 kg at
+        l = 1.56 m) is inconsistent with F = 0.023 kg m^2 and too heavy for the motor
+        (ERRATA 6); this variant keeps it as printed.
+    ``consistent`` (default)
+        Eq. (3) with Table 1's motor, spring, friction and link inertia F, but the link is a
+        uniform slender rod of mass 0.1 kg whose inertia about the joint is F: length
+        sqrt(3F/m) = 0.831 m, COM at 0.415 m, gravity torque amplitude m g l_c = 0.407 N m,
+        half of the 0.81 N m the motor holds at |u| <= 1 V. Validation enforces the
+        parallel-axis bound m l_c^2 <= F and that the motor can hold the link.
+
+    Attributes
+    ----------
+    variant
+        ``"paper"``, ``"table1"`` or ``"consistent"``.
+    spring_stiffness
+        Joint spring elasticity K. [N·m/rad]
+    link_inertia
+        Link moment of inertia about the joint F (Table 1 "I"). [kg·m²]
+    link_friction
+        Link viscous friction H (Table 1 "B"). [N·m·s/rad]
+    rotor_inertia
+        Motor rotor inertia J. [kg·m²]
+    pole_pairs
+        Number of pole pairs l_p. [-]
+    flux_linkage
+        Rotor flux linkage ψ. [Wb]
+    resistance
+        Stator resistance R_s. [Ω]
+    inductance
+        Stator inductance L_s. [H]
+    link_mass
+        Link and load mass M. [kg]
+    link_com
+        Distance l from the joint to the link's centre of mass. [m]
+    gravity_accel
+        Gravitational acceleration g. [m/s²]
+    gravity
+        Whether the gravity term h = -M g l sin(x1) acts.
+    reduction_ratio
+        Gear ratio r (Table 1: 1; other values are not modelled, eq. (1) has no r). [-]
+    voltage_limit
+        Saturation limit of the q-axis voltage; the paper's sat() clips to ±1. [V]
+    """
+
+    variant: str = "consistent"
+    spring_stiffness: float = 1.15
+    link_inertia: float = 2.3e-2
+    link_friction: float = 4.7e-2
+    rotor_inertia: float = 2.26e-2
+    pole_pairs: int = 6
+    flux_linkage: float = 8.1e-2
+    resistance: float = 0.6
+    inductance: float = 2.5e-4
+    link_mass: float = CONSISTENT_LINK_MASS
+    link_com: float = uniform_rod_com(CONSISTENT_LINK_MASS, 2.3e-2)
+    gravity_accel: float = 9.8
+    gravity: bool = True
+    reduction_ratio: float = 1.0
+    voltage_limit: float = 1.0
+
+    def __post_init__(self) -> None:
+        _choice("plant.variant", self.variant, PLANT_VARIANTS)
+        for name, rule, unit in _PLANT_FLOAT_RULES:
+            _set(self, name, rule(f"plant.{name}", getattr(self, name), unit))
+        if isinstance(self.pole_pairs, bool) or not isinstance(self.pole_pairs, int):
+            raise ParameterError(f"plant.pole_pairs must be an integer; got {self.pole_pairs!r}")
+        if self.pole_pairs < 1:
+            raise ParameterError(f"plant.pole_pairs must be >= 1; got {self.pole_pairs}")
+        if not isinstance(self.gravity, bool):
+            raise ParameterError(f"plant.gravity must be true or false; got {self.gravity!r}")
+        ratio = self.reduction_ratio
+        if ratio != 1.0:
+            raise ParameterError(
+                f"plant.reduction_ratio must equal 1 (eq. (1) has no gear ratio); got {ratio}"
+            )
+        if self.variant == "consistent":
+            self._check_consistent()
+
+    def _check_consistent(self) -> None:
+        point_inertia = self.link_mass * self.link_com**2
+        if point_inertia > self.link_inertia * (1.0 + 1e-12):
+            raise ParameterError(
+                "plant.link_mass·link_com² must be <= plant.link_inertia for the consistent "
+                f"plant (parallel-axis theorem); got {point_inertia:.6g} > "
+                f"{self.link_inertia:.6g} kg·m²"
+            )
+        if self.gravity and self.gravity_torque >= self.stall_torque:
+            raise ParameterError(
+                "plant gravity torque amplitude m·g·l must be < the stall torque "
+                f"l_p·ψ·u_max/R_s for the consistent plant; got {self.gravity_torque:.4g} >= "
+                f"{self.stall_torque:.4g} N·m"
+            )
+
+    @property
+    def torque_constant(self) -> float:
+        """Torque per q-axis ampere l_p·ψ (eq. (1), no 3/2 factor). [N·m/A]"""
+        return self.pole_pairs * self.flux_linkage
+
+    @property
+    def gravity_torque(self) -> float:
+        """Gravity torque amplitude M·g·l, zero when gravity is off. [N·m]"""
+        return self.link_mass * self.gravity_accel * self.link_com if self.gravity else 0.0
+
+    @property
+    def stall_torque(self) -> float:
+        """Largest steady motor torque under the voltage limit, l_p·ψ·u_max/R_s. [N·m]"""
+        return self.torque_constant * self.voltage_limit / self.resistance
+
+    @classmethod
+    def table1(cls, **overrides: Any) -> PlantParams:
+        """Table 1 exactly (M = 19.39 kg, l = 1.56 m), variant ``table1``."""
+        base = {"variant": "table1", "link_mass": 19.39, "link_com": 1.56}
+        return cls(**{**base, **overrides})
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> PlantParams:
+        """The printed Sec. V matrices; gravity amplitude from Table 1's M, l, g."""
+        base = {"variant": "paper", "link_mass": 19.39, "link_com": 1.56}
+        return cls(**{**base, **overrides})
+
+    @classmethod
+    def consistent(cls, **overrides: Any) -> PlantParams:
+        """The project default: Table 1 with a 0.1 kg uniform-rod link of inertia F."""
+        return cls(**overrides)
+
+    @classmethod
+    def for_variant(cls, variant: str, **overrides: Any) -> PlantParams:
+        """Preset of the named variant with optional field overrides."""
+        _choice("plant.variant", variant, PLANT_VARIANTS)
+        return getattr(cls, variant)(**overrides)

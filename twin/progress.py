@@ -1,0 +1,16 @@
+"""Deprecated import path ``twin.progress``: use ``twin.io.progress``.
+
+Kept for one release (issue 11); importing it warns (DeprecationWarning) and re-exports the
+public names from their new place.
+"""
+
+import warnings
+
+from twin.io.progress import Progress
+
+__all__ = [
+    "Progress",
+]
+
+warnings.warn(f"{__name__} is deprecated and will be removed in the next release; import from "
+              "twin.io.progress instead", DeprecationWarning, stacklevel=2)

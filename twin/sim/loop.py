@@ -1,0 +1,119 @@
+"""The Python closed loop: engine + disturbance + sampled controller -> Trajectory. No I/O.
+
+Source: Zhou, Lin, Yi, IEEE Access: plant (4), disturbance (5), observer (9), controller (10),
+adaptive law (17). This is the oracle every compiled path is tested against.
+
+Timing (zero-order hold everywhere): at physics step k (t_k = k·dt) the controller samples
+when k is a multiple of the control period, the plant receives v_k = sat(u + σ2(t_k)) held
+over [t_k, t_k + dt), and every ``record_period`` the state and signals at t_k are recorded.
+"""
+
+from __future__ import annotations
+
+import time
+from itertools import chain
+
+import numpy as np
+
+from twin.sim.trajectory import _FIXED, Trajectory, columns_from_array, divergence_error
+
+__all__ = [
+    "run_loop",
+]
+
+
+def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_size):
+    sim = scenario.simulation
+    n_steps, dt = sim.n_steps, sim.dt
+    c_steps, r_steps = sim.control_steps, sim.record_steps
+    bound = sim.divergence_limit
+    sig = dist.sigma.tolist()
+    eps_true = dist.eps
+    # One flat tuple of floats per sample (the layout of _columns), converted to arrays once
+    # per chunk; the chunks already streamed are reused by _assemble.
+    rec: list[tuple[float, ...]] = []
+    chunks: list[dict[str, np.ndarray]] = []
+    flatten = chain.from_iterable
+    engine.reset(sim.x0)
+    sample = ctl.sample
+    step = engine.step
+    state = engine.state
+    every = max(1, n_steps // 100)
+    u = 0.0
+    sent = 0
+    c_count = 0
+    r_count = 0
+    start = time.perf_counter()
+    for k in range(n_steps + 1):
+        if c_count == 0:
+            x = state()
+            u = sample(x)
+            c_count = c_steps
+        c_count -= 1
+        v = u + sig[k]
+        if v > limit:
+            v = limit
+        elif v < -limit:
+            v = -limit
+        if r_count == 0:
+            if c_count != c_steps - 1:
+                x = state()
+            if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
+                    and abs(x[3]) < bound and abs(x[4]) < bound):
+                wall = time.perf_counter() - start
+                partial = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
+                                    engine, ctl, wall)
+                partial.extras.update(path="python")
+                raise divergence_error(k, dt, bound, x, partial)
+            rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
+                        ctl.reference, *ctl.eps_hat, *flatten(ctl.aleph_hat)))
+            r_count = r_steps
+            if on_chunk is not None and len(rec) - sent >= chunk_size:
+                chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
+                on_chunk(chunks[-1])
+                sent = len(rec)
+        r_count -= 1
+        if k < n_steps:
+            step(v)
+        if progress is not None and k % every == 0:
+            progress(k / n_steps)
+    wall = time.perf_counter() - start
+    if on_chunk is not None and len(rec) > sent:
+        chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
+        on_chunk(chunks[-1])
+        sent = len(rec)
+    if progress is not None:
+        progress(1.0)
+    return _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl, wall)
+
+
+def _columns(rec, eps_true, r_steps, scenario, n_obs, start: int = 0) -> dict[str, np.ndarray]:
+    """Recorded samples ``start:`` as arrays (the layout of :meth:`Trajectory.arrays`).
+
+    ``rec`` holds one flat tuple per sample (see :data:`_FIXED`); ``np.fromiter`` over the
+    flattened tuples is about twice as fast as ``np.array`` of nested lists.
+    """
+    n = len(rec) - start
+    width = _FIXED + n_obs + n_obs * n_obs
+    data = np.fromiter(chain.from_iterable(rec[start:]), dtype=float,
+                       count=n * width).reshape(n, width)
+    return columns_from_array(data, eps_true, r_steps, scenario, n_obs, start)
+
+
+def _chunk(rec, eps_true, r_steps, scenario, n_obs, start: int) -> dict[str, np.ndarray]:
+    """:func:`_columns` as read-only arrays: what ``on_chunk`` gets and ``_assemble`` reuses."""
+    cols = _columns(rec, eps_true, r_steps, scenario, n_obs, start)
+    for a in cols.values():
+        a.flags.writeable = False
+    return cols
+
+
+def _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl,
+              wall) -> Trajectory:
+    """The Trajectory of all samples: the chunks already converted plus the rest of ``rec``."""
+    rest = _columns(rec, eps_true, r_steps, scenario, ctl.n_eps, sent)
+    # Concatenation copies: the Trajectory never shares memory with a chunk handed out.
+    cols = rest if not chunks else {k: np.concatenate([*(c[k] for c in chunks), rest[k]])
+                                    for k in rest}
+    return Trajectory(**cols, scenario=scenario, gains=gains, engine=engine.name,
+                      controller=ctl.name, wall_time=wall)

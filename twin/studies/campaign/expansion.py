@@ -1,0 +1,159 @@
+"""Expansion of a campaign: parameter-error sets, perturbed plants, run ids, the run list.
+
+Source: Zhou, Lin, Yi, IEEE Access; see :mod:`twin.studies.campaign`.
+Pure functions of the :class:`CampaignSpec` (randomness from its seeded generator).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from twin.config import (
+    PlantParams,
+    Scenario,
+)
+from twin.control.gains import Gains, gains_to_dict
+from twin.errors import ConfigError, ParameterError
+from twin.studies.campaign.spec import (
+    PERTURBABLE,
+    RUN_ID_FORMAT,
+    RUN_ID_LENGTH,
+    CampaignSpec,
+    ErrorSet,
+    ParameterErrors,
+    RunSpec,
+)
+
+__all__ = [
+    "error_sets",
+    "expand",
+    "perturbed_plant",
+    "run_id",
+]
+
+
+# ----------------------------------------------------------------------------------------
+# expansion
+# ----------------------------------------------------------------------------------------
+def error_sets(errors: ParameterErrors, rng: np.random.Generator) -> tuple[ErrorSet, ...]:
+    """The plants of a campaign: nominal, the one-at-a-time levels, then the random draws.
+
+    Random draw i perturbs every parameter at once, δ ~ U(-magnitude, magnitude), drawn
+    from ``rng`` (one row of a (random, n_parameters) array, so the draws do not depend on
+    the other axes of the campaign).
+    """
+    out = []
+    if errors.nominal:
+        out.append(ErrorSet(label="nominal"))
+    for p in errors.parameters:
+        for lv in errors.levels:
+            out.append(ErrorSet(label=f"{PERTURBABLE[p]}{lv * 100:+g}%", errors=((p, lv),)))
+    m = errors.magnitude
+    draws = rng.uniform(-m, m, size=(errors.random, len(errors.parameters)))
+    for i, row in enumerate(draws):
+        out.append(ErrorSet(label=f"random-{i}", errors=tuple(
+            zip(errors.parameters, row.tolist(), strict=True))))
+    return tuple(out)
+
+
+def perturbed_plant(nominal: PlantParams, errors: ErrorSet) -> PlantParams:
+    """``nominal`` with each perturbed field multiplied by (1 + δ).
+
+    Raises
+    ------
+    ParameterError
+        The perturbed plant violates a rule of :class:`PlantParams` (e.g. the ``consistent``
+        motor can no longer hold the link).
+    """
+    changes = {p: getattr(nominal, p) * (1.0 + d) for p, d in errors.errors}
+    return dataclasses.replace(nominal, **changes)
+
+
+def _canonical(value: Any) -> Any:
+    """JSON-able, order-stable form of parameter values (floats by repr, tuples as lists)."""
+    if dataclasses.is_dataclass(value):
+        return {"type": type(value).__name__,
+                **{f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}}
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items())}
+    if isinstance(value, list | tuple):
+        return [_canonical(v) for v in value]
+    return value
+
+
+def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) -> str:
+    """Stable hash of everything that determines a run's result.
+
+    The controller name, the nominal design scenario (plant, disturbance, reference, observer
+    options, simulation incl. engine and seed), the parameter errors (the simulated plant is
+    a function of them and the nominal plant) and the numbers of the gains. Not hashed:
+    labels (campaign, scenario, disturbance and gains names), batch size, executor.
+    """
+    g = gains_to_dict(gains)
+    g.pop("name")
+    g.pop("info")
+    payload = {
+        "format": RUN_ID_FORMAT,
+        "controller": controller,
+        # labels (scenario and disturbance names) do not change results
+        "design": _canonical(dataclasses.replace(
+            design, name="-", description="",
+            disturbance=dataclasses.replace(design.disturbance, name="-"))),
+        "errors": sorted([p, d] for p, d in errors.errors if d != 0.0),
+        "gains": _canonical(g),
+    }
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:RUN_ID_LENGTH]
+
+
+def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
+    """All runs of ``spec`` in campaign order (see :class:`CampaignSpec`).
+
+    Raises
+    ------
+    ConfigError
+        Two runs of the campaign have the same inputs (e.g. two identical disturbances).
+    """
+    errors_seq, sample_seq = np.random.SeedSequence(spec.seed).spawn(2)
+    sets = error_sets(spec.errors, np.random.default_rng(errors_seq))
+    base = spec.base
+    runs: list[RunSpec] = []
+    for es in sets:
+        try:
+            plant, rejection = perturbed_plant(base.plant, es), None
+        except ParameterError as e:
+            plant, rejection = None, f"perturbed plant rejected: {e}"
+        for dlabel, dclass, dparams in spec.disturbances:
+            for controller in spec.controllers:
+                for engine in spec.engines:
+                    for seed in spec.seeds:
+                        design = dataclasses.replace(
+                            base, disturbance=dparams,
+                            simulation=dataclasses.replace(base.simulation, engine=engine,
+                                                           seed=seed))
+                        runs.append(RunSpec(
+                            run_id=run_id(controller, design, es, spec.gains), index=0,
+                            campaign=spec.name, controller=controller, disturbance=dlabel,
+                            disturbance_class=dclass, engine=engine, seed=seed,
+                            error_set=es, design=design, plant=plant, rejection=rejection,
+                            gains=spec.gains, success_band=spec.success_band))
+    if spec.sample is not None and spec.sample < len(runs):
+        rng = np.random.default_rng(sample_seq)
+        keep = np.sort(rng.choice(len(runs), size=spec.sample, replace=False))
+        runs = [runs[i] for i in keep.tolist()]
+    seen: dict[str, RunSpec] = {}
+    for r in runs:
+        if r.run_id in seen:
+            o = seen[r.run_id]
+            raise ConfigError(
+                f"campaign runs must differ in their inputs; got two identical runs: "
+                f"{o.controller}/{o.disturbance}/{o.error_set.label} and "
+                f"{r.controller}/{r.disturbance}/{r.error_set.label}")
+        seen[r.run_id] = r
+    return tuple(dataclasses.replace(r, index=i) for i, r in enumerate(runs))

@@ -1,0 +1,212 @@
+"""The campaign folder: manifest, part files, resume and merge (:func:`run_campaign`).
+
+Source: Zhou, Lin, Yi, IEEE Access; see :mod:`twin.studies.campaign`.
+Rows are appended to ``DIR/parts/`` one atomically written part file per batch; a
+second call on the same folder runs only the missing rows.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from twin.errors import ConfigError, TwinError
+from twin.io import write_json, write_text
+from twin.studies.campaign.executors import LocalExecutor, execute_run
+from twin.studies.campaign.expansion import expand
+from twin.studies.campaign.spec import (
+    CAMPAIGN_FORMAT,
+    MANIFEST,
+    PARTS_DIR,
+    RUN_ID_LENGTH,
+    SESSIONS,
+    CampaignSpec,
+    RunSpec,
+)
+
+__all__ = [
+    "CampaignResult",
+    "load_rows",
+    "run_campaign",
+]
+
+
+# ----------------------------------------------------------------------------------------
+# orchestration: part files, resume, merge
+# ----------------------------------------------------------------------------------------
+def _spec_hash(runs: Sequence[RunSpec]) -> str:
+    text = "\n".join(r.run_id for r in runs)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()[:RUN_ID_LENGTH]
+
+
+def _check_manifest(out: Path, spec: CampaignSpec, runs: Sequence[RunSpec]) -> None:
+    import twin
+
+    h = _spec_hash(runs)
+    path = out / MANIFEST
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"--out {out} must hold a readable {MANIFEST}; got {e}") from e
+        if old.get("spec_hash") != h:
+            raise ConfigError(
+                f"--out {out} must hold this campaign to resume it; it holds campaign "
+                f"{old.get('name')!r} with other runs (spec hash {old.get('spec_hash')} != "
+                f"{h}): choose another --out")
+        return
+    write_json(path, {"format": CAMPAIGN_FORMAT, "name": spec.name, "source": spec.source,
+                      "spec_hash": h, "n_runs": len(runs), "gains": spec.gains.name,
+                      "twin_version": twin.__version__})
+
+
+def _write_part(parts: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    ids = sorted(r["run_id"] for r in rows)
+    name = "part-" + hashlib.sha256("\n".join(ids).encode("ascii")).hexdigest()[:16] + ".jsonl"
+    text = "".join(json.dumps(dict(r), allow_nan=False) + "\n" for r in rows)
+    return write_text(parts / name, text)
+
+
+def load_rows(parts: Path) -> dict[str, dict[str, Any]]:
+    """Rows of every part file in ``parts`` by run id (the first of duplicates wins).
+
+    Raises
+    ------
+    TwinError
+        A part file is not valid JSON lines (part files are written atomically, so this
+        means it was edited or the disk is damaged).
+    """
+    rows: dict[str, dict[str, Any]] = {}
+    if not parts.is_dir():
+        return rows
+    for path in sorted(parts.glob("part-*.jsonl")):
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise TwinError(f"part file {path} line {n} must be JSON; {e}") from e
+            rows.setdefault(row["run_id"], row)
+    return rows
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class CampaignResult:
+    """A finished campaign.
+
+    Attributes
+    ----------
+    spec
+        The campaign.
+    rows
+        One row per run, in campaign order.
+    executed
+        Runs executed in this call (the others were resumed from part files).
+    wall_time
+        Wall-clock time of this call. [s]
+    executor
+        What ran it (the executor's label).
+    sessions
+        Every call on this folder so far, this one last: dicts with ``executed`` (rows
+        written), ``wall_time_s`` and ``executor``; interrupted calls included.
+    """
+
+    spec: CampaignSpec
+    rows: tuple[dict[str, Any], ...]
+    executed: int
+    wall_time: float
+    executor: str
+    sessions: tuple[dict[str, Any], ...] = ()
+
+    @property
+    def total_wall_time(self) -> float:
+        """Wall-clock time of all calls on the folder. [s]"""
+        return sum(s["wall_time_s"] for s in self.sessions)
+
+
+def _read_sessions(out: Path) -> list[dict[str, Any]]:
+    path = out / SESSIONS
+    try:
+        return list(json.loads(path.read_text(encoding="utf-8")))
+    except FileNotFoundError:
+        return []
+    except (OSError, json.JSONDecodeError, TypeError) as e:
+        raise ConfigError(f"--out {out} must hold a readable {SESSIONS}; got {e}") from e
+
+
+def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
+                 progress: Callable[[float], None] | None = None,
+                 on_batch: Callable[[Path], None] | None = None) -> CampaignResult:
+    """Run (or resume) ``spec`` with results in ``out``.
+
+    Rows already in ``out/parts/`` are not run again. Finished rows are appended in batches of
+    ``spec.batch_size``, each batch one part file written atomically; rows finished when the
+    call is interrupted (any exception, Ctrl-C) are written out before it propagates. The
+    returned rows are read back from the part files.
+
+    Parameters
+    ----------
+    executor
+        :class:`LocalExecutor` (default) or :class:`DaskExecutor`.
+    progress
+        Called with the completed fraction after each run.
+    on_batch
+        Called with the path of each part file after it is written.
+
+    Raises
+    ------
+    ConfigError
+        ``out`` holds a different campaign.
+    """
+    out = Path(out)
+    runs = expand(spec)
+    executor = LocalExecutor() if executor is None else executor
+    out.mkdir(parents=True, exist_ok=True)
+    _check_manifest(out, spec, runs)
+    parts = out / PARTS_DIR
+    for stale in parts.glob(".*.part") if parts.is_dir() else ():
+        stale.unlink()  # temporaries of a killed writer; never complete by construction
+    done = load_rows(parts)
+    pending = [r for r in runs if r.run_id not in done]
+    total = len(runs)
+    finished = total - len(pending)
+    start = time.perf_counter()
+    buffer: list[dict[str, Any]] = []
+    if progress is not None:
+        progress(finished / total)
+    rows_iter = executor.imap_unordered(execute_run, pending)
+    written = 0
+    try:
+        for row in rows_iter:
+            buffer.append(row)
+            finished += 1
+            if progress is not None:
+                progress(finished / total)
+            if len(buffer) >= spec.batch_size:
+                path = _write_part(parts, buffer)
+                written += len(buffer)
+                buffer = []
+                if on_batch is not None:
+                    on_batch(path)
+    finally:
+        with contextlib.suppress(AttributeError):
+            rows_iter.close()  # stop the executor (cancel what has not started)
+        if buffer:
+            _write_part(parts, buffer)
+            written += len(buffer)
+        wall = time.perf_counter() - start
+        sessions = [*_read_sessions(out), {"executed": written, "wall_time_s": wall,
+                                           "executor": executor.label}]
+        write_json(out / SESSIONS, sessions)
+    by_id = load_rows(parts)
+    missing = [r.run_id for r in runs if r.run_id not in by_id]
+    if missing:  # pragma: no cover - the loop above returns only when every run finished
+        raise TwinError(f"campaign must have a row for every run; {len(missing)} missing")
+    rows = tuple(dict(by_id[r.run_id], index=r.index) for r in runs)
+    return CampaignResult(spec=spec, rows=rows, executed=len(pending), wall_time=wall,
+                          executor=executor.label, sessions=tuple(sessions))

@@ -1,0 +1,277 @@
+"""Summaries of campaign rows: median tables, success rates, the Markdown report, results files.
+
+Source: Zhou, Lin, Yi, IEEE Access; see :mod:`twin.studies.campaign`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.io import write_text, write_with
+from twin.studies.campaign.spec import (
+    COLUMN_NAMES,
+    COLUMNS,
+    PERTURBABLE,
+    STATUS_DIVERGED,
+    STATUS_FAILED,
+    STATUS_OK,
+    STATUS_REJECTED,
+)
+from twin.studies.campaign.store import CampaignResult
+
+__all__ = [
+    "SUMMARY_METRICS",
+    "acceptance_failures",
+    "render_summary",
+    "success_by_error",
+    "success_by_error_set",
+    "summary_table",
+    "write_results",
+]
+
+
+# ----------------------------------------------------------------------------------------
+# tables
+# ----------------------------------------------------------------------------------------
+#: Medians reported in the summary: (column, header).
+SUMMARY_METRICS = (
+    ("iae", "IAE [rad·s]"),
+    ("tail_max_abs_error", "tail max|e| [rad]"),
+    ("settling_time", "settling [s]"),
+    ("overshoot", "overshoot [rad]"),
+    ("max_abs_x2", "max|x2| [rad/s]"),
+    ("saturated_fraction", "saturated"),
+    ("control_energy", "energy [V²·s]"),
+    ("sigma_est_rms_error", "σ est. RMS err. [V]"),
+    ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
+)
+
+
+def _median(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
+    """Median over finished runs; a settling time of None (never settled) counts as +inf."""
+    values = [r[column] for r in rows if r["status"] == STATUS_OK]
+    if column == "settling_time":
+        values = [math.inf if v is None else v for v in values]
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def summary_table(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> list[dict[str, Any]]:
+    """Groups of ``rows`` by the columns ``by`` (first-appearance order) with counts and medians.
+
+    Each entry: the group's values of ``by``, ``runs``, ``success`` (count), ``success_rate``,
+    ``diverged``, ``rejected``, ``failed`` and the medians of :data:`SUMMARY_METRICS` over
+    the group's finished runs.
+    """
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[c] for c in by), []).append(r)
+    table = []
+    for key, group in groups.items():
+        n = len(group)
+        entry: dict[str, Any] = dict(zip(by, key, strict=True))
+        entry.update(
+            runs=n, success=sum(bool(r["success"]) for r in group),
+            diverged=sum(r["status"] == STATUS_DIVERGED for r in group),
+            rejected=sum(r["status"] == STATUS_REJECTED for r in group),
+            failed=sum(r["status"] == STATUS_FAILED for r in group))
+        entry["success_rate"] = entry["success"] / n
+        for column, _ in SUMMARY_METRICS:
+            entry[column] = _median(group, column)
+        table.append(entry)
+    return table
+
+
+def success_by_error(rows: Sequence[Mapping[str, Any]], n_bins: int = 4
+                     ) -> tuple[list[str], dict[str, list[tuple[int, int]]]]:
+    """Success counts per controller against the parameter error max |δ|.
+
+    Bins: the nominal plant (δ = 0), then the distinct nonzero values of max |δ| in
+    increasing order split into at most ``n_bins`` groups of nearly equal size (a campaign
+    has few distinct plants, so equal-width bins would mostly be empty). A bin is labelled
+    by the range of max |δ| it holds.
+
+    Returns
+    -------
+    labels
+        Bin labels.
+    counts
+        ``counts[controller][bin] = (successes, runs)``.
+    """
+    values = sorted({r["error_max_abs"] for r in rows if r["error_max_abs"] > 0.0})
+    groups = [g.tolist() for g in np.array_split(np.array(values), min(n_bins, len(values)))
+              ] if values else []
+    labels = ["nominal"]
+    where = {0.0: 0}
+    for i, g in enumerate(groups, 1):
+        lo, hi = 100 * g[0], 100 * g[-1]
+        labels.append(f"{lo:.3g} %" if lo == hi else f"{lo:.3g}-{hi:.3g} %")
+        where.update(dict.fromkeys(g, i))
+    counts: dict[str, list[list[int]]] = {}
+    for r in rows:
+        c = counts.setdefault(r["controller"], [[0, 0] for _ in labels])
+        i = where[r["error_max_abs"]]
+        c[i][0] += bool(r["success"])
+        c[i][1] += 1
+    return labels, {k: [(s, n) for s, n in v] for k, v in counts.items()}
+
+
+def success_by_error_set(rows: Sequence[Mapping[str, Any]]
+                         ) -> tuple[list[str], dict[str, list[tuple[int, int]]]]:
+    """(successes, runs) per controller and parameter-error set, sets in first-seen order.
+
+    Returns ``(sets, grid)`` with ``grid[controller][i]`` for ``sets[i]``: the view that
+    traces a failure to the parameter that causes it (one-at-a-time levels).
+    """
+    sets = list(dict.fromkeys(r["error_set"] for r in rows))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    grid = {c: [(sum(bool(r["success"]) for r in rows
+                     if r["controller"] == c and r["error_set"] == e),
+                 sum(r["controller"] == c and r["error_set"] == e for r in rows))
+                for e in sets] for c in controllers}
+    return sets, grid
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "never"
+        return f"{v:.3g}"
+    return str(v)
+
+
+def _markdown(header: Sequence[str], body: Iterable[Sequence[Any]], *, keys: int = 1) -> str:
+    """A markdown table; the first ``keys`` columns left-aligned, the others right-aligned."""
+
+    def cell(v: Any) -> str:
+        return _fmt(v).replace("|", "\\|")  # a bare | would end the cell
+
+    lines = ["| " + " | ".join(cell(h) for h in header) + " |",
+             "|" + "|".join("---" if i < keys else "---:" for i in range(len(header))) + "|"]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in body]
+    return "\n".join(lines)
+
+
+def render_summary(result: CampaignResult) -> str:
+    """The campaign summary as markdown: counts, per controller × disturbance class, per
+    controller, and success rate against the parameter error."""
+    spec, rows = result.spec, result.rows
+    status = {s: sum(r["status"] == s for r in rows)
+              for s in (STATUS_OK, STATUS_DIVERGED, STATUS_REJECTED, STATUS_FAILED)}
+    error_labels = list(dict.fromkeys(r["error_set"] for r in rows))
+    cpu = sum(r["wall_time_s"] or 0.0 for r in rows)
+    head = [
+        f"# Campaign `{spec.name}`",
+        "",
+        *([spec.description, ""] if spec.description else []),
+        f"- runs: {len(rows)} (ok {status[STATUS_OK]}, diverged {status[STATUS_DIVERGED]}, "
+        f"rejected plants {status[STATUS_REJECTED]}, failed {status[STATUS_FAILED]}); "
+        f"executed now {result.executed}, resumed {len(rows) - result.executed}",
+        f"- controllers: {', '.join(spec.controllers)}; gains `{spec.gains.name}` "
+        f"(designed for the nominal plant)",
+        "- disturbances: " + ", ".join(f"{lab} ({cls})" for lab, cls, _ in spec.disturbances),
+        f"- plants: {len(error_labels)} parameter-error sets ({', '.join(error_labels[:6])}"
+        f"{', …' if len(error_labels) > 6 else ''}); perturbed: "
+        + ", ".join(PERTURBABLE[p] for p in spec.errors.parameters),
+        f"- engines: {', '.join(spec.engines)}; seeds: {', '.join(map(str, spec.seeds))}; "
+        f"base scenario `{spec.base.name}`, {spec.base.simulation.duration:g} s runs",
+        f"- success: finished, max |e| over the last 20 % <= {100 * spec.success_band:g} % "
+        f"of |y_d| and max |x2| <= x_2d",
+        f"- wall time: {result.wall_time:.1f} s for this call on {result.executor}"
+        + (f"; {result.total_wall_time:.1f} s over all {len(result.sessions)} calls on this "
+           f"folder" if len(result.sessions) > 1 else "")
+        + f"; sum of the runs' own times {cpu:.1f} s",
+        "",
+        "Medians are over finished runs; a settling time of 'never' counts as +inf.",
+        "",
+    ]
+    metric_headers = [h for _, h in SUMMARY_METRICS]
+
+    def body(table, keys):
+        for e in table:
+            yield [*(e[k] for k in keys), e["runs"], f"{100 * e['success_rate']:.0f} %",
+                   e["diverged"] + e["failed"], *(e[c] for c, _ in SUMMARY_METRICS)]
+
+    by_class = summary_table(rows, ("controller", "disturbance_class"))
+    by_ctl = summary_table(rows, ("controller",))
+    labels, counts = success_by_error(rows)
+    err_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in counts[c])]
+                for c in counts]
+    sets, grid = success_by_error_set(rows)
+    set_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in cells)]
+                for c, cells in grid.items()]
+    return "\n".join([
+        *head,
+        "## Per controller × disturbance class",
+        "",
+        _markdown(["controller", "disturbance", "runs", "success", "diverged/failed",
+                   *metric_headers], body(by_class, ("controller", "disturbance_class")),
+                  keys=2),
+        "",
+        "## Per controller",
+        "",
+        _markdown(["controller", "runs", "success", "diverged/failed", *metric_headers],
+                  body(by_ctl, ("controller",))),
+        "",
+        "## Success rate against the parameter error max |δ| (runs)",
+        "",
+        _markdown(["controller", *labels], err_rows),
+        "",
+        "## Success rate per parameter-error set (runs)",
+        "",
+        _markdown(["controller", *sets], set_rows),
+        "",
+    ])
+
+
+def acceptance_failures(result: CampaignResult) -> list[str]:
+    """Controllers whose success rate is below the campaign's ``min_success_rate``."""
+    rates = {e["controller"]: e["success_rate"]
+             for e in summary_table(result.rows, ("controller",))}
+    return [f"{c} success rate {rates[c]:.3g} < {least:g}"
+            for c, least in result.spec.min_success_rate if rates[c] < least]
+
+
+def _csv_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMN_NAMES)
+    for r in rows:
+        w.writerow(["" if r.get(c) is None else repr(r[c]) if isinstance(r[c], float)
+                    else str(r[c]).lower() if isinstance(r[c], bool) else r[c]
+                    for c in COLUMN_NAMES])
+    return buf.getvalue()
+
+
+def _write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path | None:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    types = {"str": pa.string(), "int": pa.int64(), "float": pa.float64(), "bool": pa.bool_()}
+    schema = pa.schema([(name, types[kind]) for name, kind, _ in COLUMNS])
+    table = pa.Table.from_pylist([{c: r.get(c) for c in COLUMN_NAMES} for r in rows],
+                                 schema=schema)
+    return write_with(path, lambda p: pq.write_table(table, p))
+
+
+def write_results(out: str | Path, result: CampaignResult) -> list[Path]:
+    """Write ``results.csv``, ``results.parquet`` (when pyarrow is installed) and
+    ``summary.md`` into ``out``, each atomically."""
+    out = Path(out)
+    written = [write_text(out / "results.csv", _csv_text(result.rows))]
+    pq_path = _write_parquet(out / "results.parquet", result.rows)
+    if pq_path is not None:
+        written.append(pq_path)
+    written.append(write_text(out / "summary.md", render_summary(result)))
+    return written
