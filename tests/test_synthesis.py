@@ -20,7 +20,9 @@ from twin.config import (
     load_scenario,
     paper_exogenous,
 )
-from twin.control.gains import gains_to_dict, load_gains, resolve_gains
+from twin.control.gains import PAPER_V3, gains_to_dict, load_gains, resolve_gains
+from twin.control.synthesis import lmi as synthesis_lmi
+from twin.control.synthesis.problem import VERTICES_16
 from twin.errors import SynthesisError
 from twin.sim.metrics import summarize
 from twin.sim.simulate import simulate
@@ -86,7 +88,7 @@ def test_fixed_v3_path_accepts_a_seeing_v3_so_the_verdict_is_computed(cli_gains)
 def test_necessary_conditions_explain_the_verdicts():
     ah, wn = paper_exogenous("ah"), paper_exogenous("wn")
     printed = SynthesisParams.printed()
-    blind = synthesis.necessary_conditions(ah, printed, np.array(synthesis.PAPER_V3), 4000.0)
+    blind = synthesis.necessary_conditions(ah, printed, np.array(PAPER_V3), 4000.0)
     # ERRATA 20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (report 2.3);
     # abs=1e-3: the report's values are printed to 3-4 digits (closed-form, no solver)
     assert blind["blind_v3"]["applies"]
@@ -153,13 +155,13 @@ def test_tampered_gain_fails_verification(cli_gains, field, change):
 
 
 def test_optimal_inaccurate_is_rejected(monkeypatch):
-    real = synthesis._run_solver
+    real = synthesis_lmi._run_solver
 
     def inaccurate(problem, solver):
         real(problem, solver)
         return "optimal_inaccurate"
 
-    monkeypatch.setattr(synthesis, "_run_solver", inaccurate)
+    monkeypatch.setattr(synthesis_lmi, "_run_solver", inaccurate)
     s = load_scenario("paper-ah")
     with pytest.raises(SynthesisError) as info:
         synthesis.synthesize(s.plant, s.disturbance, SynthesisParams(certification=None))
@@ -180,7 +182,7 @@ def test_numpy_and_cvxpy_assemblies_of_16_agree(cli_gains):
     var = {k: cp.Variable(v.shape, symmetric=k in ("Q1", "P2")) for k, v in vals.items()}
     for k, v in var.items():
         v.value = vals[k]
-    for xi, xim in synthesis.VERTICES_16:
+    for xi, xim in VERTICES_16:
         expr = synthesis.lmi16_matrix(d, *(var[k] for k in ("Q1", "P2", "V1", "V2", "V3")),
                                       xi, xim, cp)
         num = synthesis.lmi16_matrix(d, *(vals[k] for k in ("Q1", "P2", "V1", "V2", "V3")),
