@@ -13,18 +13,20 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-import twin.synthesis as synthesis
+import twin.control.synthesis as synthesis
 from twin.cli import main
-from twin.errors import SynthesisError
-from twin.gains import gains_to_dict, load_gains, resolve_gains
-from twin.metrics import summarize
-from twin.params import (
+from twin.config import (
     PlantParams,
     SynthesisParams,
     load_scenario,
     paper_exogenous,
 )
-from twin.simulate import simulate
+from twin.control.gains import PAPER_V3, gains_to_dict, load_gains, resolve_gains
+from twin.control.synthesis import lmi as synthesis_lmi
+from twin.control.synthesis.problem import VERTICES_16
+from twin.errors import SynthesisError
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
 
 CASES = ("ah", "itw", "wn")
 #: Printed-V3 certificates measured by the independent prototype (min t s.t. (16) <= t I):
@@ -141,7 +143,7 @@ def test_fixed_v3_path_accepts_a_seeing_v3_so_the_verdict_is_computed(cli_gains)
 def test_necessary_conditions_explain_the_verdicts():
     ah, wn = paper_exogenous("ah"), paper_exogenous("wn")
     printed = SynthesisParams.printed()
-    blind = synthesis.necessary_conditions(ah, printed, np.array(synthesis.PAPER_V3), 4000.0)
+    blind = synthesis.necessary_conditions(ah, printed, np.array(PAPER_V3), 4000.0)
     # ERRATA 20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (report 2.3);
     # abs=1e-3: the report's values are printed to 3-4 digits (closed-form, no solver)
     assert blind["blind_v3"]["applies"]
@@ -208,13 +210,13 @@ def test_tampered_gain_fails_verification(cli_gains, field, change):
 
 
 def test_optimal_inaccurate_is_rejected(monkeypatch):
-    real = synthesis._run_solver
+    real = synthesis_lmi._run_solver
 
     def inaccurate(problem, solver):
         real(problem, solver)
         return "optimal_inaccurate"
 
-    monkeypatch.setattr(synthesis, "_run_solver", inaccurate)
+    monkeypatch.setattr(synthesis_lmi, "_run_solver", inaccurate)
     s = load_scenario("paper-ah")
     with pytest.raises(SynthesisError) as info:
         synthesis.synthesize(s.plant, s.disturbance, SynthesisParams(certification=None))
@@ -235,7 +237,7 @@ def test_numpy_and_cvxpy_assemblies_of_16_agree(cli_gains):
     var = {k: cp.Variable(v.shape, symmetric=k in ("Q1", "P2")) for k, v in vals.items()}
     for k, v in var.items():
         v.value = vals[k]
-    for xi, xim in synthesis.VERTICES_16:
+    for xi, xim in VERTICES_16:
         expr = synthesis.lmi16_matrix(d, *(var[k] for k in ("Q1", "P2", "V1", "V2", "V3")),
                                       xi, xim, cp)
         num = synthesis.lmi16_matrix(d, *(vals[k] for k in ("Q1", "P2", "V1", "V2", "V3")),
@@ -326,7 +328,7 @@ def test_json_round_trip_keeps_the_certificate(cli_gains, tmp_path):
 
 
 def test_model_and_simulate_do_not_import_cvxpy():
-    code = "import sys, twin.model, twin.simulate; sys.exit('cvxpy' in sys.modules)"
+    code = "import sys, twin.plant.model, twin.sim.simulate; sys.exit('cvxpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
