@@ -12,6 +12,7 @@ from pathlib import Path
 from twin.cli.common import (
     EXIT_CHECK_FAILED,
     EXIT_OK,
+    prepare_out,
 )
 from twin.errors import ConfigError
 
@@ -39,8 +40,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           f"{args.executor} with --address {args.address}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"twin campaign: --workers must be >= 1; got {args.workers}")
-    spec = load_campaign(args.config, gains=args.gains)
-    out = Path(args.out)
+    spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified)
+    out = prepare_out(Path(args.out))
     executor = (DaskExecutor(args.address, args.workers) if args.executor == "dask"
                 else LocalExecutor(args.workers))
     bar = Progress(f"campaign {spec.name}", quiet=args.quiet)
@@ -78,6 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder; rerun with the same DIR to resume")
     p.add_argument("--gains", help="override the campaign's gains (spec or FILE.json)")
+    p.add_argument("--unverified", action="store_true",
+                   help="run gains that fail the re-check on load instead of refusing them "
+                        "(exit 3); the outputs say 'unverified'")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local process pool, or a Dask distributed cluster [local]")
     p.add_argument("--address", metavar="URL",

@@ -15,10 +15,13 @@ __all__ = [
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
+    "RUN_FILES",
     "Parser",
     "add_scenario_options",
     "default_out",
     "float_arg",
+    "prepare_out",
+    "run_files",
     "run_summary",
     "scenario_from_args",
     "scenario_record",
@@ -63,6 +66,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                         "defaults of twin.config.default_disturbance)")
     g.add_argument("--gains",
                    help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")
+    g.add_argument("--unverified", action="store_true",
+                   help="run a gains file that fails the re-check on load (Hurwitz, P1/P2 > 0, "
+                        "LMI (16)) instead of refusing it (exit 3); its outputs say "
+                        "'unverified'")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
     g.add_argument("--engine", help="reference, mujoco, dcmotor")
@@ -125,24 +132,44 @@ def scenario_record(s) -> dict[str, Any]:
     return dataclasses.asdict(s)
 
 
+#: Files :func:`write_run` writes into a run's folder (figures: ``<name>.png`` of
+#: :data:`twin.io.figures.FIGURES`, listed by :func:`run_files`).
+RUN_FILES = ("summary.json", "trajectory.npz", "scenario.json", "gains.json")
+
+
+def run_files(out: Path) -> tuple[Path, ...]:
+    """Every path :func:`write_run` may write into ``out`` (data files and figures)."""
+    from twin.io.figures import FIGURES
+
+    return tuple(out / n for n in (*RUN_FILES, *(f"{name}.png" for name in FIGURES)))
+
+
 def write_run(out: Path, traj, summary: dict[str, Any], *, plots: bool = True) -> list[Path]:
-    """Write summary.json, trajectory.npz, gains.json, scenario.json and figures into ``out``."""
+    """Write summary.json, trajectory.npz, gains.json, scenario.json and figures into ``out``.
+
+    Each path is checked, resolved, to lie inside ``out`` (:func:`twin.io.files.inside`).
+    """
     from twin.control.gains import gains_to_dict
     from twin.io import write_json, write_npz, write_with
+    from twin.io.files import inside
 
     out.mkdir(parents=True, exist_ok=True)
+
+    def at(name: str) -> Path:
+        return inside(out, out / name)
+
     written = [
-        write_json(out / "summary.json", summary),
-        write_npz(out / "trajectory.npz", traj.arrays()),
-        write_json(out / "scenario.json", scenario_record(traj.scenario)),
+        write_json(at("summary.json"), summary),
+        write_npz(at("trajectory.npz"), traj.arrays()),
+        write_json(at("scenario.json"), scenario_record(traj.scenario)),
     ]
     if traj.gains is not None:
-        written.append(write_json(out / "gains.json", gains_to_dict(traj.gains)))
+        written.append(write_json(at("gains.json"), gains_to_dict(traj.gains)))
     if plots and traj.t.size > 1:
         from twin.io.figures import figure_set
 
         for name, fig in figure_set(traj).items():
-            written.append(write_with(out / f"{name}.png",
+            written.append(write_with(at(f"{name}.png"),
                                       lambda p, fig=fig: fig.savefig(p, format="png", dpi=110)))
     return written
 
@@ -185,5 +212,30 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
     return out
 
 
+def prepare_out(out: Path, *, label: str = "--out") -> Path:
+    """Create the output folder ``out`` and prove it writable, before any work starts.
+
+    A probe file is created in it and removed. Raises ConfigError (exit 2, one line) when
+    ``out`` is a file, or cannot be created or written (read-only, no permission, full).
+    """
+    import os
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{label} must be a folder; got {str(out)!r}, which is a file")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".twin-write-probe.", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ConfigError(f"{label} must be a folder twin can create and write; got "
+                          f"{str(out)!r} ({e.strerror or type(e).__name__})") from e
+    return out
+
+
 def default_out(kind: str, scenario) -> Path:
-    return Path("twin-runs") / kind / scenario.name
+    """``twin-runs/<kind>/<scenario name as one safe path component>``."""
+    from twin.io.files import path_component
+
+    return Path("twin-runs") / kind / path_component(scenario.name)

@@ -16,6 +16,7 @@ from twin.cli.common import (
     add_scenario_options,
     default_out,
     float_arg,
+    prepare_out,
     scenario_from_args,
 )
 from twin.errors import ConfigError
@@ -26,8 +27,9 @@ __all__ = [
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from twin.control.gains import resolve_gains
+    from twin.control.integrity import load_checked_gains
     from twin.io import write_json, write_npz, write_with
+    from twin.io.files import inside
     from twin.studies.crosscheck import (
         CASES,
         CHANNEL_LABELS,
@@ -51,8 +53,9 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     if bad:
         raise ConfigError(f"twin crosscheck: --cases must be among {', '.join(CASES)}; "
                           f"got {bad[0]!r}")
-    gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
-    out = Path(args.out) if args.out else default_out("crosscheck", scenario)
+    gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
+                               plant=scenario.plant, unverified=args.unverified)
+    out = prepare_out(Path(args.out) if args.out else default_out("crosscheck", scenario))
 
     def progress(label: str) -> None:
         if not args.quiet:
@@ -62,13 +65,13 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
                         closed_duration=args.closed_duration, integrator=args.integrator,
                         cases=cases, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "crosscheck.json", result.report)
+    write_json(inside(out, out / "crosscheck.json"), result.report)
     arrays = {}
     for case, runs in result.runs.items():
         for engine, run in runs.items():
             for name in ("t", "x", "u", "applied"):
                 arrays[f"{case}/{engine}/{name}"] = getattr(run, name)
-    write_npz(out / "crosscheck.npz", arrays)
+    write_npz(inside(out, out / "crosscheck.npz"), arrays)
     if not args.no_plots:
         from twin.io.figures import overlay_figure
 
@@ -79,7 +82,7 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
                                        (f"crosscheck-{case}-diff", difference_series(runs),
                                         "differences")):
                 fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}")
-                write_with(out / f"{stem}.png",
+                write_with(inside(out, out / f"{stem}.png"),
                            lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
     if not args.quiet:
         print(_format_crosscheck(result.report))

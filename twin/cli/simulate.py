@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,8 @@ from twin.cli.common import (
     EXIT_OK,
     add_scenario_options,
     default_out,
+    prepare_out,
+    run_files,
     run_summary,
     scenario_from_args,
     write_run,
@@ -27,20 +30,28 @@ __all__ = [
 # twin simulate
 # ----------------------------------------------------------------------------------------
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from twin.control.integrity import UNVERIFIED_SUFFIX, load_checked_gains
     from twin.io.progress import Progress
 
     scenario = scenario_from_args(args)
-    out = Path(args.out) if args.out else default_out("simulate", scenario)
+    # refused here (exit 3) before any folder, recording or engine exists
+    gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
+                               plant=scenario.plant, unverified=args.unverified)
+    out = prepare_out(Path(args.out) if args.out else default_out("simulate", scenario))
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
     # The recording process starts first: it imports Rerun while this one imports the
     # engine, and it is forked before MuJoCo or numba exist here.
+    shown = scenario  # the recording's description names the gains spec: label it too
+    if gains.name.endswith(UNVERIFIED_SUFFIX):
+        shown = dataclasses.replace(scenario, controller=dataclasses.replace(
+            scenario.controller, gains=scenario.controller.gains + UNVERIFIED_SUFFIX))
     try:
-        with _rerun_recording(args, scenario, out) as recorder:
+        with _rerun_recording(args, shown, out) as recorder:
             from twin.sim.simulate import simulate
 
             try:
-                traj = simulate(scenario, progress=progress, on_chunk=recorder,
+                traj = simulate(scenario, gains=gains, progress=progress, on_chunk=recorder,
                                 fast=args.fast)
             except SimulationError as e:
                 failure = e
@@ -129,8 +140,21 @@ def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
     from twin.io.sidecar import sidecar_recording
 
     path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
+    if args.rrd:
+        _check_rrd(path, out)
     target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
     return sidecar_recording(scenario, target)
+
+
+def _check_rrd(path: Path, out: Path) -> None:
+    """``--rrd`` must not name the output folder or another output of the run."""
+    target = path.resolve()
+    if target == out.resolve() or path.is_dir():
+        raise ConfigError(f"--rrd must name a file, not a folder; got {str(path)!r}")
+    taken = {p.resolve(): p.name for p in run_files(out)}
+    if target in taken:
+        raise ConfigError(f"--rrd must not name another output of the run; got {str(path)!r}, "
+                          f"which is the run's {taken[target]}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

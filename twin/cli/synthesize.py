@@ -11,6 +11,7 @@ from typing import Any
 from twin.cli.common import (
     EXIT_OK,
     float_arg,
+    prepare_out,
 )
 from twin.errors import ConfigError
 
@@ -127,6 +128,7 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     from twin.control.gains import gains_to_dict
     from twin.control.synthesis import synthesize
     from twin.io import write_json
+    from twin.io.files import path_component
 
     scenario = load_scenario(f"paper-{args.disturbance}")
     variant = args.plant if args.plant is not None else scenario.plant.variant
@@ -135,10 +137,13 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     if args.no_gravity:
         plant = dataclasses.replace(plant, gravity=False)
     params = synthesis_params_from_args(args)
+    out = Path(args.out) if args.out else Path("twin-runs") / "synthesize" / \
+        path_component(f"gains-{args.disturbance}.json")
+    if out.is_dir():
+        raise ConfigError(f"--out must name a .json file, not a folder; got {str(out)!r}")
+    prepare_out(out.parent, label="the folder of --out")  # before the solve, not after
     gains = synthesize(plant, scenario.disturbance, params, reference=scenario.reference,
                        x0=scenario.simulation.x0)
-    out = Path(args.out) if args.out else Path("twin-runs") / "synthesize" / \
-        f"gains-{args.disturbance}.json"
     write_json(out, gains_to_dict(gains))
     if not args.quiet:
         print(_format_synthesis(gains, plant, args.disturbance))

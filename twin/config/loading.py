@@ -56,6 +56,9 @@ def _read_toml(source: str | Path) -> tuple[dict[str, Any], str]:
         except OSError as e:
             raise ConfigError(
                 f"config file must be readable; got {str(path)!r} ({e.strerror})") from e
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"config file must be UTF-8 text; got {str(path)!r} (byte "
+                              f"{e.start}: {e.reason})") from e
         label = str(path)
     else:
         name = str(source)
@@ -70,6 +73,9 @@ def _read_toml(source: str | Path) -> tuple[dict[str, Any], str]:
         return tomllib.loads(text), label
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config {label} must be valid TOML; {e}") from e
+    except RecursionError as e:  # tomllib recurses per nesting level (> ~3000 overflows)
+        raise ConfigError(f"config {label} must nest tables and arrays at most a few "
+                          "hundred levels deep; got deeper nesting") from e
 
 
 def load_scenario(source: str | Path = "paper-ah") -> Scenario:

@@ -85,10 +85,16 @@ class SimulationParams:
             raise ParameterError(
                 f"simulation.dt must be <= simulation.duration; got {dt:g} > {self.duration:g} s"
             )
+        if not self.duration / dt < 1e15:  # also inf: n_steps would raise OverflowError
+            raise ParameterError(f"simulation.duration must be at most 1e15 simulation.dt; got "
+                                 f"{self.duration:g} s / {dt:g} s = {self.duration / dt:.6g}")
 
     def _steps(self, name: str) -> int:
         period = getattr(self, name)
         ratio = period / self.dt
+        if not ratio < 1e15:  # also inf (1e308 s / 1e-4 s): round() would raise OverflowError
+            raise ParameterError(f"simulation.{name} must be at most 1e15 simulation.dt; got "
+                                 f"{period:g} s / {self.dt:g} s = {ratio:.6g}")
         steps = round(ratio)
         # 1e-6 relative: periods typed in decimal (1e-3 / 1e-4) are not exact binary ratios.
         if steps < 1 or abs(ratio - steps) > 1e-6 * ratio:

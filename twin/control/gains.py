@@ -95,6 +95,9 @@ class Gains:
             object.__setattr__(self, "P2", _mat("gains.P2", self.P2, (n, n)))
         if self.pi is not None:
             object.__setattr__(self, "pi", _num("gains.pi", self.pi))
+        if not isinstance(self.info, Mapping):
+            raise ConfigError(f"gains.info must be an object (a table of provenance); "
+                              f"got {type(self.info).__name__} {self.info!r:.60}")
 
     @property
     def K(self) -> np.ndarray:
@@ -231,6 +234,12 @@ def load_gains(path: str | Path) -> Gains:
         raise ConfigError(f"gains file must be readable; got {str(path)!r} ({e.strerror})") from e
     except json.JSONDecodeError as e:
         raise ConfigError(f"gains file {path} must be valid JSON; {e}") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"gains file {path} must be UTF-8 text; got a bad byte at "
+                          f"{e.start} ({e.reason})") from e
+    except RecursionError as e:  # json recurses per nesting level
+        raise ConfigError(f"gains file {path} must nest at most a few hundred levels "
+                          "deep; got deeper nesting") from e
     return gains_from_dict(data, label=str(path))
 
 

@@ -16,7 +16,51 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "temporary_path", "write_json", "write_npz", "write_text", "write_with"]
+from twin.errors import ConfigError
+
+__all__ = [
+    "atomic_path",
+    "inside",
+    "path_component",
+    "temporary_path",
+    "write_json",
+    "write_npz",
+    "write_text",
+    "write_with",
+]
+
+#: Characters kept by :func:`path_component`; every other one becomes "_".
+_SAFE = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-+")
+#: Longest component :func:`path_component` returns (most filesystems allow 255 bytes).
+COMPONENT_MAX = 120
+
+
+def path_component(name: str, *, fallback: str = "run") -> str:
+    """``name`` as exactly one safe path component (for default output folders).
+
+    Every character outside ``[A-Za-z0-9._+-]`` (separators included) becomes ``_``, leading
+    dots are dropped (no ``.``, ``..`` or hidden folder), the result is cut to
+    :data:`COMPONENT_MAX` characters; ``fallback`` if nothing is left.
+    E.g. ``"../../../x"`` -> ``"_.._.._x"``, ``"/etc/x"`` -> ``"_etc_x"``.
+    """
+    text = "".join(c if c in _SAFE else "_" for c in str(name)).lstrip(".")
+    return text[:COMPONENT_MAX] or fallback
+
+
+def inside(root: str | Path, path: str | Path, *, label: str = "output") -> Path:
+    """``path`` if, resolved (symlinks followed), it lies inside the resolved ``root``.
+
+    Raises
+    ------
+    ConfigError
+        It does not (a name with ``..``, an absolute path, a symlink out of the folder).
+    """
+    root_r = Path(root).resolve()
+    path_r = Path(path).resolve()
+    if path_r != root_r and root_r not in path_r.parents:
+        raise ConfigError(f"{label} {str(path)!r} must stay inside the output folder "
+                          f"{str(root)!r}; it resolves to {str(path_r)!r}")
+    return Path(path)
 
 
 def _umask() -> int:

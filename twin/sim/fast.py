@@ -49,7 +49,8 @@ import numpy as np
 
 from twin.config import Scenario
 from twin.control.controller import DobcCoefficients, dobc_coefficients
-from twin.control.gains import Gains, resolve_gains
+from twin.control.gains import Gains
+from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError, SimulationError
 from twin.plant.model import Plant, make_plant
 from twin.sim.trajectory import (
@@ -261,7 +262,8 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                                 co=controller.co, n=controller.n_eps, label=controller.name,
                                 z0=controller.z0)
     if gains is None:
-        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+        gains = load_checked_gains(scenario.controller.gains,
+                                   disturbance=scenario.disturbance.name, plant=scenario.plant)
     co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                            sim.control_period)
     return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
-from twin.control.gains import Gains, resolve_gains
+from twin.control.gains import Gains
+from twin.control.integrity import load_checked_gains
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
 from twin.sim import fast as compiled
@@ -35,7 +36,9 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     scenario
         What to run.
     gains
-        Gains of the DOBC; default: resolved from ``scenario.controller.gains``.
+        Gains of the DOBC; default: resolved from ``scenario.controller.gains`` and
+        re-verified on the scenario's plant (:func:`twin.control.integrity.load_checked_gains`;
+        a file that fails raises SynthesisError). Given gains are used as they are.
     controller
         Another controller to run instead of the DOBC (e.g. a baseline); ``gains`` is then
         only recorded.
@@ -70,7 +73,8 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     sim = scenario.simulation
     plant = make_plant(scenario.plant)
     if gains is None and controller is None:
-        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+        gains = load_checked_gains(scenario.controller.gains,
+                                   disturbance=scenario.disturbance.name, plant=scenario.plant)
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
     dist = realize_disturbance(scenario)

@@ -497,7 +497,7 @@ def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
     except ImportError:
         return None
     from twin.config import SynthesisParams
-    from twin.control.gains import resolve_gains
+    from twin.control.integrity import load_checked_gains
     from twin.errors import SynthesisError
 
     def checks(case: str, g: Gains) -> list[Claim]:
@@ -555,15 +555,15 @@ def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
                         "V3 = P2 L (an LMI since L B* = 0), printed ϖ's, decay 1; judged on "
                         "the printed matrices"),
                 data={"paper": res, "table1": tb}))
+        s = load_scenario(f"paper-{case}")
         try:
-            design = resolve_gains(f"default-{case}", case)
+            design = load_checked_gains(f"default-{case}", disturbance=case, plant=s.plant)
         except TwinError as e:
             out.append(Claim(
                 id=f"synthesis/{case}/theorem2-certificate", section="synthesis",
                 statement=f"Theorem 2, {up}: |x2| <= x_2d is guaranteed by (16), (29), (30).",
                 measured=str(e), verdict=NOT_CHECKABLE, reason="no synthesized gains"))
             return out
-        s = load_scenario(f"paper-{case}")
         a = synthesis.analyse(design, s.plant, reference=s.reference, x0=s.simulation.x0)
         summ = a.get("summary", {})
         slab, x2b = summ.get("max_abs_G_rho_on_E"), summ.get("x2_bound_on_E")

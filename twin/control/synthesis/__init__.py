@@ -42,17 +42,36 @@ This package re-exports their public API. Layer 3 (control): it may import :mod:
 :mod:`twin.plant` and :mod:`twin.control`, never :mod:`twin.sim` or above.
 """
 
-from twin.control.synthesis.analysis import analyse
-from twin.control.synthesis.lmi import lmi16_matrix
-from twin.control.synthesis.problem import (
-    ACCEPTED_STATUS,
-    CLAIM,
-    ProblemData,
-    necessary_conditions,
-    problem_data,
-)
-from twin.control.synthesis.solve import synthesize
-from twin.control.synthesis.verification import check, fixed_gains_lmi16, gain_report, verify
+import importlib
+
+#: Public name -> defining module. Loaded on first access (PEP 562), so that the numpy-only
+#: modules (:mod:`.problem`, :mod:`.verification`, :mod:`.lmi16`) import without cvxpy: the
+#: gains re-check on load (:mod:`twin.control.integrity`) runs on the simulate path.
+_EXPORTS = {
+    "analyse": "analysis",
+    "lmi16_matrix": "lmi16",
+    "ACCEPTED_STATUS": "problem",
+    "CLAIM": "problem",
+    "ProblemData": "problem",
+    "necessary_conditions": "problem",
+    "problem_data": "problem",
+    "synthesize": "solve",
+    "check": "verification",
+    "fixed_gains_lmi16": "verification",
+    "gain_report": "verification",
+    "verify": "verification",
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "ACCEPTED_STATUS",

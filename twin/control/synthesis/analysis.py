@@ -24,7 +24,8 @@ from twin.config import (
     SynthesisParams,
 )
 from twin.control.gains import Gains
-from twin.control.synthesis.lmi import _psd, _solve, _sym, _value
+from twin.control.synthesis.lmi import _psd, _solve, _value
+from twin.control.synthesis.lmi16 import _sym
 from twin.control.synthesis.problem import (
     ACCEPTED_STATUS,
     ANALYSIS_SCALINGS,

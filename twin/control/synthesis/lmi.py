@@ -3,7 +3,8 @@
 Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
 items 10-20 ("ERRATA n").
 
-Built as cvxpy expressions (``lib=cp``) or, for the numpy re-check, as arrays (``lib=np``).
+Built as cvxpy expressions. The matrix of (16) itself lives in :mod:`.lmi16` (numpy or cvxpy),
+re-exported here.
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ import numpy as np
 from twin.config import (
     SynthesisParams,
 )
+from twin.control.synthesis.lmi16 import lmi16_matrix
 from twin.control.synthesis.problem import D_ROW, N_ROW, ProblemData
 
 __all__ = [
-    "lmi16_matrix",
+    "lmi16_matrix",  # from .lmi16
     "set_condition_constraints",
 ]
 
@@ -28,55 +30,6 @@ __all__ = [
 # ----------------------------------------------------------------------------------------
 # LMI (16), (29), (30) and the set conditions
 # ----------------------------------------------------------------------------------------
-def _sym(X):
-    return X + X.T
-
-
-def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=cp,
-                 V3B=None):
-    """The matrix of (16) at one vertex (Ξ = ``xi``, Ξ⁻ = ``xim``), solver coordinates.
-
-    Implements eq. (16) with the readings of the module docstring. ``lib`` is ``cp``
-    (cvxpy expressions, assembled with ``cp.bmat``) or ``np`` (numbers, ``np.block``).
-    ``V3B`` overrides the product V3 B* when it is known to be a constant (e.g. zero for
-    gains with L B* = 0, which keeps the problem an LMI for cvxpy).
-    Shape (13 + [1 with the Lipschitz block]) for n_ε = 2.
-    """
-    bmat = cp.bmat if lib is cp else np.block
-    n = d.n
-    w1, w2, w3 = d.varpi
-    col = lambda a: np.asarray(a, dtype=float).reshape(-1, 1)  # noqa: E731
-    Z = np.zeros
-    B, C, cbar = col(d.B), col(d.C), col(d.cbar)
-    M2 = d.M2.reshape(1, -1)
-    V3B = V3 @ B if V3B is None else V3B
-    V3C = V3 @ C
-    Phi11 = _sym(d.A @ Q1 + xi * B @ V1 + xim * B @ V2) + d.beta * Q1  # eq. (16) Φ11
-    Phi22 = (_sym(P2 @ d.M1 + V3B @ M2) + d.beta * P2  # eq. (16) Φ22
-             + (d.pi_eps**2 + d.varpi4**-2) * np.eye(n))
-    Phi12 = B @ M2  # eq. (16) Φ12; the bilinear term only at a vertex with Ξ⁻ != 0
-    if xim != 0.0:
-        Phi12 = Phi12 + (xim * V3B @ (V2 - V1)).T
-    rows = [
-        # Departs from (16) as printed: row 1, column 4 is C*, not V3 C* (ERRATA 19)
-        [Phi11, Phi12, cbar, C, Z((6, 1)), Z((6, n))],
-        [Phi12.T, Phi22, Z((n, 1)), Z((n, 1)), V3C, P2],
-        [cbar.T, Z((1, n)), -(w1**2) * np.eye(1), Z((1, 1)), Z((1, 1)), Z((1, n))],
-        [C.T, Z((1, n)), Z((1, 1)), -(w2**2) * np.eye(1), Z((1, 1)), Z((1, n))],
-        [Z((1, 6)), V3C.T, Z((1, 1)), Z((1, 1)), -(w3**2) * np.eye(1), Z((1, n))],
-        [Z((n, 6)), P2, Z((n, 1)), Z((n, 1)), Z((n, 1)), -np.eye(n) / d.aleph_bar],
-    ]
-    if d.lipschitz_row is not None:
-        # Departs from (16) as printed: the proof's (1/λ1²) ΠᵀΠ term as a Schur block
-        QPi = Q1 @ col(d.lipschitz_row)
-        for r in rows:
-            r.append(Z((r[1].shape[0], 1)))
-        rows[0][-1] = QPi
-        rows.append([QPi.T, Z((1, n)), Z((1, 1)), Z((1, 1)), Z((1, 1)), Z((1, n)),
-                     -(d.lipschitz_lambda**2) * np.eye(1)])
-    return bmat(rows)
-
-
 def _psd(M):
     """cvxpy constraint M ⪰ 0 on the explicitly symmetrised M (``>>`` needs symmetry)."""
     return 0.5 * (M + M.T) >> 0
@@ -139,6 +92,13 @@ def _run_solver(problem: cp.Problem, solver: str) -> str:
             problem.solve(solver=solver)
     except cp.error.SolverError:
         return "solver_error"
+    except BaseException as e:
+        # Clarabel (Rust, via pyo3) turns a panic into pyo3_runtime.PanicException, a
+        # BaseException and not an Exception (seen with --margin 1e20): a failed solve, not
+        # a crash. Every other BaseException (KeyboardInterrupt, SystemExit) propagates.
+        if type(e).__name__ != "PanicException":
+            raise
+        return "solver_panic"
     return str(problem.status)
 
 

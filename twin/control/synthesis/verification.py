@@ -4,7 +4,8 @@ Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``doc
 items 10-20 ("ERRATA n").
 
 Every accepted solver result is re-verified here with the returned numbers; nothing is
-trusted from the solver status alone.
+trusted from the solver status alone. numpy only at import (cvxpy is loaded by
+:func:`fixed_gains_lmi16` alone): :func:`verify` also re-checks every gains file on load.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 from twin.config import (
@@ -21,7 +21,7 @@ from twin.config import (
     SynthesisParams,
 )
 from twin.control.gains import Gains
-from twin.control.synthesis.lmi import _solve, lmi16_matrix
+from twin.control.synthesis.lmi16 import lmi16_matrix
 from twin.control.synthesis.problem import (
     ACCEPTED_STATUS,
     D_ROW,
@@ -205,6 +205,10 @@ def fixed_gains_lmi16(gains: Gains, plant: PlantParams, params: SynthesisParams 
     dict
         ``applicable``, ``status``, ``t`` (min t), ``holds``.
     """
+    import cvxpy as cp
+
+    from twin.control.synthesis.lmi import _solve
+
     params = SynthesisParams.printed() if params is None else params
     reference = ReferenceParams() if reference is None else reference
     if gains.G1 is None:

@@ -19,7 +19,7 @@ from twin.config import (
     load_scenario,
 )
 from twin.config.loading import _disturbance_from, _Table
-from twin.control.gains import resolve_gains
+from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError
 from twin.studies.campaign.expansion import expand
 from twin.studies.campaign.spec import (
@@ -57,6 +57,9 @@ def _read(source: str | Path) -> tuple[dict[str, Any], str, Path | None]:
         except OSError as e:
             raise ConfigError(f"campaign config must be readable; got {str(path)!r} "
                               f"({e.strerror})") from e
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"campaign config must be UTF-8 text; got {str(path)!r} (byte "
+                              f"{e.start}: {e.reason})") from e
         label, base_dir = str(path), path.parent
     else:
         name = str(source)
@@ -69,6 +72,9 @@ def _read(source: str | Path) -> tuple[dict[str, Any], str, Path | None]:
         return tomllib.loads(text), label, base_dir
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"campaign config {label} must be valid TOML; {e}") from e
+    except RecursionError as e:  # tomllib recurses per nesting level (> ~3000 overflows)
+        raise ConfigError(f"campaign config {label} must nest tables and arrays at most a "
+                          "few hundred levels deep; got deeper nesting") from e
 
 
 def _relative(spec: str, suffix: str, base_dir: Path | None) -> str:
@@ -129,12 +135,15 @@ def _errors_from(t: _Table) -> ParameterErrors:
     return out
 
 
-def load_campaign(source: str | Path, *, gains: str | None = None) -> CampaignSpec:
+def load_campaign(source: str | Path, *, gains: str | None = None,
+                  unverified: bool = False) -> CampaignSpec:
     """Load a campaign by shipped name (``robustness``) or from a TOML file.
 
     Fields (top level unless stated): ``name``; ``description``; ``scenario`` (shipped
     name or .toml path, relative to the config's folder); ``gains`` (a spec of
-    :func:`twin.control.gains.resolve_gains` or a .json path; the ``gains`` argument overrides it);
+    :func:`twin.control.gains.resolve_gains` or a .json path; the ``gains`` argument overrides it;
+    re-verified on the base plant by :func:`twin.control.integrity.load_checked_gains`, which
+    ``unverified`` relaxes);
     ``controllers``; ``engines`` [reference]; ``seeds`` [[0]]; ``seed`` [0]; ``sample``;
     ``success_band`` [0.01]; ``batch_size`` [8]; tables ``[simulation]`` (overrides of the
     base scenario's simulation, except engine and seed), ``[disturbances.<label>]`` (``kind``
@@ -159,7 +168,8 @@ def load_campaign(source: str | Path, *, gains: str | None = None) -> CampaignSp
     else:  # the override replaces the file's gains, which need not be valid then
         top.optional("gains")
         gains_spec = gains
-    resolved = resolve_gains(gains_spec, base.disturbance.name)
+    resolved = load_checked_gains(gains_spec, disturbance=base.disturbance.name,
+                                  plant=base.plant, unverified=unverified)
     controllers = tuple(_str("controllers[]", c) for c in _list(
         "controllers", top.required("controllers")))
     engines = tuple(_str("engines[]", e) for e in _list(

@@ -53,8 +53,11 @@ def _check_manifest(out: Path, spec: CampaignSpec, runs: Sequence[RunSpec]) -> N
     if path.exists():
         try:
             old = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, ValueError, RecursionError) as e:  # ValueError: JSON, UTF-8
             raise ConfigError(f"--out {out} must hold a readable {MANIFEST}; got {e}") from e
+        if not isinstance(old, dict):
+            raise ConfigError(f"--out {out} must hold a {MANIFEST} that is a JSON object; got "
+                              f"{type(old).__name__} (a damaged or foreign folder)")
         if old.get("spec_hash") != h:
             raise ConfigError(
                 f"--out {out} must hold this campaign to resume it; it holds campaign "
@@ -78,19 +81,26 @@ def load_rows(parts: Path) -> dict[str, dict[str, Any]]:
 
     Raises
     ------
-    TwinError
-        A part file is not valid JSON lines (part files are written atomically, so this
-        means it was edited or the disk is damaged).
+    ConfigError
+        A part file is not valid JSON lines of row objects (part files are written
+        atomically, so this means it was edited or the disk is damaged): exit 2.
     """
     rows: dict[str, dict[str, Any]] = {}
     if not parts.is_dir():
         return rows
     for path in sorted(parts.glob("part-*.jsonl")):
-        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"part file {path} must be readable UTF-8 text; got {e}") from e
+        for n, line in enumerate(lines, 1):
             try:
                 row = json.loads(line)
-            except json.JSONDecodeError as e:
-                raise TwinError(f"part file {path} line {n} must be JSON; {e}") from e
+            except (json.JSONDecodeError, RecursionError) as e:
+                raise ConfigError(f"part file {path} line {n} must be JSON; {e}") from e
+            if not isinstance(row, dict) or not isinstance(row.get("run_id"), str):
+                raise ConfigError(f"part file {path} line {n} must be a row object with a "
+                                  f"run_id; got {line[:60]!r}")
             rows.setdefault(row["run_id"], row)
     return rows
 
@@ -132,11 +142,17 @@ class CampaignResult:
 def _read_sessions(out: Path) -> list[dict[str, Any]]:
     path = out / SESSIONS
     try:
-        return list(json.loads(path.read_text(encoding="utf-8")))
+        sessions = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         return []
-    except (OSError, json.JSONDecodeError, TypeError) as e:
+    except (OSError, ValueError, RecursionError) as e:  # ValueError: JSON, UTF-8
         raise ConfigError(f"--out {out} must hold a readable {SESSIONS}; got {e}") from e
+    if not isinstance(sessions, list) or not all(
+            isinstance(s, dict) and isinstance(s.get("wall_time_s"), int | float)
+            for s in sessions):
+        raise ConfigError(f"--out {out} must hold a {SESSIONS} that is a list of session "
+                          f"objects; got {type(sessions).__name__} (a damaged folder)")
+    return sessions
 
 
 def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
