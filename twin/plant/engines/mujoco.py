@@ -66,6 +66,27 @@ from twin.errors import ConfigError, PhysicsError
 from twin.plant.engines import Engine
 from twin.plant.model import Plant
 
+
+def _no_log_file() -> None:
+    """Switch off MuJoCo's log file (``MUJOCO_LOG.TXT`` in the working directory).
+
+    MuJoCo's default log handler appends every warning to that file wherever the process
+    runs (issue 16, item 10). `twin` raises each warning as a :class:`PhysicsError` whose
+    message names it, and the console copy stays on, so the file adds nothing: file logging
+    is disabled once, process-wide, when this module is imported (``mjLogConfig.logto_file``,
+    see MuJoCo's ``mju_setLogConfig``). MuJoCo builds without ``MjLogConfig`` keep the file.
+    """
+    config_type = getattr(mujoco, "MjLogConfig", None)
+    if config_type is None:
+        return
+    config = config_type.get()
+    if config.logto_file:
+        config.logto_file = False
+        config.set()
+
+
+_no_log_file()
+
 __all__ = [
     "CURRENT_SAMPLES",
     "D_AXIS_BANDWIDTH",
