@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from twin.config.bounds import check_scenario_bounds
 from twin.config.control import ControllerParams, ReferenceParams
 from twin.config.disturbance import DisturbanceParams, paper_exogenous
 from twin.config.plant import PlantParams
@@ -135,5 +136,6 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"name must be a non-empty string; got {self.name!r}")
+        check_scenario_bounds(self)  # no overflow from huge y_d or amplitudes (issue 16)
 
 

@@ -9,8 +9,13 @@ re-exported here.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import tempfile
 import time
 import warnings
+from collections.abc import Iterator
 
 import cvxpy as cp
 import numpy as np
@@ -82,24 +87,53 @@ def _bound_constraints(params: SynthesisParams, v: dict) -> list:
 # ----------------------------------------------------------------------------------------
 # solving one convex problem
 # ----------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def _native_stderr_held() -> Iterator[list[str]]:
+    """Hold what native code writes to file descriptor 2 during the block.
+
+    Rust's panic hook prints its message (and, with RUST_BACKTRACE, a backtrace) straight to
+    fd 2, past Python's ``sys.stderr``. The block's output is collected in a temporary file;
+    the yielded list receives it afterwards (the caller replays it unless it was a panic).
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    held: list[str] = []
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield held
+        finally:
+            with contextlib.suppress(ValueError, OSError):
+                sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            held.append(tmp.read().decode("utf-8", "replace"))
+
+
 def _run_solver(problem: cp.Problem, solver: str) -> str:
     """Solve with the named solver and return cvxpy's status (never raises on failure)."""
-    try:
-        with warnings.catch_warnings():
-            # cvxpy warns "Solution may be inaccurate" exactly when the status says so; the
-            # status is what is checked, so the warning adds nothing.
-            warnings.simplefilter("ignore")
-            problem.solve(solver=solver)
-    except cp.error.SolverError:
-        return "solver_error"
-    except BaseException as e:
-        # Clarabel (Rust, via pyo3) turns a panic into pyo3_runtime.PanicException, a
-        # BaseException and not an Exception (seen with --margin 1e20): a failed solve, not
-        # a crash. Every other BaseException (KeyboardInterrupt, SystemExit) propagates.
-        if type(e).__name__ != "PanicException":
-            raise
-        return "solver_panic"
-    return str(problem.status)
+    status = None
+    with _native_stderr_held() as held:
+        try:
+            with warnings.catch_warnings():
+                # cvxpy warns "Solution may be inaccurate" exactly when the status says so;
+                # the status is what is checked, so the warning adds nothing.
+                warnings.simplefilter("ignore")
+                problem.solve(solver=solver)
+        except cp.error.SolverError:
+            status = "solver_error"
+        except BaseException as e:
+            # Clarabel (Rust, via pyo3) turns a panic into pyo3_runtime.PanicException, a
+            # BaseException and not an Exception (seen with --margin 1e20): a failed solve,
+            # not a crash. Every other BaseException (KeyboardInterrupt, SystemExit)
+            # propagates.
+            if type(e).__name__ != "PanicException":
+                raise
+            status = "solver_panic"
+    if status != "solver_panic" and held[0]:
+        sys.stderr.write(held[0])  # anything else native code printed is not lost
+    return str(problem.status) if status is None else status
 
 
 def _solve(problem: cp.Problem, solver: str) -> tuple[str, float]:
