@@ -8,8 +8,13 @@ code  meaning
 ====  ==================================================================
 0     success
 1     internal error (a bug; rerun with ``--debug`` for the traceback)
-2     bad input: usage, configuration, parameter (ConfigError, ParameterError)
-3     synthesis failed: infeasible LMI, inaccurate solve, failed verification
+2     bad input: usage, configuration, parameter (ConfigError, ParameterError); files
+      that are not UTF-8 or nest too deep; damaged campaign state files; numbers that
+      would overflow (beyond 1e15 steps, y_d or disturbance peaks at the divergence
+      limit); an output folder that is a file or not writable (checked before any work);
+      --rrd naming another output of the run
+3     synthesis failed: infeasible LMI, inaccurate solve, solver panic, failed
+      verification, or a gains file failing the re-check on load (without --unverified)
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
 6     recording failed: the Rerun recording process failed, died or did not finish
