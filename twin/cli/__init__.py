@@ -12,7 +12,8 @@ code  meaning
       that are not UTF-8 or nest too deep; damaged campaign state files; numbers that
       would overflow (beyond 1e15 steps, y_d or disturbance peaks at the divergence
       limit); an output folder that is a file or not writable (checked before any work);
-      --rrd naming another output of the run
+      --rrd naming another output of the run; a resource cap exceeded (--max-steps,
+      --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis failed: infeasible LMI, inaccurate solve, solver panic, failed
       verification, or a gains file failing the re-check on load (without --unverified)
 4     simulation failed: divergence, non-finite state, physics engine error

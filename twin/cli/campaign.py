@@ -12,6 +12,8 @@ from pathlib import Path
 from twin.cli.common import (
     EXIT_CHECK_FAILED,
     EXIT_OK,
+    add_limit_options,
+    limits_from_args,
     prepare_out,
 )
 from twin.errors import ConfigError
@@ -40,7 +42,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           f"{args.executor} with --address {args.address}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"twin campaign: --workers must be >= 1; got {args.workers}")
-    spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified)
+    spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified,
+                         limits=limits_from_args(args))
     out = prepare_out(Path(args.out))
     executor = (DaskExecutor(args.address, args.workers) if args.executor == "dask"
                 else LocalExecutor(args.workers))
@@ -90,4 +93,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="worker processes of the pool or LocalCluster [all cores]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    add_limit_options(p, campaign=True)
     p.set_defaults(handler=_cmd_campaign)

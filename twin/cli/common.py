@@ -17,9 +17,11 @@ __all__ = [
     "EXIT_OK",
     "RUN_FILES",
     "Parser",
+    "add_limit_options",
     "add_scenario_options",
     "default_out",
     "float_arg",
+    "limits_from_args",
     "prepare_out",
     "run_files",
     "run_summary",
@@ -79,6 +81,33 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--record-period", type=float_arg, help="recording period [s]")
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
     g.add_argument("--y-d", type=float, dest="y_d", help="reference y_d [rad]")
+    add_limit_options(p)
+
+
+def add_limit_options(p: argparse.ArgumentParser, *, campaign: bool = False) -> None:
+    """The resource caps of :class:`twin.config.limits.Limits` as flags (issue 16, item 5)."""
+    from twin.config.limits import DEFAULT_LIMITS
+
+    d = DEFAULT_LIMITS
+    g = p.add_argument_group("resource caps (checked before anything is allocated)")
+    g.add_argument("--max-steps", type=int, metavar="N", default=d.steps,
+                   help=f"physics steps of one run [{d.steps}]")
+    g.add_argument("--max-noise-samples", type=int, metavar="N", default=d.noise_samples,
+                   help=f"samples of a noise disturbance [{d.noise_samples}]")
+    g.add_argument("--max-config-bytes", type=int, metavar="N", default=d.config_bytes,
+                   help=f"size of a config file (TOML) [{d.config_bytes}]")
+    if campaign:
+        g.add_argument("--max-runs", type=int, metavar="N", default=d.campaign_runs,
+                       help=f"runs of a campaign [{d.campaign_runs}]")
+
+
+def limits_from_args(args: argparse.Namespace):
+    """:class:`twin.config.limits.Limits` from the flags of :func:`add_limit_options`."""
+    from twin.config.limits import DEFAULT_LIMITS, Limits
+
+    return Limits(steps=args.max_steps, noise_samples=args.max_noise_samples,
+                  config_bytes=args.max_config_bytes,
+                  campaign_runs=getattr(args, "max_runs", DEFAULT_LIMITS.campaign_runs))
 
 
 def scenario_from_args(args: argparse.Namespace):
@@ -90,7 +119,9 @@ def scenario_from_args(args: argparse.Namespace):
         load_scenario,
     )
 
-    s = load_scenario(args.config if args.config else args.scenario)
+    limits = limits_from_args(args)
+    s = load_scenario(args.config if args.config else args.scenario,
+                      max_bytes=limits.config_bytes)
     if args.plant is not None or args.no_gravity:
         variant = args.plant if args.plant is not None else s.plant.variant
         fields = {f.name: getattr(s.plant, f.name) for f in dataclasses.fields(PlantParams)}
@@ -123,9 +154,12 @@ def scenario_from_args(args: argparse.Namespace):
     reference = s.reference
     if args.y_d is not None:
         reference = dataclasses.replace(reference, y_d=args.y_d)
-    return dataclasses.replace(
-        s, controller=controller, reference=reference,
-        simulation=dataclasses.replace(s.simulation, **sim_changes))
+    s = dataclasses.replace(s, controller=controller, reference=reference,
+                            simulation=dataclasses.replace(s.simulation, **sim_changes))
+    from twin.sim.limits import check_run
+
+    check_run(s, limits)  # before any work allocates the run (issue 16, item 5)
+    return s
 
 
 def scenario_record(s) -> dict[str, Any]:

@@ -23,6 +23,7 @@ from twin.config.disturbance import (
     ExogenousParams,
     paper_exogenous,
 )
+from twin.config.limits import DEFAULT_LIMITS, read_config_text
 from twin.config.plant import PLANT_VARIANTS, PlantParams
 from twin.config.scenario import Scenario, SimulationParams
 from twin.config.schema import _choice, _vector
@@ -47,18 +48,13 @@ def available_scenarios() -> tuple[str, ...]:
     return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
 
 
-def _read_toml(source: str | Path) -> tuple[dict[str, Any], str]:
+def _read_toml(source: str | Path,
+               max_bytes: int = DEFAULT_LIMITS.config_bytes) -> tuple[dict[str, Any], str]:
     """Return the parsed TOML of a scenario name or file path, and a label for messages."""
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise ConfigError(
-                f"config file must be readable; got {str(path)!r} ({e.strerror})") from e
-        except UnicodeDecodeError as e:
-            raise ConfigError(f"config file must be UTF-8 text; got {str(path)!r} (byte "
-                              f"{e.start}: {e.reason})") from e
+        # a regular file of at most max_bytes, UTF-8 (issue 16: no FIFO, /dev/zero, 48 MB)
+        text = read_config_text(path, label="config file", max_bytes=max_bytes)
         label = str(path)
     else:
         name = str(source)
@@ -78,7 +74,8 @@ def _read_toml(source: str | Path) -> tuple[dict[str, Any], str]:
                           "hundred levels deep; got deeper nesting") from e
 
 
-def load_scenario(source: str | Path = "paper-ah") -> Scenario:
+def load_scenario(source: str | Path = "paper-ah", *,
+                  max_bytes: int = DEFAULT_LIMITS.config_bytes) -> Scenario:
     """Load a scenario by shipped name (``paper-ah``) or from a TOML file.
 
     A file may start from a shipped scenario with ``extends = "paper-itw"`` and override
@@ -87,16 +84,17 @@ def load_scenario(source: str | Path = "paper-ah") -> Scenario:
     Raises
     ------
     ConfigError
-        Unreadable or malformed file, unknown or missing field, invalid value.
+        Unreadable or malformed file, not a regular file, larger than ``max_bytes``
+        (:class:`twin.config.limits.Limits`), unknown or missing field, invalid value.
     """
-    data, label = _read_toml(source)
+    data, label = _read_toml(source, max_bytes)
     seen = {label}
     while "extends" in data:
         base_name = data.pop("extends")
         if not isinstance(base_name, str) or base_name in seen:
             raise ConfigError(f"extends must name another scenario; got {base_name!r} in {label}")
         seen.add(base_name)
-        base, _ = _read_toml(base_name)
+        base, _ = _read_toml(base_name, max_bytes)
         data = _merge(base, data)
     return scenario_from_mapping(data, label=label)
 

@@ -34,6 +34,7 @@ __all__ = [
     "activation",
     "activation_scalar",
     "exogenous_derivative",
+    "noise_sample_count",
     "realize",
     "simulate_exogenous",
 ]
@@ -196,15 +197,30 @@ class DisturbanceTrace:
     eps: np.ndarray
 
 
+#: Samples of the noise generator per cut-off period, and of its discarded warm-up.
+NOISE_SAMPLES_PER_PERIOD = 20.0
+NOISE_WARMUP_PERIODS = 20.0
+
+
+def noise_sample_count(p: NoiseParams, span: float) -> tuple[float, float]:
+    """(sample rate fs [Hz], number of samples) :func:`_noise` draws for ``span`` seconds.
+
+    A float count, so that a cap can be checked before any array exists (1e308 s is inf).
+    """
+    fs = NOISE_SAMPLES_PER_PERIOD * p.bandwidth_hz
+    warmup = math.ceil(NOISE_WARMUP_PERIODS * NOISE_SAMPLES_PER_PERIOD)
+    return fs, warmup + span * fs + 2.0
+
+
 def _noise(p: NoiseParams, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Gaussian white noise through a 4th-order Butterworth low-pass, scaled to ``p.std``.
 
     Generated at 20 samples per cut-off period (independent of the physics step), started
     at its stationary state by a discarded warm-up, and linearly interpolated onto ``t``.
     """
-    fs = 20.0 * p.bandwidth_hz
+    fs = NOISE_SAMPLES_PER_PERIOD * p.bandwidth_hz
     sos = butter(4, p.bandwidth_hz, fs=fs, output="sos")
-    warmup = math.ceil(20.0 * fs / p.bandwidth_hz)
+    warmup = math.ceil(NOISE_WARMUP_PERIODS * fs / p.bandwidth_hz)
     n = warmup + math.ceil((t[-1] - t[0]) * fs) + 2
     impulse = np.zeros(warmup)
     impulse[0] = 1.0

@@ -18,6 +18,7 @@ from twin.config import (
     SimulationParams,
     load_scenario,
 )
+from twin.config.limits import DEFAULT_LIMITS, Limits, read_config_text
 from twin.config.loading import _disturbance_from, _Table
 from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError
@@ -49,17 +50,12 @@ def available_campaigns() -> tuple[str, ...]:
     return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
 
 
-def _read(source: str | Path) -> tuple[dict[str, Any], str, Path | None]:
+def _read(source: str | Path,
+          max_bytes: int = DEFAULT_LIMITS.config_bytes) -> tuple[dict[str, Any], str, Path | None]:
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise ConfigError(f"campaign config must be readable; got {str(path)!r} "
-                              f"({e.strerror})") from e
-        except UnicodeDecodeError as e:
-            raise ConfigError(f"campaign config must be UTF-8 text; got {str(path)!r} (byte "
-                              f"{e.start}: {e.reason})") from e
+        # a regular file of at most max_bytes, UTF-8 (issue 16: no FIFO, /dev/zero, 48 MB)
+        text = read_config_text(path, label="campaign config", max_bytes=max_bytes)
         label, base_dir = str(path), path.parent
     else:
         name = str(source)
@@ -136,7 +132,7 @@ def _errors_from(t: _Table) -> ParameterErrors:
 
 
 def load_campaign(source: str | Path, *, gains: str | None = None,
-                  unverified: bool = False) -> CampaignSpec:
+                  unverified: bool = False, limits: Limits = DEFAULT_LIMITS) -> CampaignSpec:
     """Load a campaign by shipped name (``robustness``) or from a TOML file.
 
     Fields (top level unless stated): ``name``; ``description``; ``scenario`` (shipped
@@ -157,12 +153,12 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
         Unreadable or malformed file, unknown or missing field, invalid value (the message
         names the field).
     """
-    data, label, base_dir = _read(source)
+    data, label, base_dir = _read(source, limits.config_bytes)
     top = _Table(data, "", label)
     name = _str("name", top.required("name"))
     description = top.optional("description", "")
     base = load_scenario(_relative(_str("scenario", top.required("scenario")), ".toml",
-                                   base_dir))
+                                   base_dir), max_bytes=limits.config_bytes)
     if gains is None:
         gains_spec = _relative(_str("gains", top.required("gains")), ".json", base_dir)
     else:  # the override replaces the file's gains, which need not be valid then
@@ -219,5 +215,16 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
         seeds=seeds, errors=errors, seed=seed, sample=sample, success_band=success_band,
         min_success_rate=tuple(min_success), batch_size=batch_size, source=label,
     )
-    expand(spec)  # validates what only the expansion can tell (e.g. two identical runs)
+    # the size is counted before the expansion allocates (issue 16: random = 1000000)
+    n_sets = int(errors.nominal) + len(errors.parameters) * len(errors.levels) + errors.random
+    n_runs = n_sets * len(disturbances) * len(controllers) * len(engines) * len(seeds)
+    if n_runs > limits.campaign_runs:
+        raise ConfigError(f"the campaign must have at most {limits.campaign_runs} runs before "
+                          f"sampling (raise the cap with --max-runs); got {n_runs} = {n_sets} "
+                          f"plants x {len(disturbances)} disturbances x {len(controllers)} "
+                          f"controllers x {len(engines)} engines x {len(seeds)} seeds in {label}")
+    from twin.sim.limits import check_run
+
+    for run in expand(spec):  # validates what only the expansion can tell (identical runs)
+        check_run(run.design, limits)
     return spec
