@@ -79,6 +79,19 @@ def test_shipped_gains_pass_the_recheck_on_their_scenarios_plant():
         assert UNVERIFIED_SUFFIX not in g.name
 
 
+def test_shipped_gains_are_refused_on_a_plant_they_do_not_stabilise():
+    # designed for the consistent plant; on the printed one A* + B*K has an eigenvalue in the
+    # right half-plane (+0.61 for AH), so the claim would be false there
+    from twin.config import PlantParams
+
+    with pytest.raises(SynthesisError, match="hurwitz_AK") as e:
+        load_checked_gains("default-ah", disturbance="ah", plant=PlantParams.for_variant("paper"))
+    assert e.value.margin < 0.0
+    g = load_checked_gains("default-ah", disturbance="ah", plant=PlantParams.for_variant("paper"),
+                           unverified=True)
+    assert g.name.endswith(UNVERIFIED_SUFFIX)
+
+
 @pytest.mark.parametrize("name", list(TAMPERED))
 def test_tampered_gains_are_refused_with_exit_3(tmp_path, capsys, name):
     change, check = TAMPERED[name]

@@ -10,8 +10,8 @@ code  meaning
 1     internal error (a bug; rerun with ``--debug`` for the traceback)
 2     bad input: usage, configuration, parameter (ConfigError, ParameterError); files
       that are not UTF-8 or nest too deep; damaged campaign state files; numbers that
-      would overflow (beyond 1e15 steps, |y_d| or a disturbance peak >= 1e9: no
-      overflow); an output folder that is a file or not writable (checked before any work);
+      would overflow (beyond 1e15 steps; |y_d| or a disturbance peak >= 1e9); an
+      output folder that is a file or not writable (checked before any work);
       --rrd naming another output of the run; a resource cap exceeded (--max-steps,
       --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis failed: infeasible LMI, inaccurate solve, solver panic, failed
