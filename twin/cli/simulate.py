@@ -37,7 +37,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # refused here (exit 3) before any folder, recording or engine exists
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
-    out = prepare_out(Path(args.out) if args.out else default_out("simulate", scenario))
+    out = Path(args.out) if args.out else default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
     # The recording process starts first: it imports Rerun while this one imports the
@@ -48,6 +48,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             scenario.controller, gains=scenario.controller.gains + UNVERIFIED_SUFFIX))
     try:
         with _rerun_recording(args, shown, out) as recorder:
+            # after the recording options are validated (a usage error leaves no folder),
+            # before the simulation: a file or read-only --out fails now, not after the run
+            prepare_out(out)
             from twin.sim.simulate import simulate
 
             try:
