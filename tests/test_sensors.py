@@ -226,3 +226,16 @@ def test_sensor_model_wrapper_matches_the_function_and_refuses_missing_noise():
 def test_invalid_sensor_parameters_are_refused_with_one_line(field, value, message):
     with pytest.raises(ConfigError, match=message):
         SensorParams(**{field: value})
+
+
+@pytest.mark.parametrize("module", ["twin.sensors", "twin.logs"])
+def test_new_modules_import_no_heavy_dependency(module):
+    import subprocess
+    import sys
+
+    heavy = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "pyarrow", "dask")
+    code = (f"import sys, {module}; "
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "", f"{module} imports {loaded}"

@@ -231,7 +231,8 @@ S_ROTOR_COUNT = 3
 S_LINK_VEL = 4  # filter states ω̂ [rad/s]
 S_ROTOR_VEL = 5
 S_STAMP = 6  # time at which the returned measurement was taken [s]
-S_LINE = 7  # delay line: L + 1 slots of [t, q, q̇, q_m, q̇_m, i_q]
+S_HEAD = 7  # delay-line slot written last
+S_LINE = 8  # delay line: L + 1 slots of [t, q, q̇, q_m, q̇_m, i_q]
 SLOT = 6
 
 
@@ -284,10 +285,15 @@ def build_measure(jit=None):
         state[S_ROTOR_VEL] = w_rotor
         i_meas = x[4] + co.current_offset + noise_k
         # delay line of L + 1 slots: write this sample, read the one taken L samples ago
+        # (a head index wrapped by comparison: an integer modulo costs more than the rest)
         n_slots = co.latency + 1
-        k = int(state[S_K])
-        first = 0 if k == 0 else k % n_slots
-        last = n_slots if k == 0 else first + 1  # at k = 0, fill every slot
+        if state[S_K] == 0.0:
+            first, last = 0, n_slots  # the first sample fills every slot
+        else:
+            first = int(state[S_HEAD]) + 1
+            if first == n_slots:
+                first = 0
+            last = first + 1
         for s in range(first, last):
             o = S_LINE + SLOT * s
             state[o] = t_k
@@ -296,8 +302,13 @@ def build_measure(jit=None):
             state[o + 3] = c_rotor * co.rotor_step
             state[o + 4] = w_rotor
             state[o + 5] = i_meas
-        state[S_K] = k + 1.0
-        o = S_LINE + SLOT * ((k + 1) % n_slots)
+        head = last - 1
+        state[S_HEAD] = head
+        state[S_K] += 1.0
+        read = head + 1
+        if read == n_slots:
+            read = 0
+        o = S_LINE + SLOT * read
         state[S_STAMP] = state[o]
         return (state[o + 1], state[o + 2], state[o + 3], state[o + 4], state[o + 5])
 

@@ -1,0 +1,31 @@
+"""Regenerate docs/examples/log-example.csv (+ .csv.json): the first 50 ms of paper-ah.
+
+A twin run written with the twin's own log writer (true signals: the sensor model is not yet
+wired into the loop), so the example is exactly what ``twin.logs.write_trajectory_log`` writes.
+
+    python scripts/make_log_example.py
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from twin.logs import read_log, write_trajectory_log
+from twin.params import load_scenario
+from twin.simulate import simulate
+
+OUT = Path(__file__).resolve().parents[1] / "docs" / "examples" / "log-example.csv"
+
+
+def main() -> None:
+    sc = load_scenario("paper-ah")
+    sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration=0.05))
+    traj = simulate(sc, fast=False)
+    write_trajectory_log(OUT, traj)
+    log = read_log(OUT)  # what the twin writes reads back
+    print(f"wrote {OUT} ({len(log)} rows, columns {', '.join(log.columns)})")
+
+
+if __name__ == "__main__":
+    main()
