@@ -239,3 +239,12 @@ def test_new_modules_import_no_heavy_dependency(module):
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=True).stdout.strip()
     assert loaded == "", f"{module} imports {loaded}"
+
+
+def test_sensor_noise_stream_is_apart_from_the_disturbance_stream():
+    from twin.sensors import noise_generator
+
+    a = noise_generator(0).standard_normal(100)
+    assert np.array_equal(a, noise_generator(0).standard_normal(100))
+    assert not np.array_equal(a, np.random.default_rng(0).standard_normal(100))
+    assert not np.array_equal(a, noise_generator(1).standard_normal(100))

@@ -63,6 +63,7 @@ import numpy as np
 from twin.errors import ConfigError, ParameterError
 
 __all__ = [
+    "NOISE_STREAM",
     "QUANTISATIONS",
     "MeasureCoefficients",
     "SensorModel",
@@ -72,6 +73,7 @@ __all__ = [
     "initial_state",
     "measure",
     "measure_coefficients",
+    "noise_generator",
     "state_size",
     "velocity_error_bound",
     "velocity_lag",
@@ -317,6 +319,16 @@ def build_measure(jit=None):
 
 #: The plain-Python measurement (the oracle of every compiled path).
 measure = build_measure()
+
+
+#: Second word of the sensor noise's seed, [seed, NOISE_STREAM]: a stream apart from the
+#: disturbance's (``default_rng(seed)``), so turning sensors on leaves σ2 unchanged.
+NOISE_STREAM = 12
+
+
+def noise_generator(seed: int) -> np.random.Generator:
+    """The generator of a run's sensor noise for the simulation ``seed``."""
+    return np.random.default_rng([_integer("simulation.seed", seed, 0), NOISE_STREAM])
 
 
 def draw_current_noise(p: SensorParams, n_samples: int, rng: np.random.Generator) -> np.ndarray:
