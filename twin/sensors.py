@@ -16,7 +16,7 @@ At each control sample t_k = k·T the drive measures (:func:`build_measure`)
 
   which is what an incremental-encoder counter does and the default; ``"round"`` gives
   Δ·floor(q/Δ + 1/2) (round half up; e.g. an interpolating encoder read-out). N = 0 means an
-  ideal position sensor (q_meas = q). The count is multi-turn (absolute from power-up).
+  ideal position sensor (q_meas = q). The count is multi-turn, referenced to q = 0 (homed).
 - velocities the way a drive estimates them from the counts: the finite difference over the
   control period, d_k = (q_meas,k - q_meas,k-1)/T, through a first-order low-pass of cut-off
   f_c (``velocity_cutoff_hz``) discretised exactly for a held input,
@@ -260,9 +260,9 @@ def build_measure(jit=None):
 
     def encoder_count(q, per_rad, mode):
         # the encoder's count, as a float (an exact integer below 2^53)
-        if mode == 1:
+        if mode == _MODE_FLOOR:
             return float(math.floor(q * per_rad))  # q_meas = Δ floor(q/Δ), an edge counter
-        if mode == 2:
+        if mode == _MODE_ROUND:
             return float(math.floor(q * per_rad + 0.5))  # round half up
         return q  # ideal sensor: the "count" is q, one count per radian
 
@@ -305,7 +305,7 @@ def build_measure(jit=None):
             state[o + 4] = w_rotor
             state[o + 5] = i_meas
         head = last - 1
-        state[S_HEAD] = head
+        state[S_HEAD] = float(head)
         state[S_K] += 1.0
         read = head + 1
         if read == n_slots:
