@@ -1,7 +1,7 @@
 """Regenerate docs/examples/log-example.csv (+ .csv.json): the first 50 ms of paper-ah.
 
 A twin run written with the twin's own log writer (true signals: the sensor model is not yet
-wired into the loop), so the example is exactly what ``twin.logs.write_trajectory_log`` writes.
+wired into the loop), so the example is exactly what ``twin.io.logs.write_trajectory_log`` writes.
 
     python scripts/make_log_example.py
 """
@@ -11,9 +11,9 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from twin.logs import read_log, write_trajectory_log
-from twin.params import load_scenario
-from twin.simulate import simulate
+from twin.config import load_scenario
+from twin.io.logs import read_log, write_trajectory_log
+from twin.sim.simulate import simulate
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "examples" / "log-example.csv"
 

@@ -40,7 +40,7 @@ DEPRECATED = {
 }
 DEPRECATED_RANK = 99
 
-HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "dask")
+HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "pyarrow", "dask")
 #: The only modules that may import each heavy dependency at module level.
 HEAVY_EDGES = {
     "mujoco": {"twin.plant.engines.mujoco", "twin.plant.engines.native"},
@@ -51,6 +51,7 @@ HEAVY_EDGES = {
     "matplotlib": {"twin.io.figures"},
     "numba": {"twin.sim.kernels"},
     "pandas": set(),
+    "pyarrow": set(),  # twin.io.logs imports it inside functions only (Parquet logs)
     "dask": set(),
 }
 #: Modules a light layer may hold that load a heavy dependency (the edges above, by package).

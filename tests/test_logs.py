@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from twin.errors import ConfigError
-from twin.logs import (
+from twin.io.logs import (
     COLUMNS,
     REQUIRED,
     Log,
@@ -246,7 +246,7 @@ def test_parquet_without_pyarrow_is_a_clear_error(tmp_path, monkeypatch):
 def test_csv_logs_need_neither_pandas_nor_pyarrow(tmp_path):
     code = ("import sys; sys.modules['pandas'] = None; sys.modules['pyarrow'] = None\n"
             "import numpy as np\n"
-            "from twin.logs import Log, read_log, write_log\n"
+            "from twin.io.logs import Log, read_log, write_log\n"
             "t = np.arange(5) * 1e-3\n"
             f"p = write_log({str(tmp_path / 'a.csv')!r}, Log(t=t, v=t, q=t, q_m=t))\n"
             "print(len(read_log(p)))\n")
@@ -265,7 +265,7 @@ def test_log_value_refuses_bad_columns():
 
 @pytest.fixture
 def short_run(short_scenario):
-    from twin.simulate import simulate
+    from twin.sim.simulate import simulate
 
     sc = dataclasses.replace(short_scenario, simulation=dataclasses.replace(
         short_scenario.simulation, duration=0.2))

@@ -3,10 +3,11 @@
 Holds :mod:`twin.io.files` (atomic writes; its names are re-exported here, so
 ``from twin.io import write_json`` works), :mod:`twin.io.recording` (Rerun; the SDK is
 imported lazily), :mod:`twin.io.sidecar` (the recording process), :mod:`twin.io.figures`
-(matplotlib) and :mod:`twin.io.progress` (a terminal progress line). Layer 4: it serves
-:mod:`twin.sim`, :mod:`twin.studies` and :mod:`twin.cli` and may import :mod:`twin.config`,
-:mod:`twin.plant` and :mod:`twin.control`, never :mod:`twin.sim` or above (recordings and
-figures read finished arrays, not the loop).
+(matplotlib), :mod:`twin.io.progress` (a terminal progress line) and :mod:`twin.io.logs`
+(the twin-log format of measured data: CSV / Parquet, a checking loader, a writer).
+Layer 4: it serves :mod:`twin.sim`, :mod:`twin.studies` and :mod:`twin.cli` and may import
+:mod:`twin.config`, :mod:`twin.plant` and :mod:`twin.control`, never :mod:`twin.sim` or above
+(recordings and figures read finished arrays, not the loop).
 """
 
 from twin.io.files import (

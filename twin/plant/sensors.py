@@ -46,9 +46,10 @@ On a velocity ramp (constant acceleration a) the estimate also lags: the finite 
 centred half a period back and the filter lags (1-α)/α periods, a steady error of
 a·T·(1/2 + (1-α)/α) (also tested, with ideal encoders).
 
-Like :mod:`twin.controller` and :mod:`twin.engines.reference`, the measurement step is written
-once in a restricted style (indexing, ``range`` loops, float arithmetic) and built either as
-plain Python on lists (the oracle) or compiled (``build_measure(twin.kernels.jit)``).
+Like :mod:`twin.control.controller` and :mod:`twin.plant.engines.reference`, the measurement
+step is written once in a restricted style (indexing, ``range`` loops, float arithmetic) and
+built either as plain Python on lists (the oracle) or compiled
+(``build_measure(twin.sim.kernels.jit)``).
 """
 
 from __future__ import annotations

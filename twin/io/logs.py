@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from twin.errors import ConfigError
-from twin.io import write_text, write_with
+from twin.io.files import write_text, write_with
 
 __all__ = [
     "COLUMNS",
@@ -603,7 +603,7 @@ def _measured_state(traj) -> tuple[np.ndarray, bool]:
 
 
 def log_from_trajectory(traj) -> Log:
-    """The log of a :class:`twin.simulate.Trajectory` (the signals the controller saw).
+    """The log of a :class:`twin.sim.trajectory.Trajectory` (the signals the controller saw).
 
     ``q``, ``q_dot``, ``q_m``, ``q_m_dot``, ``i_q`` are the measured signals when the run had
     sensors on (``traj.measured``, shape (n, 5); or ``traj.extras["measured"]``), the true
