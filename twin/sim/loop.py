@@ -22,7 +22,13 @@ __all__ = [
 ]
 
 
-def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_size):
+def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chunk_size,
+             sensor=None):
+    """Run the closed loop; ``sensor`` (a :class:`twin.plant.sensors.SensorModel`) or None.
+
+    With a sensor the controller samples ``sensor.sample(x, t_k)`` instead of the true state
+    ``x`` and the Trajectory records it in ``measured``.
+    """
     sim = scenario.simulation
     n_steps, dt = sim.n_steps, sim.dt
     c_steps, r_steps = sim.control_steps, sim.record_steps
@@ -32,6 +38,10 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
     # One flat tuple of floats per sample (the layout of _columns), converted to arrays once
     # per chunk; the chunks already streamed are reused by _assemble.
     rec: list[tuple[float, ...]] = []
+    # with sensors on: the measurement the controller saw, one tuple per record
+    measured: list[tuple[float, ...]] | None = None if sensor is None else []
+    measure = None if sensor is None else sensor.sample
+    y = None
     chunks: list[dict[str, np.ndarray]] = []
     flatten = chain.from_iterable
     engine.reset(sim.x0)
@@ -47,7 +57,13 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
     for k in range(n_steps + 1):
         if c_count == 0:
             x = state()
-            u = sample(x)
+            if measure is None:
+                u = sample(x)
+            else:
+                # Departs from (9), (10) and (17) as printed (they read the exact state): with
+                # sensors on the controller sees only what the drive measures
+                y = measure(x, k * dt)
+                u = sample(y)
             c_count = c_steps
         c_count -= 1
         v = u + sig[k]
@@ -62,11 +78,13 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
                     and abs(x[3]) < bound and abs(x[4]) < bound):
                 wall = time.perf_counter() - start
                 partial = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
-                                    engine, ctl, wall)
+                                    engine, ctl, wall, measured)
                 partial.extras.update(path="python")
                 raise divergence_error(k, dt, bound, x, partial)
             rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
                         ctl.reference, *ctl.eps_hat, *flatten(ctl.aleph_hat)))
+            if measured is not None:
+                measured.append(y)
             r_count = r_steps
             if on_chunk is not None and len(rec) - sent >= chunk_size:
                 chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
@@ -84,7 +102,8 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
         sent = len(rec)
     if progress is not None:
         progress(1.0)
-    return _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl, wall)
+    return _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl, wall,
+                     measured)
 
 
 def _columns(rec, eps_true, r_steps, scenario, n_obs, start: int = 0) -> dict[str, np.ndarray]:
@@ -109,11 +128,12 @@ def _chunk(rec, eps_true, r_steps, scenario, n_obs, start: int) -> dict[str, np.
 
 
 def _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains, engine, ctl,
-              wall) -> Trajectory:
+              wall, measured=None) -> Trajectory:
     """The Trajectory of all samples: the chunks already converted plus the rest of ``rec``."""
     rest = _columns(rec, eps_true, r_steps, scenario, ctl.n_eps, sent)
     # Concatenation copies: the Trajectory never shares memory with a chunk handed out.
     cols = rest if not chunks else {k: np.concatenate([*(c[k] for c in chunks), rest[k]])
                                     for k in rest}
+    meas = None if measured is None else np.array(measured, dtype=float).reshape(-1, 5)
     return Trajectory(**cols, scenario=scenario, gains=gains, engine=engine.name,
-                      controller=ctl.name, wall_time=wall)
+                      controller=ctl.name, wall_time=wall, measured=meas)

@@ -15,8 +15,10 @@ from __future__ import annotations
 from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains, resolve_gains
+from twin.errors import ConfigError
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
+from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
 from twin.sim import fast as compiled
 from twin.sim import loop
 from twin.sim.trajectory import ChunkFn, ProgressFn, Trajectory, realize_disturbance
@@ -27,7 +29,7 @@ __all__ = ["simulate"]
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
              controller: Controller | None = None, progress: ProgressFn | None = None,
              on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
-             fast: bool | None = None) -> Trajectory:
+             fast: bool | None = None, sensors: SensorParams | None = None) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -55,6 +57,12 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         :data:`twin.sim.fast.AUTO_MIN_STEPS` steps (shorter ones finish sooner in Python).
         ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
+    sensors
+        The sensor model (:mod:`twin.plant.sensors`). When ``enabled``, the controller samples
+        the measured signals instead of the true state and the Trajectory records them in
+        ``measured``; the run takes the Python loop (the compiled path does not model sensors
+        yet). Default: none (the exact state, as printed).
+
     Returns
     -------
     Trajectory
@@ -68,6 +76,16 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         ``fast=True`` but the compiled path cannot run this case (the message says why).
     """
     sim = scenario.simulation
+    sensor = None
+    if sensors is not None and sensors.enabled:
+        if fast:
+            raise ConfigError("the compiled path (--fast) must be able to run this case; the "
+                              "sensor model runs only in the Python loop so far; got "
+                              "sensors.enabled = true")
+        n_samples = sim.n_steps // sim.control_steps + 1
+        sensor = SensorModel(sensors, sim.control_period,
+                             draw_current_noise(sensors, n_samples, noise_generator(sim.seed)))
+        fast = False
     plant = make_plant(scenario.plant)
     if gains is None and controller is None:
         gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
@@ -91,11 +109,12 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         engine = make_engine(sim.engine, plant, sim.dt)
     try:
         traj = loop.run_loop(scenario, gains, plant.voltage_limit, engine, controller, dist,
-                             progress, on_chunk, max(1, int(chunk_size)))
+                             progress, on_chunk, max(1, int(chunk_size)), sensor)
     finally:
         if own_engine:
             engine.close()
-    traj.extras.update(path="python", path_reason=choice.reason)
+    reason = choice.reason if sensor is None else "sensors are on (Python loop only so far)"
+    traj.extras.update(path="python", path_reason=reason)
     return traj
 
 

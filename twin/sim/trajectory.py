@@ -61,6 +61,10 @@ class Trajectory:
         What was run (``gains`` is None for controllers that use none).
     wall_time
         Wall-clock time of the loop. [s]
+    measured : (n, 5) or None
+        With sensors on (:mod:`twin.plant.sensors`): the measurement [q, q̇, q_m, q̇_m, i_q]
+        the controller saw at its last sample (held between samples); ``x`` stays the true
+        state. None with sensors off. [rad, rad/s, rad, rad/s, A]
     """
 
     t: np.ndarray
@@ -81,6 +85,7 @@ class Trajectory:
     controller: str = "dobc"
     wall_time: float = 0.0
     extras: dict = field(default_factory=dict)
+    measured: np.ndarray | None = None
 
     @property
     def y(self) -> np.ndarray:
@@ -103,10 +108,13 @@ class Trajectory:
         return self.duration / self.wall_time if self.wall_time > 0 else math.inf
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The time series by name (what ``trajectory.npz`` holds)."""
-        return {name: getattr(self, name) for name in (
+        """The time series by name (what ``trajectory.npz`` holds; ``measured`` if recorded)."""
+        out = {name: getattr(self, name) for name in (
             "t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
             "aleph_hat", "y_d", "reference")}
+        if self.measured is not None:
+            out["measured"] = self.measured
+        return out
 
 
 ProgressFn = Callable[[float], None]

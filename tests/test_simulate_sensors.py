@@ -1,0 +1,89 @@
+"""The loop with sensors: off = as printed; on = the controller sees only measurements."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from twin.config import load_scenario
+from twin.errors import ConfigError
+from twin.io.logs import read_log, write_trajectory_log
+from twin.plant.sensors import SensorParams, draw_current_noise, noise_generator
+from twin.sim.simulate import simulate
+
+
+@pytest.fixture
+def run02(short_scenario):
+    """paper-ah shortened to 0.2 s."""
+    return dataclasses.replace(short_scenario, simulation=dataclasses.replace(
+        short_scenario.simulation, duration=0.2))
+
+
+def test_sensors_off_leave_the_run_bit_identical(run02):
+    base = simulate(run02, fast=False)
+    for sensors in (None, SensorParams()):  # the default is off
+        traj = simulate(run02, fast=False, sensors=sensors)
+        assert traj.measured is None
+        for name, a in base.arrays().items():
+            np.testing.assert_array_equal(traj.arrays()[name], a, err_msg=name)
+
+
+def test_with_sensors_on_the_controller_sees_the_measurement(run02):
+    p = SensorParams(enabled=True, latency_periods=0, current_offset=0.004)
+    traj = simulate(run02, sensors=p)
+    sim = run02.simulation
+    assert traj.extras["path"] == "python"
+    assert traj.measured.shape == traj.x.shape
+    # control period = physics step here, records every r control samples: the recorded
+    # measurement is the one of the record instant (no latency)
+    r = sim.record_steps // sim.control_steps
+    delta = 2 * math.pi / p.link_counts
+    np.testing.assert_array_equal(traj.measured[:, 0], delta * np.floor(traj.x[:, 0] / delta))
+    n_samples = sim.n_steps // sim.control_steps + 1
+    noise = draw_current_noise(p, n_samples, noise_generator(sim.seed))
+    k = np.arange(len(traj.t)) * r
+    np.testing.assert_array_equal(traj.measured[:, 4], traj.x[:, 4] + p.current_offset + noise[k])
+    base = simulate(run02, fast=False)
+    assert not np.array_equal(traj.u, base.u)  # negative control: u follows the measurement
+    np.testing.assert_array_equal(traj.sigma, base.sigma)  # σ2 keeps its own stream
+
+
+def test_sensor_noise_follows_the_seed(run02):
+    p = SensorParams(enabled=True)
+    a = simulate(run02, sensors=p)
+    b = simulate(run02, sensors=p)
+    np.testing.assert_array_equal(a.measured, b.measured)
+    other = dataclasses.replace(run02, simulation=dataclasses.replace(run02.simulation, seed=1))
+    assert not np.array_equal(simulate(other, sensors=p).measured[:, 4], a.measured[:, 4])
+
+
+def test_compiled_path_refuses_sensors_with_one_line(run02):
+    with pytest.raises(ConfigError, match=r"^the compiled path \(--fast\) must be able to run "
+                                          r"this case; the sensor model runs only in the Python "
+                                          r"loop so far; got sensors.enabled = true$"):
+        simulate(run02, fast=True, sensors=SensorParams(enabled=True))
+
+
+def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
+    traj = simulate(run02, sensors=SensorParams(enabled=True))
+    back = read_log(write_trajectory_log(tmp_path / "run.csv", traj))
+    assert back.source["signals"] == "measured"
+    np.testing.assert_array_equal(back.q, traj.measured[:, 0])
+    np.testing.assert_array_equal(back.q_dot, traj.measured[:, 1])
+    np.testing.assert_array_equal(back.i_q, traj.measured[:, 4])
+    assert "measured" in traj.arrays()
+
+
+@pytest.mark.slow
+def test_default_dobc_still_tracks_with_a_plain_drive():
+    # issue 12's acceptance: 4096-count encoders, 10 mA current noise, one period of latency
+    # (the SensorParams defaults); the paper-ah scenario, 60 s, Python loop
+    sc = load_scenario("paper-ah")
+    traj = simulate(sc, sensors=SensorParams(enabled=True))
+    y_d = sc.reference.y_d
+    tail = traj.t >= traj.t[-1] - 10.0  # last 10 s; the ramp 2 -> 25 rad at 1 rad/s ends at 23 s
+    assert np.abs(traj.x[tail, 0] - y_d).max() <= 0.01 * y_d
+    assert np.abs(traj.x[:, 1]).max() <= sc.reference.x2d
