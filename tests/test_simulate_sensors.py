@@ -87,3 +87,20 @@ def test_default_dobc_still_tracks_with_a_plain_drive():
     tail = traj.t >= traj.t[-1] - 10.0  # last 10 s; the ramp 2 -> 25 rad at 1 rad/s ends at 23 s
     assert np.abs(traj.x[tail, 0] - y_d).max() <= 0.01 * y_d
     assert np.abs(traj.x[:, 1]).max() <= sc.reference.x2d
+
+
+@pytest.mark.mujoco
+def test_sensors_work_on_the_mujoco_engine_too(run02):
+    pytest.importorskip("mujoco")
+    sc = dataclasses.replace(run02, simulation=dataclasses.replace(run02.simulation,
+                                                                  engine="mujoco"))
+    p = SensorParams(enabled=True, latency_periods=0)
+    traj = simulate(sc, sensors=p)
+    assert traj.engine == "mujoco"
+    delta = 2 * math.pi / p.rotor_counts
+    # the rotor read-out of MuJoCo's state, floor-quantised (what the controller saw)
+    np.testing.assert_array_equal(traj.measured[:, 2], delta * np.floor(traj.x[:, 2] / delta))
+    ref = simulate(run02, sensors=p)
+    # the engines agree to ~3e-4 rad (twin crosscheck); a count is 1.5e-3 rad, so the measured
+    # link angles of the two runs differ by at most one count
+    assert np.abs(traj.measured[:, 0] - ref.measured[:, 0]).max() <= delta * (1 + 1e-9)
