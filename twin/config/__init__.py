@@ -2,11 +2,13 @@
 
 Holds the frozen, validated parameter objects the physics code receives (plant, disturbance,
 observer, controller, reference, simulation, scenario, synthesis and certification
-parameters), the field rules that validate them (:mod:`twin.config.schema`), the TOML reader
-with ``extends`` (:mod:`twin.config.loading`) and the shipped scenarios
-(``twin/config/scenarios/*.toml``). This package re-exports the public names of its modules
-(``from twin.config import load_scenario, PlantParams``). Layer 1: it may import only
-:mod:`twin.errors` and the standard library (and numpy-free: nothing numerical lives here).
+parameters). The scenario objects are declared once in :mod:`twin.config.schema`'s terms
+(pydantic v2 dataclasses: type, default, rule, unit, description and TOML switch per field),
+read from TOML by one generic reader with ``extends`` (:mod:`twin.config.loading`); the
+reference page ``docs/scenario-schema.md`` is generated from the same declarations. Shipped
+scenarios: ``twin/config/scenarios/*.toml``. This package re-exports the public names of its
+modules (``from twin.config import load_scenario, PlantParams``). Layer 1: it may import only
+:mod:`twin.errors`, the standard library and pydantic (nothing numerical lives here).
 """
 
 from twin.config.control import (

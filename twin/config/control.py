@@ -10,10 +10,10 @@ Layer: config.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from typing import Annotated, Literal, get_args
 
-from twin.config.schema import _choice, _finite, _nonnegative, _positive, _set
-from twin.errors import ConfigError
+from twin.config.schema import finite, nonnegative, positive, schema_dataclass, spec
 
 __all__ = [
     "ALEPH_SIGNS",
@@ -23,91 +23,62 @@ __all__ = [
     "ReferenceParams",
 ]
 
-
-OBSERVER_VARIANTS = ("printed", "saturation-aware")
-ALEPH_SIGNS = ("printed", "consistent")
+ObserverVariant = Literal["printed", "saturation-aware"]
+AlephSign = Literal["printed", "consistent"]
+OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
+ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 
 
 # ----------------------------------------------------------------------------------------
-# observer, controller, reference, simulation
+# observer, controller, reference
 # ----------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("controller")
 class ObserverParams:
     """Options of the disturbance observer (9) and adaptive law (17).
 
-    Attributes
-    ----------
-    variant
-        ``"printed"``: the observer's model input is u, as in (9).
-        ``"saturation-aware"``: the model input is sat(u + σ̂2) - σ̂2, i.e. the observer
-        predicts the input the plant actually receives (departure, ERRATA 14).
-    aleph_sign
-        ``"printed"``: the term is -ℵ̂Ψ(ε̂) as in (9), so ℵ̂ estimates -ℵ*;
-        ``"consistent"``: +ℵ̂Ψ(ε̂), the sign under which ℵ̃ = ℵ̂ - ℵ* of (13) is an error
-        (ERRATA 13).
-    adaptation_rate
-        ζ of (17). [-]
-    adaptation_weight
-        P2 of (17): ``"identity"``, or ``"gains"`` to use the P2 stored with synthesized
-        gains (falls back to identity when the gains carry none).
+    Read from the ``[controller]`` table of a scenario (the variant under the key
+    ``observer``); fields are declared once below.
     """
 
-    variant: str = "saturation-aware"
-    aleph_sign: str = "printed"
-    adaptation_rate: float = 0.1
-    adaptation_weight: str = "gains"
+    variant: Annotated[ObserverVariant, spec(
+        key="observer",
+        description="printed: the observer's model input is u, as in (9); saturation-aware: "
+                    "the model input is sat(u + σ̂2) - σ̂2, i.e. the observer predicts the "
+                    "input the plant actually receives (departure, ERRATA 14).")] = \
+        "saturation-aware"
+    aleph_sign: Annotated[AlephSign, spec(
+        description="printed: the term is -ℵ̂Ψ(ε̂) as in (9), so ℵ̂ estimates -ℵ*; consistent: "
+                    "+ℵ̂Ψ(ε̂), the sign under which ℵ̃ = ℵ̂ - ℵ* of (13) is an error "
+                    "(ERRATA 13).")] = "printed"
+    adaptation_rate: Annotated[float, nonnegative("", "ζ of the adaptive law (17).")] = 0.1
+    adaptation_weight: Annotated[Literal["identity", "gains"], spec(
+        description="P2 of (17): identity, or gains to use the P2 stored with synthesized "
+                    "gains (identity when the gains carry none).",
+        toml="optional")] = "gains"
 
-    def __post_init__(self) -> None:
-        _choice("controller.observer", self.variant, OBSERVER_VARIANTS)
-        _choice("controller.aleph_sign", self.aleph_sign, ALEPH_SIGNS)
-        _set(self, "adaptation_rate",
-             _nonnegative("controller.adaptation_rate", self.adaptation_rate))
-        _choice("controller.adaptation_weight", self.adaptation_weight, ("identity", "gains"))
 
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("controller")
 class ControllerParams:
-    """Which gains the composite controller (10) uses, and observer options.
+    """Which gains the composite controller (10) uses, and observer options."""
 
-    Attributes
-    ----------
-    gains
-        ``"paper"`` (the gains printed for the scenario's preset), ``"paper-ah"``,
-        ``"paper-itw"``, ``"paper-wn"``, ``"default"`` (the shipped synthesized gains for the
-        preset), ``"default-ah"`` …, or a path to a gains JSON file.
-    observer
-        Observer options.
-    """
-
-    gains: str = "default"
-    observer: ObserverParams = field(default_factory=ObserverParams)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.gains, str) or not self.gains:
-            raise ConfigError(f"controller.gains must be a non-empty string; got {self.gains!r}")
+    gains: Annotated[str, spec(
+        description="paper (the gains printed for the scenario's preset), paper-ah, "
+                    "paper-itw, paper-wn, default (the shipped synthesized gains for the "
+                    "preset), default-ah …, or a path to a gains JSON file.",
+        min_length=1)] = "default"
+    observer: Annotated[ObserverParams, spec(
+        description="Observer options (keys of the same table).",
+        toml="flatten")] = dataclasses.field(default_factory=ObserverParams)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("reference")
 class ReferenceParams:
-    """Tracking target y_d and angular-velocity bound x_2d (Sec. V: 25 and 30).
+    """Tracking target y_d and angular-velocity bound x_2d (Sec. V: 25 and 30)."""
 
-    Attributes
-    ----------
-    y_d
-        Desired link angle. [rad]
-    x2d
-        Bound on |x2| = |q̇| the design should respect. [rad/s]
-    ramp_rate
-        0: the reference is the step y_d, as printed. > 0 (default 1): the controller tracks
-        a ramp from the initial link angle to y_d at this rate (departure; it must stay below
-        the no-load speed u_max/(l_p ψ) = 2.06 rad/s to be followable). [rad/s]
-    """
-
-    y_d: float = 25.0
-    x2d: float = 30.0
-    ramp_rate: float = 1.0
-
-    def __post_init__(self) -> None:
-        _set(self, "y_d", _finite("reference.y_d", self.y_d, "rad"))
-        _set(self, "x2d", _positive("reference.x2d", self.x2d, "rad/s"))
-        _set(self, "ramp_rate", _nonnegative("reference.ramp_rate", self.ramp_rate, "rad/s"))
+    y_d: Annotated[float, finite("rad", "Desired link angle.")] = 25.0
+    x2d: Annotated[float, positive("rad/s", "Bound on |x2| = |q̇| the design should respect.")] \
+        = 30.0
+    ramp_rate: Annotated[float, nonnegative(
+        "rad/s", "0: the reference is the step y_d, as printed; > 0: the controller tracks a "
+                 "ramp from the initial link angle to y_d at this rate (departure; it must "
+                 "stay below the no-load speed u_max/(l_p ψ) = 2.06 rad/s).")] = 1.0

@@ -12,9 +12,20 @@ Matrices are stored as tuples of tuples (hashable, comparable, TOML-friendly); t
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Annotated, Literal, get_args
 
-from twin.config.schema import _choice, _finite, _matrix, _nonnegative, _positive, _set, _vector
+from twin.config.schema import (
+    Matrix,
+    Vector,
+    _choice,
+    _matrix,
+    _vector,
+    finite,
+    nonnegative,
+    positive,
+    schema_dataclass,
+    spec,
+)
 from twin.errors import ParameterError
 
 __all__ = [
@@ -36,50 +47,45 @@ __all__ = [
 #: Names of the exogenous-model presets of Sec. V (Model 1, 2, 3).
 PAPER_PRESETS = ("ah", "itw", "wn")
 DISTURBANCE_KINDS = (*PAPER_PRESETS, "exogenous", "none", "step", "sine", "triangle", "noise")
-ACTIVATIONS = ("ah", "itw", "wn", "identity")
+Activation = Literal["ah", "itw", "wn", "identity"]
+ACTIVATIONS: tuple[str, ...] = get_args(Activation)
 
 
 # ----------------------------------------------------------------------------------------
 # disturbances
 # ----------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class ExogenousParams:
     """Exogenous disturbance model (5): ε' = M1 ε + ℵ* Ψ(ε), σ2 = M2 ε.
 
-    Attributes
-    ----------
-    name
-        Label (``"ah"``, ``"itw"``, ``"wn"`` for the paper's presets).
-    M1
-        Known coefficient matrix, n_ε × n_ε.
-    M2
-        Output row, length n_ε (σ2 is a scalar voltage). [V per unit ε]
-    aleph
-        Optimal weight ℵ*, n_ε × n_ε.
-    activation
-        Ψ applied component-wise (ERRATA 8): ``"ah"`` [tanh ε1, arctan ε2],
-        ``"itw"`` 1/(1+e^{-0.2 ε_j}) for ε_j >= 0 and -2.5 below, ``"wn"`` tanh(0.2 ε_j),
-        ``"identity"`` Ψ(ε) = ε.
-    eps0
-        Initial middle state ε(0), length n_ε.
+    Fields are declared once below (``docs/scenario-schema.md`` is generated from them);
+    the shapes (M1, ℵ* n_ε × n_ε; M2, ε(0) of length n_ε) are checked in ``__post_init__``.
     """
 
-    name: str = "exogenous"
-    M1: tuple[tuple[float, ...], ...]
-    M2: tuple[float, ...]
-    aleph: tuple[tuple[float, ...], ...]
-    activation: str
-    eps0: tuple[float, ...]
+    name: Annotated[str, spec(
+        description="Label (ah, itw, wn for the paper's presets).",
+        toml="optional")] = "exogenous"
+    M1: Annotated[Matrix, spec(description="Known coefficient matrix M1, n_ε × n_ε.",
+                               preset=True)]
+    M2: Annotated[Vector, spec(
+        description="Output row M2, length n_ε (σ2 is a scalar voltage).",
+        unit="V per unit ε", preset=True)]
+    aleph: Annotated[Matrix, spec(description="Optimal weight ℵ*, n_ε × n_ε.", preset=True)]
+    activation: Annotated[Activation, spec(
+        description="Ψ applied component-wise (ERRATA 8): ah [tanh ε1, arctan ε2]; itw "
+                    "1/(1+e^{-0.2 ε_j}) for ε_j >= 0 and -2.5 below; wn tanh(0.2 ε_j); "
+                    "identity Ψ(ε) = ε.")]
+    eps0: Annotated[Vector, spec(description="Initial middle state ε(0), length n_ε.",
+                                 preset=True)]
 
     kind = "exogenous"
 
     def __post_init__(self) -> None:
         n = len(_matrix("disturbance.M1", self.M1))
-        _set(self, "M1", _matrix("disturbance.M1", self.M1, (n, n)))
-        _set(self, "M2", _vector("disturbance.M2", self.M2, n))
-        _set(self, "aleph", _matrix("disturbance.aleph", self.aleph, (n, n)))
-        _set(self, "eps0", _vector("disturbance.eps0", self.eps0, n))
-        _choice("disturbance.activation", self.activation, ACTIVATIONS)
+        _matrix("disturbance.M1", self.M1, (n, n))
+        _vector("disturbance.M2", self.M2, n)
+        _matrix("disturbance.aleph", self.aleph, (n, n))
+        _vector("disturbance.eps0", self.eps0, n)
         if self.activation == "ah" and n != 2:
             raise ParameterError(f"disturbance.activation 'ah' needs n_eps = 2; got {n}")
 
@@ -111,86 +117,58 @@ def paper_exogenous(name: str, eps0: Sequence[float] | None = None) -> Exogenous
     )
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class NoDisturbanceParams:
     """σ2 ≡ 0."""
 
-    name: str = "none"
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "none"
     kind = "none"
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class StepParams:
     """σ2(t) = amplitude for t >= start_time, else 0. [V]"""
 
-    name: str = "step"
-    amplitude: float
-    start_time: float = 0.0
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "step"
+    amplitude: Annotated[float, finite("V", "Step height.")]
+    start_time: Annotated[float, nonnegative("s", "Time the step starts.",
+                                             toml="optional")] = 0.0
     kind = "step"
 
-    def __post_init__(self) -> None:
-        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
-        _set(self, "start_time", _nonnegative("disturbance.start_time", self.start_time, "s"))
 
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class SineParams:
     """σ2(t) = offset + amplitude·sin(2π f t + phase). [V]"""
 
-    name: str = "sine"
-    amplitude: float
-    frequency_hz: float
-    phase: float = 0.0
-    offset: float = 0.0
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "sine"
+    amplitude: Annotated[float, finite("V", "Amplitude of the sine.")]
+    frequency_hz: Annotated[float, positive("Hz", "Frequency f.")]
+    phase: Annotated[float, finite("rad", "Phase at t = 0.", toml="optional")] = 0.0
+    offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
     kind = "sine"
 
-    def __post_init__(self) -> None:
-        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
-        _set(self, "frequency_hz", _positive("disturbance.frequency_hz", self.frequency_hz, "Hz"))
-        _set(self, "phase", _finite("disturbance.phase", self.phase, "rad"))
-        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
 
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class TriangleParams:
     """A literal symmetric triangle wave of peak ``amplitude`` around ``offset``. [V]"""
 
-    name: str = "triangle"
-    amplitude: float
-    frequency_hz: float
-    offset: float = 0.0
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "triangle"
+    amplitude: Annotated[float, finite("V", "Peak of the triangle around the offset.")]
+    frequency_hz: Annotated[float, positive("Hz", "Frequency of the wave.")]
+    offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
     kind = "triangle"
 
-    def __post_init__(self) -> None:
-        _set(self, "amplitude", _finite("disturbance.amplitude", self.amplitude, "V"))
-        _set(self, "frequency_hz", _positive("disturbance.frequency_hz", self.frequency_hz, "Hz"))
-        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
 
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("disturbance")
 class NoiseParams:
-    """Band-limited Gaussian white noise, seeded (the simulation's ``seed``).
+    """Band-limited Gaussian white noise, seeded (the simulation's ``seed``)."""
 
-    Attributes
-    ----------
-    std
-        Standard deviation of σ2. [V]
-    bandwidth_hz
-        Cut-off of the fourth-order Butterworth filter shaping the noise. [Hz]
-    offset
-        Mean value. [V]
-    """
-
-    name: str = "noise"
-    std: float
-    bandwidth_hz: float
-    offset: float = 0.0
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "noise"
+    std: Annotated[float, nonnegative("V", "Standard deviation of σ2.")]
+    bandwidth_hz: Annotated[float, positive(
+        "Hz", "Cut-off of the fourth-order Butterworth filter shaping the noise.")]
+    offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
     kind = "noise"
-
-    def __post_init__(self) -> None:
-        _set(self, "std", _nonnegative("disturbance.std", self.std, "V"))
-        _set(self, "bandwidth_hz", _positive("disturbance.bandwidth_hz", self.bandwidth_hz, "Hz"))
-        _set(self, "offset", _finite("disturbance.offset", self.offset, "V"))
 
 
 DisturbanceParams = (
@@ -217,10 +195,6 @@ def default_disturbance(kind: str) -> DisturbanceParams:
     }[kind]()
 
 
-_SIGNAL_TYPES = {
-    "none": NoDisturbanceParams,
-    "step": StepParams,
-    "sine": SineParams,
-    "triangle": TriangleParams,
-    "noise": NoiseParams,
-}
+#: The plain signals by ``kind`` (the TOML reader dispatches on it).
+SIGNAL_TYPES = {cls.kind: cls for cls in (NoDisturbanceParams, StepParams, SineParams,
+                                         TriangleParams, NoiseParams)}

@@ -1,8 +1,12 @@
-"""Scenario TOML: shipped scenarios, ``extends``, and the reader of every table.
+"""Scenario TOML: shipped scenarios, ``extends``, and one generic reader for every table.
 
 A scenario file names its tables ``plant``, ``disturbance``, ``controller``, ``reference`` and
-``simulation``; unknown keys and missing required keys are one-line :class:`ConfigError`s.
-Layer: config.
+``simulation``. The reader is generic over the schema dataclasses (:mod:`twin.config.schema`):
+a table becomes the class of its field, keys are the fields' TOML keys, and each field's
+``toml`` switch says whether the key must be given. The disturbance table is dispatched on
+``kind`` (a paper preset ah/itw/wn with optional overrides of M1, M2, aleph, eps0; a general
+``exogenous`` model; or a plain signal). Missing and unknown keys are one-line
+:class:`ConfigError`s naming the key and the file. Layer: config.
 """
 
 from __future__ import annotations
@@ -14,23 +18,24 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin.config.control import ControllerParams, ObserverParams, ReferenceParams
 from twin.config.disturbance import (
-    _SIGNAL_TYPES,
     DISTURBANCE_KINDS,
     PAPER_PRESETS,
+    SIGNAL_TYPES,
     DisturbanceParams,
     ExogenousParams,
     paper_exogenous,
 )
-from twin.config.plant import PLANT_VARIANTS, PlantParams
-from twin.config.scenario import Scenario, SimulationParams
-from twin.config.schema import _choice, _vector
+from twin.config.plant import PlantParams
+from twin.config.scenario import Scenario
+from twin.config.schema import _choice, field_specs, is_schema_class
 from twin.errors import ConfigError
 
 __all__ = [
     "available_scenarios",
     "load_scenario",
+    "read_disturbance",
+    "read_table",
     "scenario_from_mapping",
 ]
 
@@ -114,9 +119,13 @@ class _Table:
         self.data, self.path, self.label = dict(data), path, label
         self.used: set[str] = set()
 
+    def key(self, key: str) -> str:
+        """The dotted name of ``key`` in this table (for messages)."""
+        return f"{self.path}.{key}".lstrip(".")
+
     def required(self, key: str) -> Any:
         if key not in self.data:
-            raise ConfigError(f"{self.path}.{key} must be given; it is missing in {self.label}")
+            raise ConfigError(f"{self.key(key)} must be given; it is missing in {self.label}")
         self.used.add(key)
         return self.data[key]
 
@@ -125,90 +134,64 @@ class _Table:
         return self.data.get(key, default)
 
     def table(self, key: str) -> _Table:
-        return _Table(self.required(key), f"{self.path}.{key}".lstrip("."), self.label)
+        return _Table(self.required(key), self.key(key), self.label)
 
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
         if unknown:
-            raise ConfigError(
-                f"{self.path}.{unknown[0]}".lstrip(".")
-                + f" is not a known field (in {self.label})"
-            )
+            raise ConfigError(f"{self.key(unknown[0])} is not a known field (in {self.label})")
 
 
-def _plant_from(t: _Table) -> PlantParams:
-    variant = t.required("variant")
-    _choice("plant.variant", variant, PLANT_VARIANTS)
-    names = [f.name for f in dataclasses.fields(PlantParams) if f.name != "variant"]
-    overrides = {n: t.optional(n) for n in names if n in t.data}
+def _values(cls: type, t: _Table, *, only: Any = None) -> dict[str, Any]:
+    """Keyword arguments of ``cls`` read from ``t`` by the fields' TOML switches.
+
+    ``only`` limits the keys that may be read (a preset's overrides); every other field is
+    left to its default.
+    """
+    values: dict[str, Any] = {}
+    for s in field_specs(cls):
+        if s.toml == "absent" or (only is not None and s.name not in only):
+            continue
+        if s.toml == "flatten":
+            values[s.name] = _construct(s.annotation, _values(s.annotation, t))
+        elif is_schema_class(s.annotation):
+            values[s.name] = read_table(s.annotation, t.table(s.key))
+        elif s.annotation == DisturbanceParams:
+            values[s.name] = read_disturbance(t.table(s.key))
+        elif s.toml == "required" and only is None:
+            values[s.name] = t.required(s.key)
+        elif s.key in t.data:
+            values[s.name] = t.optional(s.key)
+    return values
+
+
+def _construct(cls: type, values: dict[str, Any]) -> Any:
+    if cls is PlantParams:  # the preset of the variant, with the given fields over it
+        return PlantParams.for_variant(values.pop("variant"), **values)
+    return cls(**values)
+
+
+def read_table(cls: type, t: _Table) -> Any:
+    """An instance of the schema class ``cls`` from table ``t`` (all its keys checked)."""
+    values = _values(cls, t)
     t.finish()
-    return PlantParams.for_variant(variant, **overrides)
+    return _construct(cls, values)
 
 
-def _disturbance_from(t: _Table) -> DisturbanceParams:
+def read_disturbance(t: _Table) -> DisturbanceParams:
+    """The ``[disturbance]`` table, dispatched on ``kind``."""
     kind = t.required("kind")
     _choice("disturbance.kind", kind, DISTURBANCE_KINDS)
     if kind in PAPER_PRESETS:
         base = paper_exogenous(kind)
-        changes = {k: t.optional(k) for k in ("M1", "M2", "aleph", "eps0") if k in t.data}
+        overrides = {s.name for s in field_specs(ExogenousParams) if s.preset}
+        changes = _values(ExogenousParams, t, only=overrides)
         t.finish()
         return dataclasses.replace(base, **changes) if changes else base
-    if kind == "exogenous":
-        out = ExogenousParams(
-            name=t.optional("name", "exogenous"),
-            M1=t.required("M1"), M2=t.required("M2"), aleph=t.required("aleph"),
-            activation=t.required("activation"), eps0=t.required("eps0"),
-        )
-        t.finish()
-        return out
-    cls = _SIGNAL_TYPES[kind]
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "name"}
-    values = {}
-    for name, f in fields.items():
-        has_default = f.default is not dataclasses.MISSING
-        if name in t.data or not has_default:
-            values[name] = t.required(name)
-    t.finish()
-    return cls(**values)
+    cls = ExogenousParams if kind == "exogenous" else SIGNAL_TYPES[kind]
+    return read_table(cls, t)
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, label: str = "<mapping>") -> Scenario:
     """Build a :class:`Scenario` from the parsed TOML mapping (see :func:`load_scenario`)."""
-    top = _Table(data, "", label)
-    name = top.required("name")
-    description = top.optional("description", "")
-    plant = _plant_from(top.table("plant"))
-    disturbance = _disturbance_from(top.table("disturbance"))
-
-    c = top.table("controller")
-    observer = ObserverParams(
-        variant=c.required("observer"),
-        aleph_sign=c.required("aleph_sign"),
-        adaptation_rate=c.required("adaptation_rate"),
-        adaptation_weight=c.optional("adaptation_weight", "gains"),
-    )
-    controller = ControllerParams(gains=c.required("gains"), observer=observer)
-    c.finish()
-
-    r = top.table("reference")
-    reference = ReferenceParams(y_d=r.required("y_d"), x2d=r.required("x2d"),
-                                ramp_rate=r.required("ramp_rate"))
-    r.finish()
-
-    s = top.table("simulation")
-    simulation = SimulationParams(
-        duration=s.required("duration"),
-        dt=s.required("dt"),
-        control_period=s.required("control_period"),
-        record_period=s.optional("record_period", 1e-3),
-        engine=s.optional("engine", "reference"),
-        seed=s.optional("seed", 0),
-        divergence_limit=s.optional("divergence_limit", 1e6),
-        x0=_vector("simulation.x0", s.required("x0"), 5),
-    )
-    s.finish()
-    top.finish()
-    return Scenario(
-        name=name, description=description, plant=plant, disturbance=disturbance,
-        controller=controller, reference=reference, simulation=simulation,
-    )
+    return read_table(Scenario, _Table(data, "", label))

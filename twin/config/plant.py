@@ -12,10 +12,9 @@ A frozen dataclass validated in ``__post_init__``; variants via :func:`dataclass
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any, Literal, get_args
 
-from twin.config.schema import _choice, _nonnegative, _positive, _set
+from twin.config.schema import _choice, nonnegative, positive, schema_dataclass, spec
 from twin.errors import ParameterError
 
 __all__ = [
@@ -25,8 +24,8 @@ __all__ = [
     "uniform_rod_com",
 ]
 
-
-PLANT_VARIANTS = ("paper", "table1", "consistent")
+PlantVariant = Literal["paper", "table1", "consistent"]
+PLANT_VARIANTS: tuple[str, ...] = get_args(PlantVariant)
 
 
 def uniform_rod_com(mass: float, inertia_about_joint: float) -> float:
@@ -43,25 +42,10 @@ def uniform_rod_com(mass: float, inertia_about_joint: float) -> float:
 # ----------------------------------------------------------------------------------------
 #: Link mass of the `consistent` plant: light enough for the motor to hold it. [kg]
 CONSISTENT_LINK_MASS = 0.1
+_F = 2.3e-2  # Table 1 link inertia [kg·m²], the default of link_inertia and of link_com's rod
 
 
-_PLANT_FLOAT_RULES = (
-    ("spring_stiffness", _positive, "N·m/rad"),
-    ("link_inertia", _positive, "kg·m²"),
-    ("link_friction", _nonnegative, "N·m·s/rad"),
-    ("rotor_inertia", _positive, "kg·m²"),
-    ("flux_linkage", _positive, "Wb"),
-    ("resistance", _positive, "Ω"),
-    ("inductance", _positive, "H"),
-    ("link_mass", _nonnegative, "kg"),
-    ("link_com", _nonnegative, "m"),
-    ("gravity_accel", _nonnegative, "m/s²"),
-    ("reduction_ratio", _positive, ""),
-    ("voltage_limit", _positive, "V"),
-)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("plant")
 class PlantParams:
     """Single-joint flexible manipulator with a surface-mounted PMSM, eq. (1)-(3), Table 1.
 
@@ -82,66 +66,47 @@ class PlantParams:
         half of the 0.81 N m the motor holds at |u| <= 1 V. Validation enforces the
         parallel-axis bound m l_c^2 <= F and that the motor can hold the link.
 
-    Attributes
-    ----------
-    variant
-        ``"paper"``, ``"table1"`` or ``"consistent"``.
-    spring_stiffness
-        Joint spring elasticity K. [N·m/rad]
-    link_inertia
-        Link moment of inertia about the joint F (Table 1 "I"). [kg·m²]
-    link_friction
-        Link viscous friction H (Table 1 "B"). [N·m·s/rad]
-    rotor_inertia
-        Motor rotor inertia J. [kg·m²]
-    pole_pairs
-        Number of pole pairs l_p. [-]
-    flux_linkage
-        Rotor flux linkage ψ. [Wb]
-    resistance
-        Stator resistance R_s. [Ω]
-    inductance
-        Stator inductance L_s. [H]
-    link_mass
-        Link and load mass M. [kg]
-    link_com
-        Distance l from the joint to the link's centre of mass. [m]
-    gravity_accel
-        Gravitational acceleration g. [m/s²]
-    gravity
-        Whether the gravity term h = -M g l sin(x1) acts.
-    reduction_ratio
-        Gear ratio r (Table 1: 1; other values are not modelled, eq. (1) has no r). [-]
-    voltage_limit
-        Saturation limit of the q-axis voltage; the paper's sat() clips to ±1. [V]
+    Fields (type, unit, default, rule, description) are declared once below; the
+    reference page ``docs/scenario-schema.md`` is generated from them.
     """
 
-    variant: str = "consistent"
-    spring_stiffness: float = 1.15
-    link_inertia: float = 2.3e-2
-    link_friction: float = 4.7e-2
-    rotor_inertia: float = 2.26e-2
-    pole_pairs: int = 6
-    flux_linkage: float = 8.1e-2
-    resistance: float = 0.6
-    inductance: float = 2.5e-4
-    link_mass: float = CONSISTENT_LINK_MASS
-    link_com: float = uniform_rod_com(CONSISTENT_LINK_MASS, 2.3e-2)
-    gravity_accel: float = 9.8
-    gravity: bool = True
-    reduction_ratio: float = 1.0
-    voltage_limit: float = 1.0
+    variant: Annotated[PlantVariant, spec(
+        description="Which A, B, C: the printed Sec. V matrices (paper), eq. (3) with Table 1 "
+                    "as printed (table1), or eq. (3) with a uniform-rod link (consistent).",
+        toml="required")] = "consistent"
+    spring_stiffness: Annotated[float, positive("N·m/rad", "Joint spring elasticity K.",
+                                                toml="optional")] = 1.15
+    link_inertia: Annotated[float, positive(
+        "kg·m²", "Link moment of inertia about the joint F (Table 1 \"I\").",
+        toml="optional")] = _F
+    link_friction: Annotated[float, nonnegative(
+        "N·m·s/rad", "Link viscous friction H (Table 1 \"B\").", toml="optional")] = 4.7e-2
+    rotor_inertia: Annotated[float, positive("kg·m²", "Motor rotor inertia J.",
+                                             toml="optional")] = 2.26e-2
+    pole_pairs: Annotated[int, spec(description="Number of pole pairs l_p.", ge=1,
+                                    toml="optional")] = 6
+    flux_linkage: Annotated[float, positive("Wb", "Rotor flux linkage ψ.",
+                                            toml="optional")] = 8.1e-2
+    resistance: Annotated[float, positive("Ω", "Stator resistance R_s.", toml="optional")] = 0.6
+    inductance: Annotated[float, positive("H", "Stator inductance L_s.",
+                                          toml="optional")] = 2.5e-4
+    link_mass: Annotated[float, nonnegative("kg", "Link and load mass M.",
+                                            toml="optional")] = CONSISTENT_LINK_MASS
+    link_com: Annotated[float, nonnegative(
+        "m", "Distance l from the joint to the link's centre of mass.",
+        toml="optional")] = uniform_rod_com(CONSISTENT_LINK_MASS, _F)
+    gravity_accel: Annotated[float, nonnegative("m/s²", "Gravitational acceleration g.",
+                                                toml="optional")] = 9.8
+    gravity: Annotated[bool, spec(description="Whether the gravity term h = -M g l sin(x1) acts.",
+                                  toml="optional")] = True
+    reduction_ratio: Annotated[float, positive(
+        "", "Gear ratio r (Table 1: 1; other values are not modelled, eq. (1) has no r).",
+        toml="optional")] = 1.0
+    voltage_limit: Annotated[float, positive(
+        "V", "Saturation limit of the q-axis voltage; the paper's sat() clips to ±1.",
+        toml="optional")] = 1.0
 
     def __post_init__(self) -> None:
-        _choice("plant.variant", self.variant, PLANT_VARIANTS)
-        for name, rule, unit in _PLANT_FLOAT_RULES:
-            _set(self, name, rule(f"plant.{name}", getattr(self, name), unit))
-        if isinstance(self.pole_pairs, bool) or not isinstance(self.pole_pairs, int):
-            raise ParameterError(f"plant.pole_pairs must be an integer; got {self.pole_pairs!r}")
-        if self.pole_pairs < 1:
-            raise ParameterError(f"plant.pole_pairs must be >= 1; got {self.pole_pairs}")
-        if not isinstance(self.gravity, bool):
-            raise ParameterError(f"plant.gravity must be true or false; got {self.gravity!r}")
         ratio = self.reduction_ratio
         if ratio != 1.0:
             raise ParameterError(

@@ -12,13 +12,14 @@ the loop receives. Frozen dataclasses validated in ``__post_init__``; variants v
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from typing import Annotated, Literal, get_args
 
 from twin.config.control import ControllerParams, ReferenceParams
 from twin.config.disturbance import DisturbanceParams, paper_exogenous
 from twin.config.plant import PlantParams
-from twin.config.schema import _choice, _positive, _set, _vector
-from twin.errors import ConfigError, ParameterError
+from twin.config.schema import Vector, positive, schema_dataclass, spec
+from twin.errors import ParameterError
 
 __all__ = [
     "ENGINES",
@@ -26,54 +27,37 @@ __all__ = [
     "SimulationParams",
 ]
 
-ENGINES = ("reference", "mujoco", "dcmotor")
+EngineName = Literal["reference", "mujoco", "dcmotor"]
+ENGINES: tuple[str, ...] = get_args(EngineName)
 
 
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("simulation")
 class SimulationParams:
-    """Time grid, engine and initial state of a run.
+    """Time grid, engine and initial state of a run (fields declared once below)."""
 
-    Attributes
-    ----------
-    duration
-        Simulated time. [s]
-    dt
-        Physics step. [s]
-    control_period
-        Sample period of observer + controller (zero-order hold); an integer multiple of dt. [s]
-    record_period
-        Spacing of recorded samples; an integer multiple of dt. [s]
-    engine
-        ``"reference"``, ``"mujoco"`` or ``"dcmotor"``.
-    seed
-        Seed of the run's random generator (noise disturbances).
-    divergence_limit
-        A state component beyond this magnitude stops the run as diverged.
-    x0
-        Initial plant state [q, q̇, q_m, q̇_m, i_q]. [rad, rad/s, rad, rad/s, A]
-    """
-
-    duration: float = 60.0
-    dt: float = 1e-4
-    control_period: float = 1e-4
-    record_period: float = 1e-3
-    engine: str = "reference"
-    seed: int = 0
-    divergence_limit: float = 1e6
-    x0: tuple[float, ...] = (2.0, -2.0, -3.0, 0.0, 0.0)
+    duration: Annotated[float, positive("s", "Simulated time.")] = 60.0
+    dt: Annotated[float, positive("s", "Physics step.")] = 1e-4
+    control_period: Annotated[float, positive(
+        "s", "Sample period of observer + controller (zero-order hold); an integer multiple "
+             "of dt.")] = 1e-4
+    record_period: Annotated[float, positive(
+        "s", "Spacing of recorded samples; an integer multiple of dt.", toml="optional")] = 1e-3
+    engine: Annotated[EngineName, spec(description="Physics engine.", toml="optional")] = \
+        "reference"
+    seed: Annotated[int, spec(description="Seed of the run's random generator (noise "
+                                          "disturbances).", ge=0, rule="an integer >= 0",
+                              toml="optional")] = 0
+    divergence_limit: Annotated[float, positive(
+        "", "A state component beyond this magnitude stops the run as diverged.",
+        toml="optional")] = 1e6
+    x0: Annotated[Vector, spec(
+        description="Initial plant state [q, q̇, q_m, q̇_m, i_q] (5 entries).",
+        unit="rad, rad/s, rad, rad/s, A")] = (2.0, -2.0, -3.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("duration", "dt", "control_period", "record_period"):
-            _set(self, name, _positive(f"simulation.{name}", getattr(self, name), "s"))
+        if len(self.x0) != 5:
+            raise ParameterError(f"simulation.x0 must have 5 entries; got {len(self.x0)}")
         dt = self.dt
-        _choice("simulation.engine", self.engine, ENGINES)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError(f"simulation.seed must be an integer >= 0; got {self.seed!r}")
-        _set(self, "divergence_limit",
-             _positive("simulation.divergence_limit", self.divergence_limit))
-        _set(self, "x0", _vector("simulation.x0", self.x0, 5))
         if dt > self.control_period * (1.0 + 1e-9):
             raise ParameterError(
                 "simulation.dt must be <= simulation.control_period; got "
@@ -114,20 +98,20 @@ class SimulationParams:
         return round(self.duration / self.dt)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@schema_dataclass("")
 class Scenario:
     """One closed-loop experiment: plant, disturbance, controller, reference, simulation."""
 
-    name: str = "custom"
-    description: str = ""
-    plant: PlantParams = field(default_factory=PlantParams)
-    disturbance: DisturbanceParams = field(default_factory=lambda: paper_exogenous("ah"))
-    controller: ControllerParams = field(default_factory=ControllerParams)
-    reference: ReferenceParams = field(default_factory=ReferenceParams)
-    simulation: SimulationParams = field(default_factory=SimulationParams)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ConfigError(f"name must be a non-empty string; got {self.name!r}")
-
-
+    name: Annotated[str, spec(description="Scenario name (output folders use it).",
+                              min_length=1)] = "custom"
+    description: Annotated[str, spec(description="Free text.", toml="optional")] = ""
+    plant: Annotated[PlantParams, spec(description="The [plant] table.")] = \
+        dataclasses.field(default_factory=PlantParams)
+    disturbance: Annotated[DisturbanceParams, spec(description="The [disturbance] table.")] = \
+        dataclasses.field(default_factory=lambda: paper_exogenous("ah"))
+    controller: Annotated[ControllerParams, spec(description="The [controller] table.")] = \
+        dataclasses.field(default_factory=ControllerParams)
+    reference: Annotated[ReferenceParams, spec(description="The [reference] table.")] = \
+        dataclasses.field(default_factory=ReferenceParams)
+    simulation: Annotated[SimulationParams, spec(description="The [simulation] table.")] = \
+        dataclasses.field(default_factory=SimulationParams)

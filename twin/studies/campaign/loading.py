@@ -18,7 +18,7 @@ from twin.config import (
     SimulationParams,
     load_scenario,
 )
-from twin.config.loading import _disturbance_from, _Table
+from twin.config.loading import _Table, read_disturbance
 from twin.control.gains import resolve_gains
 from twin.errors import ConfigError
 from twin.studies.campaign.expansion import expand
@@ -181,7 +181,7 @@ def load_campaign(source: str | Path, *, gains: str | None = None) -> CampaignSp
     for dlabel in dt.data:
         sub = _Table(dt.optional(dlabel), f"disturbances.{dlabel}", label)
         kind = sub.data.get("kind")
-        params = _disturbance_from(sub)
+        params = read_disturbance(sub)
         disturbances.append((dlabel, kind, dataclasses.replace(params, name=dlabel)))
     dt.finish()
     if not disturbances:
