@@ -89,6 +89,8 @@ def test_every_field_is_declared_with_a_description_and_a_toml_switch(cls):
      "simulation.seed must be an integer >= 0; got -1"),
     (lambda: SimulationParams(x0=(1.0, "a", 0.0, 0.0, 0.0)), ParameterError,
      "simulation.x0[1] must be a number; got 'a'"),
+    (lambda: SimulationParams(x0=(math.nan, 0.0, 0.0, 0.0, 0.0)), ParameterError,
+     "simulation.x0[0] must be finite; got nan"),
     (lambda: SimulationParams(x0="abc"), ParameterError,
      "simulation.x0 must be a list of numbers; got 'abc'"),
     (lambda: ExogenousParams(M1="x", M2=(1.0,), aleph=((1.0,),), activation="identity",

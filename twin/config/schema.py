@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Literal
 
 import annotated_types
-from pydantic import ConfigDict, Field, Strict, ValidationError
+from pydantic import AllowInfNan, ConfigDict, Field, Strict, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 from pydantic.fields import FieldInfo
 
@@ -59,9 +59,9 @@ __all__ = [
 #: lists, so the outer container may be a list while its items stay strict numbers.
 STRICT = ConfigDict(strict=True, extra="forbid", revalidate_instances="never")
 
-#: A float item of a vector: strict (an int is accepted and stored as a float, a bool or a
-#: string is not).
-Number = Annotated[float, Strict()]
+#: A float item of a vector: strict and finite (an int is accepted and stored as a float; a
+#: bool, a string, nan or inf is not).
+Number = Annotated[float, Strict(), AllowInfNan(False)]
 #: A tuple of numbers; a list is accepted and stored as a tuple.
 Vector = Annotated[tuple[Number, ...], Strict(False)]
 #: A tuple of row tuples; lists of lists are accepted.
@@ -352,6 +352,8 @@ def rule_text(s: FieldSpec) -> str:
     values = choices(s.annotation)
     if values:
         return "one of " + ", ".join(f"`{v}`" for v in values)
+    if typing.get_origin(_strip_annotated(s.annotation)) is tuple:
+        return "finite entries"
     parts = []
     for c in s.constraints:
         if isinstance(c, annotated_types.Gt):
@@ -391,11 +393,12 @@ def _cell(text: str) -> str:
 
 
 def table_rows(cls: type, *, only: Callable[[FieldSpec], bool] | None = None,
-               toml: str | None = None) -> list[str]:
+               toml: str | None = None, default: str | None = None) -> list[str]:
     """Markdown rows ``| key | type | unit | default | rule | TOML | description |``.
 
     Flattened parameter objects contribute their rows; nested tables do not (they have their
-    own section). ``toml`` replaces the TOML column (a preset's overrides are optional).
+    own section). ``toml`` and ``default`` replace those columns (a preset's overrides are
+    optional and default to the preset's values).
     """
     rows = []
     for s in field_specs(cls):
@@ -407,7 +410,7 @@ def table_rows(cls: type, *, only: Callable[[FieldSpec], bool] | None = None,
         if only is not None and not only(s):
             continue
         rows.append("| " + " | ".join(_cell(x) for x in (
-            f"`{s.key}`", type_name(s.annotation), s.unit or "-", default_text(s),
+            f"`{s.key}`", type_name(s.annotation), s.unit or "-", default or default_text(s),
             rule_text(s), toml or s.toml, s.description)) + " |")
     return rows
 
@@ -453,7 +456,7 @@ def reference_page() -> str:
     out += section("[disturbance]: kind = ah, itw, wn", "The exogenous models of Sec. V as "
                    "printed (ERRATA 9 for itw); these keys may override the preset.",
                    [kind_row, *table_rows(ExogenousParams, only=lambda s: s.preset,
-                                          toml="optional")])
+                                          toml="optional", default="the preset's")])
     out += section("[disturbance]: kind = exogenous", "A general exogenous model (5): "
                    "ε' = M1 ε + ℵ* Ψ(ε), σ2 = M2 ε.", [kind_row, *table_rows(ExogenousParams)])
     for kind, cls in SIGNAL_TYPES.items():
