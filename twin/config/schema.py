@@ -230,14 +230,6 @@ def choices(annotation: Any) -> tuple[str, ...] | None:
     return typing.get_args(tp) if typing.get_origin(tp) is Literal else None
 
 
-def _bound(constraints: Sequence[Any], kind: type) -> Any:
-    for c in constraints:
-        if isinstance(c, kind):
-            return next(iter(dataclasses.asdict(c).values())) if dataclasses.is_dataclass(c) \
-                else getattr(c, kind.__name__.lower())
-    return None
-
-
 def _rule(s: FieldSpec | None, error_type: str, ctx: dict[str, Any], depth: int) -> str:
     """The rule phrase of one pydantic error type ("be positive", "be one of a, b")."""
     if s is not None and s.rule and depth == 0:
@@ -260,8 +252,9 @@ def _rule(s: FieldSpec | None, error_type: str, ctx: dict[str, Any], depth: int)
     if error_type in ("bool_type", "bool_parsing"):
         return "be true or false"
     if error_type in ("string_type", "string_too_short"):
-        return "be a non-empty string" if error_type == "string_too_short" or (
-            s is not None and _bound(s.constraints, annotated_types.MinLen)) else "be a string"
+        non_empty = error_type == "string_too_short" or (s is not None and any(
+            isinstance(c, annotated_types.MinLen) for c in s.constraints))
+        return "be a non-empty string" if non_empty else "be a string"
     if error_type in ("tuple_type", "list_type"):
         inner = _strip_annotated(s.annotation) if s is not None else None
         is_matrix = s is not None and depth == 0 and _is_matrix(inner)
@@ -314,8 +307,6 @@ def translate(error: ValidationError, cls: type) -> TwinError:
     # the unit follows a number that broke a rule, not a value of the wrong type
     unit = s.unit if s is not None and not index and numeric else ""
     got = _number(value, s.annotation if s is not None else float) if numeric else repr(value)
-    if numeric and isinstance(value, float) and math.isnan(value):
-        got = "nan"
     text = f"{name} must {_rule(s, error_type, ctx, len(index))}; got {got} {unit}".rstrip()
     return ParameterError(text)
 
