@@ -10,6 +10,7 @@ __all__ = [
     "ConfigError",
     "ParameterError",
     "PhysicsError",
+    "PlanningError",
     "RecordingError",
     "SimulationError",
     "SynthesisError",
@@ -56,6 +57,26 @@ class SynthesisError(TwinError):
         super().__init__(message)
         self.status = status
         self.margin = margin
+
+
+class PlanningError(TwinError):
+    """A planned move could not be computed: no feasible horizon, an inaccurate solve, or a
+    sequential convex program that did not converge.
+
+    Parameters
+    ----------
+    message
+        One-line description.
+    status
+        Solver status string (e.g. ``"infeasible"``, ``"optimal_inaccurate"``) or the name of
+        the step that failed (``"horizon"``, ``"scp"``).
+    """
+
+    exit_code = 3
+
+    def __init__(self, message: str, *, status: str = ""):
+        super().__init__(message)
+        self.status = status
 
 
 class SimulationError(TwinError, RuntimeError):
