@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.errors import ParameterError
+from twin.errors import ParameterError, PlanningError
 from twin.model import StepMatrices, make_plant
 from twin.params import PlantParams
 from twin.planning import (
@@ -129,27 +129,54 @@ def test_default_bound_with_gravity_converges_and_verifies(plant, bound_flat, bo
     assert b.verification_error < 0.02
 
 
-def test_planned_reference_satisfies_its_constraints_at_every_sample(plant):
-    flat = make_plant(PlantParams(gravity=False))
-    ref = plan_reference(flat, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-3,
-                         voltage_margin=0.8, horizon_factor=1.1)
-    assert ref.horizon >= 1.1 * ref.bound.time - 1e-9
+def _assert_satisfies_own_constraints(ref):
     n = round(ref.horizon / ref.control_period) + 1
     assert ref.r.shape == ref.r_dot.shape == ref.voltage.shape == (n,)
     assert ref.states.shape == (n, 5)
     check = check_reference(ref)
-    # 1e-7 V and rad/s: the solver's feasibility tolerance on the scaled limits (|w| <= 1)
-    # terminal: the equality x_N = x_f to 1e-8 of the scales (25 rad); dynamics: the
-    # central difference of ṙ is second order, T² r⁗/6 ~ 1e-7 relative at T = 1 ms
-    assert check.ok(limit_tol=1e-7, terminal_tol=1e-6, dynamics_tol=1e-4)
-    assert np.max(np.abs(ref.voltage)) <= 0.8 + 1e-7
+    # limits: 1e-7 V and rad/s, the solver's feasibility tolerance on the scaled limits
+    # (|w| <= 1); terminal: the equality x_N = x_f to 1e-8 of the scales (25 rad);
+    # dynamics: the central difference of ṙ is second order, T² r⁗/6 ~ 1e-5 of max r̈ at
+    # T = 1 ms (r⁗ ~ 1e5 rad/s⁴ from the initial spring deflection)
+    assert check.ok(limit_tol=1e-7, terminal_tol=1e-6, dynamics_tol=1e-3), check
+    assert np.max(np.abs(ref.voltage)) <= ref.v_limit + 1e-7
     assert ref.r[0] == pytest.approx(X0[0])
     assert ref.r[-1] == pytest.approx(Y_D, abs=1e-6)
+    assert ref.horizon >= ref.horizon_factor * ref.bound.time - 1e-9
 
 
-def test_reference_check_detects_a_violation(plant):
+def test_planned_reference_satisfies_its_constraints_at_every_sample():
     flat = make_plant(PlantParams(gravity=False))
-    ref = plan_reference(flat, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-2)
+    ref = plan_reference(flat, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-3,
+                         voltage_margin=0.8, velocity_margin=0.8, horizon_factor=1.25)
+    assert ref.v_limit == pytest.approx(0.8)
+    assert ref.iterations == 0
+    _assert_satisfies_own_constraints(ref)
+
+
+def test_planned_reference_with_gravity_satisfies_its_constraints(plant, bound_gravity):
+    ref = plan_reference(plant, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-3,
+                         voltage_margin=0.9, velocity_margin=1.0, horizon_factor=1.2,
+                         bound=bound_gravity)
+    assert ref.iterations >= 1
+    assert ref.bound is bound_gravity
+    _assert_satisfies_own_constraints(ref)
+
+
+def test_margins_without_room_are_one_clear_error(plant, bound_flat):
+    flat = make_plant(PlantParams(gravity=False))
+    with pytest.raises(PlanningError, match=r"horizon_factor must leave room for the margins "
+                                            r"\(voltage_margin 0\.8, velocity_margin 1\) "
+                                            r"over the bound 15\.\d+ s; got 1"):
+        plan_reference(flat, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-2,
+                       voltage_margin=0.8, velocity_margin=1.0, horizon_factor=1.0,
+                       bound=bound_flat)
+
+
+def test_reference_check_detects_a_violation(bound_flat):
+    flat = make_plant(PlantParams(gravity=False))
+    ref = plan_reference(flat, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT, control_period=1e-2,
+                         bound=bound_flat)
     louder = dataclasses.replace(ref, voltage=ref.voltage * 1.1)
     check = check_reference(louder)
     assert check.voltage_excess > 0.01
@@ -159,7 +186,7 @@ def test_reference_check_detects_a_violation(plant):
 def test_too_small_voltage_to_hold_gravity_is_one_clear_error(plant):
     y_d = math.pi / 2 + 8 * math.pi  # sin = 1: the largest holding voltage, 0.50 V
     with pytest.raises(ParameterError, match=r"v_max must be >= the voltage that holds the "
-                                             r"link at y_d = 26.7 rad against gravity, "
+                                             r"link at y_d = 26\.7035 rad against gravity, "
                                              r"0\.5025 V; got 0\.4 \[V\]"):
         min_time(plant, X0, y_d, v_max=0.4, x2_max=30.0, dt=DT)
 

@@ -676,7 +676,8 @@ def _fine_grid(plant: Plant, knots: np.ndarray, voltage: np.ndarray, hbar: np.nd
 def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: float,
                    x2_max: float, dt: float, control_period: float,
                    voltage_margin: float = 0.8, velocity_margin: float = 0.8,
-                   horizon_factor: float = 1.05, gravity: bool | None = None,
+                   horizon_factor: float = 1.25, gravity: bool | None = None,
+                   bound: MinTimeResult | None = None,
                    max_duration: float = DEFAULT_MAX_DURATION) -> PlannedReference:
     """A smooth reference move from ``x0`` to rest at ``y_d`` inside margined limits.
 
@@ -697,6 +698,9 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
         infeasible (PlanningError) when the factor is too small for them.
     control_period
         Spacing of the returned samples; dt must be an integer multiple of it. [s]
+    bound
+        The physical bound if already computed (:func:`min_time` of the same request);
+        its dt must equal ``dt``.
 
     Other parameters are those of :func:`min_time`.
     """
@@ -713,8 +717,13 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
         raise ParameterError(f"dt must be an integer multiple of control_period = "
                              f"{control_period:g}; got {dt:g} [s]")
     v_lim, x2_lim = v_max * voltage_margin, x2_max * velocity_margin
-    bound = min_time(plant, x0, y_d, v_max=v_max, x2_max=x2_max, dt=dt, gravity=gravity,
-                     verify=False, max_duration=max_duration)
+    if bound is None:
+        bound = min_time(plant, x0, y_d, v_max=v_max, x2_max=x2_max, dt=dt, gravity=gravity,
+                         verify=False, max_duration=max_duration)
+    elif bound.dt != dt or bound.v_max != v_max or bound.x2_max != x2_max:
+        raise ParameterError(f"bound must be the bound of this request (dt {dt:g} s, v_max "
+                             f"{v_max:g} V, x2_max {x2_max:g} rad/s); got dt {bound.dt:g} s, "
+                             f"v_max {bound.v_max:g} V, x2_max {bound.x2_max:g} rad/s")
     use_gravity = bound.gravity
     x0 = np.asarray(x0, dtype=float)
     n = math.ceil(horizon_factor * bound.n_steps - 1e-9)
@@ -729,11 +738,16 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
     w = bound.voltage / v_lim
     norms = (max(float(np.sum(np.diff(z2, 2) ** 2)), 1e-12),
              max(float(np.sum(np.diff(w) ** 2)), 1e-12))
-    sol = _solve_move(move, n, x1_bar=x1_bar, objective="smooth", norms=norms)
+    hint = (f"horizon_factor must leave room for the margins (voltage_margin "
+            f"{voltage_margin:g}, velocity_margin {velocity_margin:g}) over the bound "
+            f"{bound.time:.4g} s; got {horizon_factor:g}")
+    try:
+        sol = _solve_move(move, n, x1_bar=x1_bar, objective="smooth", norms=norms)
+    except PlanningError as e:
+        raise PlanningError(f"{hint} (solver: {e})", status=e.status) from e
     log.append(sol)
     if not sol.feasible:
-        raise PlanningError(f"planned move on {n} steps must be feasible; it is not",
-                            status=sol.status)
+        raise PlanningError(f"{hint} (the planned move is {sol.status})", status=sol.status)
     iterations = 0
     if use_gravity:
         n, sol, iterations, _ = _scp(move, sol, n, n, log, objective="smooth", norms=norms,
@@ -787,7 +801,7 @@ class ReferenceCheck:
         """True when every excess and error is within its tolerance."""
         return (self.voltage_excess <= limit_tol and self.velocity_excess <= limit_tol
                 and self.terminal_error <= terminal_tol
-                and self.dynamics_residual <= dynamics_tol)
+                and not self.dynamics_residual > dynamics_tol)  # nan: no step interior
 
 
 def check_reference(ref: PlannedReference) -> ReferenceCheck:
