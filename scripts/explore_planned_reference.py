@@ -21,6 +21,9 @@ saturation-aware input of the shipped scenarios). Anti-windup variants on z:
 - ``back-calculation``: z_{k+1} = z_k + T e + T (sat(c_k) - c_k)/(K_I T_t), c = u + σ̂2,
   with the tracking time T_t (``--tracking-time``).
 
+The same prototype about the shipped ramp (x_ref = [r, 0, r, 0, 0], no feedforward) is the
+shipped law; its ``none`` row must equal the shipped run (an oracle of the copy).
+
 Run: ``python scripts/explore_planned_reference.py [--cases ah itw wn] [--dt 0.05]``;
 prints one table row per case and variant (settling time, settling_ratio = settling /
 minimum time with gravity, peak |u|, peak |z|, overshoot past y_d, max |y - r| after 2 s,
@@ -36,7 +39,7 @@ import time
 
 import numpy as np
 
-from twin.controller import Controller, dobc_coefficients
+from twin.controller import Controller, dobc_coefficients, reference_value
 from twin.gains import resolve_gains
 from twin.metrics import summarize
 from twin.model import make_plant
@@ -140,6 +143,27 @@ class PlannedDobc(Controller):
         return self.aleph
 
 
+@dataclasses.dataclass(frozen=True)
+class RampPlan:
+    """The shipped ramp as a plan: x_ref = [r, 0, r, 0, 0], no feedforward.
+
+    With it :class:`PlannedDobc` is the shipped error-coordinates law u = K (χ̄ - [r, 0, r,
+    0, 0, 0]) - σ̂2 (an oracle of the prototype, and the base of the anti-windup variants).
+    """
+
+    states: np.ndarray
+    voltage: np.ndarray
+
+
+def ramp_plan(x0: float, y_d: float, rate: float, period: float) -> RampPlan:
+    n = math.ceil(abs(y_d - x0) / rate / period) + 1
+    r = np.array([reference_value(k * period, x0, y_d, rate) for k in range(n)])
+    states = np.zeros((n, 5))
+    states[:, 0] = r
+    states[:, 2] = r
+    return RampPlan(states=states, voltage=np.zeros(n))
+
+
 def metrics(traj, bound_time):
     s = summarize(traj)
     late = traj.t >= 2.0
@@ -169,6 +193,8 @@ def main():
     ap.add_argument("--tracking-time", type=float, default=0.05, help="T_t [s]")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS))
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--references", nargs="+", default=["ramp", "planned"],
+                    help="prototype runs about the shipped ramp and/or the planned reference")
     args = ap.parse_args()
     print("| case | controller | settling [s] | ratio | peak u [V] | peak ∫e [rad·s] | "
           "overshoot [rad] | max|y-r| t>2s [rad] | max|x2| [rad/s] | tail max|e| [rad] |")
@@ -202,11 +228,15 @@ def main():
         rows = [("shipped (ramp 1 rad/s)", m)]
         co = dobc_coefficients(plant, gains, sc.controller.observer, sc.reference,
                                sc.simulation.control_period)
-        for variant in args.variants:
-            ctl = PlannedDobc(co, gains.design_model.order, ref, anti_windup=variant,
-                              tracking_time=args.tracking_time)
-            traj = simulate(sc, gains=gains, controller=ctl)
-            rows.append((f"planned, anti-windup {variant}", metrics(traj, bound.time)))
+        ramp = ramp_plan(x0[0], y_d, sc.reference.ramp_rate, sc.simulation.control_period)
+        for label, plan in (("ramp", ramp), ("planned", ref)):
+            if label not in args.references:
+                continue
+            for variant in args.variants:
+                ctl = PlannedDobc(co, gains.design_model.order, plan, anti_windup=variant,
+                                  tracking_time=args.tracking_time)
+                traj = simulate(sc, gains=gains, controller=ctl)
+                rows.append((f"{label}, anti-windup {variant}", metrics(traj, bound.time)))
         for name, m in rows:
             print(f"| {case} | {name} | {fmt(m['settling'])} | {fmt(m['ratio'])} | "
                   f"{m['peak_u']:.2f} | {m['peak_int']:.2f} | {m['overshoot']:.3f} | "
