@@ -1,30 +1,29 @@
-"""Plant model: eq. (1)-(4) and the extended system (7). Pure math, no I/O.
+"""Deprecated import path ``twin.model``: use ``twin.plant.model``.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``); readings of misprints follow
-``paper/ERRATA.md``. State x = [x1, x2, x3, x4, x5] = [q, q̇, q_m, q̇_m, i_q]
-[rad, rad/s, rad, rad/s, A]; the plant input is the saturated q-axis voltage
-v = sat(u_q + σ2) [V].
-
-Every variant is written in the form (4),
-
-    ẋ = A x + B v + C h(x),   h(x) = -M g l sin(x1),   y = D x,
-
-so that one integrator serves all of them.
+Kept for one release (issue 11); importing it warns (DeprecationWarning) and re-exports the
+public names from their new place.
 """
 
-from __future__ import annotations
+import warnings
 
-import math
-from dataclasses import dataclass
-
-import numpy as np
-from scipy.linalg import expm
-
-from twin.errors import ConfigError
-from twin.params import PlantParams
+from twin.plant.model import (
+    N_STATE,
+    STATE_NAMES,
+    ExtendedSystem,
+    Plant,
+    StepMatrices,
+    derived_matrices,
+    extended_system,
+    make_plant,
+    paper_matrices,
+    saturate,
+    state_derivative,
+    step_matrices,
+)
 
 __all__ = [
     "N_STATE",
+    "STATE_NAMES",
     "ExtendedSystem",
     "Plant",
     "StepMatrices",
@@ -37,205 +36,5 @@ __all__ = [
     "step_matrices",
 ]
 
-N_STATE = 5
-#: Names of the state components, in order.
-STATE_NAMES = ("q", "q_dot", "q_m", "q_m_dot", "i_q")
-
-
-def saturate(w: float, limit: float = 1.0) -> float:
-    """Saturation sat(w) = sign(w)·min{limit, |w|}.
-
-    Implements the sat() of eq. (1) with the absolute value the print lacks and a
-    configurable limit (ERRATA 2; the paper's limit is 1).
-    """
-    if w > limit:
-        return limit
-    if w < -limit:
-        return -limit
-    return w
-
-
-def _frozen(a) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
-
-
-def derived_matrices(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A, B, C of (4) derived symbolically from eq. (3) (ERRATA 3).
-
-    Returns
-    -------
-    A : ndarray, shape (5, 5)
-        [[0, 1, 0, 0, 0], [-K/F, -H/F, K/F, 0, 0], [0, 0, 0, 1, 0],
-        [K/J, 0, -K/J, 0, l_p ψ/J], [0, 0, 0, -l_p ψ/L, -R_s/L]].
-    B : ndarray, shape (5,)
-        [0, 0, 0, 0, 1/L]. [A/(V·s)]
-    C : ndarray, shape (5,)
-        [0, 1/F, 0, 0, 0]; h = -M g l sin(x1) is a torque. [1/(kg·m²)]
-    """
-    K, F, H, J = p.spring_stiffness, p.link_inertia, p.link_friction, p.rotor_inertia
-    kt, R, L = p.torque_constant, p.resistance, p.inductance
-    A = np.array([
-        [0.0, 1.0, 0.0, 0.0, 0.0],
-        [-K / F, -H / F, K / F, 0.0, 0.0],  # eq. (3), restoring spring sign (ERRATA 1)
-        [0.0, 0.0, 0.0, 1.0, 0.0],
-        [K / J, 0.0, -K / J, 0.0, kt / J],
-        [0.0, 0.0, 0.0, -kt / L, -R / L],  # Departs from (4) as printed: -l_p ψ/L, not -l_p ψ
-    ])
-    B = np.array([0.0, 0.0, 0.0, 0.0, 1.0 / L])
-    C = np.array([0.0, 1.0 / F, 0.0, 0.0, 0.0])  # Departs from (4) as printed: 1/F (ERRATA 3)
-    return A, B, C
-
-
-def paper_matrices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The numeric A, B, C printed in Sec. V, digit for digit (ERRATA 5).
-
-    They are not the matrices eq. (3) gives with Table 1 (signs, -0.047, 150, -0.486, 40,
-    C = e2); kept for reproduction only.
-    """
-    A = np.array([
-        [0.0, 1.0, 0.0, 0.0, 0.0],
-        [50.0, -0.047, -50.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0, 0.0],
-        [150.0, 0.0, -150.0, 0.0, 21.504],
-        [0.0, 0.0, 0.0, -0.486, -2400.0],
-    ])
-    B = np.array([0.0, 0.0, 0.0, 0.0, 40.0])
-    C = np.array([0.0, 1.0, 0.0, 0.0, 0.0])
-    return A, B, C
-
-
-@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
-class Plant:
-    """A plant variant in the form (4): ẋ = A x + B v + C h(x), h = -gravity_torque·sin(x1).
-
-    Attributes
-    ----------
-    params
-        The parameters it was built from.
-    A, B, C, D
-        System matrices, shapes (5, 5), (5,), (5,), (5,).
-    gravity_torque
-        Amplitude M g l of h; zero when gravity is off. [N·m]
-    voltage_limit
-        Saturation limit of the applied voltage. [V]
-    physical
-        True when the matrices come from eq. (3), i.e. a real spring-coupled two-inertia
-        system MuJoCo can represent; False for the printed ``paper`` matrices.
-    """
-
-    params: PlantParams
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    gravity_torque: float
-    voltage_limit: float
-    physical: bool
-
-    @property
-    def name(self) -> str:
-        """The variant name (``paper``, ``table1``, ``consistent``)."""
-        return self.params.variant
-
-    def h(self, x1: float) -> float:
-        """Gravity term h(x) = -M g l sin(x1) of (4). [N·m]"""
-        return -self.gravity_torque * math.sin(x1)
-
-
-def make_plant(params: PlantParams) -> Plant:
-    """Build the plant variant named by ``params.variant``."""
-    if params.variant == "paper":
-        A, B, C = paper_matrices()
-    else:
-        A, B, C = derived_matrices(params)
-    D = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
-    return Plant(
-        params=params, A=_frozen(A), B=_frozen(B), C=_frozen(C), D=_frozen(D),
-        gravity_torque=params.gravity_torque, voltage_limit=params.voltage_limit,
-        physical=params.variant != "paper",
-    )
-
-
-def state_derivative(plant: Plant, x: np.ndarray, v: float) -> np.ndarray:
-    """ẋ = A x + B v + C h(x) of (4), with v the applied (already saturated) voltage.
-
-    Parameters
-    ----------
-    x : ndarray, shape (5,)
-        Plant state.
-    v
-        Applied q-axis voltage sat(u_q + σ2). [V]
-    """
-    x = np.asarray(x, dtype=float)
-    return plant.A @ x + plant.B * v + plant.C * plant.h(x[0])
-
-
-@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
-class ExtendedSystem:
-    """Extended system (7) with χ̄ = [x; ∫e], e = y - y_d (ERRATA 10).
-
-    Attributes
-    ----------
-    A, B, C, Cbar, D
-        A* = [[A, 0], [D, 0]] (6, 6); B* = [B; 0] (6,); C* = [C; 0] (6,);
-        C̄ = [0, 0, 0, 0, 0, -1] (6,); D* = [D, 0] (6,).
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    Cbar: np.ndarray
-    D: np.ndarray
-
-
-def extended_system(plant: Plant) -> ExtendedSystem:
-    """A*, B*, C*, C̄, D* of eq. (7)."""
-    A = np.zeros((6, 6))
-    A[:5, :5] = plant.A
-    A[5, :5] = plant.D  # eq. (7): d/dt ∫e = D x - y_d
-    B = np.append(plant.B, 0.0)
-    C = np.append(plant.C, 0.0)
-    Cbar = np.zeros(6)
-    Cbar[5] = -1.0
-    D = np.append(plant.D, 0.0)
-    return ExtendedSystem(A=_frozen(A), B=_frozen(B), C=_frozen(C), Cbar=_frozen(Cbar),
-                          D=_frozen(D))
-
-
-@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
-class StepMatrices:
-    """Exact zero-order-hold discretisation of the linear part of (4) over one step.
-
-    x(t+h) = Phi x(t) + Gamma_B v + Gamma_C h̄ holds exactly when v and the gravity term h̄
-    are constant over the step; the stiff electrical pole -R_s/L is integrated exactly.
-
-    Attributes
-    ----------
-    dt
-        Step. [s]
-    Phi : ndarray, shape (5, 5)
-        e^{A h}.
-    Gamma_B, Gamma_C : ndarray, shape (5,)
-        ∫_0^h e^{A s} ds B and the same for C.
-    """
-
-    dt: float
-    Phi: np.ndarray
-    Gamma_B: np.ndarray
-    Gamma_C: np.ndarray
-
-
-def step_matrices(plant: Plant, dt: float) -> StepMatrices:
-    """Matrix exponential of the augmented matrix [[A, B, C], [0, 0, 0]] times dt."""
-    if not (dt > 0.0 and math.isfinite(dt)):
-        raise ConfigError(f"dt must be positive and finite; got {dt}")
-    n = N_STATE
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = plant.A
-    M[:n, n] = plant.B
-    M[:n, n + 1] = plant.C
-    E = expm(M * dt)
-    return StepMatrices(dt=dt, Phi=_frozen(E[:n, :n]), Gamma_B=_frozen(E[:n, n]),
-                        Gamma_C=_frozen(E[:n, n + 1]))
+warnings.warn(f"{__name__} is deprecated and will be removed in the next release; import from "
+              "twin.plant.model instead", DeprecationWarning, stacklevel=2)

@@ -1,0 +1,82 @@
+"""Performance metrics of a recorded run (pure numpy).
+
+Integrals (IAE, ISE, ITAE) use the trapezoidal rule on the recorded samples; "tail" metrics
+are over the last ``TAIL_FRACTION`` of the run, the window the acceptance criteria use.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time", "summarize"]
+
+#: Settling band, fraction of |y_d| (the 2 % criterion).
+SETTLING_BAND = 0.02
+#: Fraction of the run at its end used for steady-state ("tail") metrics.
+TAIL_FRACTION = 0.2
+#: |applied| >= limit·(1 - SAT_TOL) counts as saturated: the clip returns the limit exactly,
+#: so a relative 1e-9 only absorbs round-off of limits read from text.
+SAT_TOL = 1e-9
+
+
+def saturated_mask(applied: np.ndarray, limit: float) -> np.ndarray:
+    """Samples at which the applied voltage is at the saturation limit."""
+    return np.abs(applied) >= limit * (1.0 - SAT_TOL)
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
+    """First time after which |error| stays within ``band``; None if it ends outside. [s]"""
+    outside = np.abs(error) > band
+    if outside[-1]:
+        return None
+    if not outside.any():
+        return float(t[0])
+    last = int(np.nonzero(outside)[0][-1])
+    return float(t[min(last + 1, t.size - 1)])
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if a.size else math.nan
+
+
+def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
+    """Metrics of a :class:`twin.sim.trajectory.Trajectory` as a JSON-able dict.
+
+    Keys: ``final_abs_error`` [rad], ``max_abs_x2`` [rad/s], ``max_abs_u_applied`` [V],
+    ``saturated_fraction``, ``settling_time`` [s] (2 % band, None if never), ``iae``,
+    ``ise``, ``itae``, ``overshoot`` [rad] (beyond y_d in the direction of travel),
+    ``sigma_est_rms_error`` [V] (whole run), ``control_energy`` [V²·s] (∫u_applied²),
+    and tail metrics over the last 20 %: ``tail_max_abs_error``, ``tail_sigma_rms``,
+    ``tail_sigma_est_rms_error``, ``tail_saturated_fraction``.
+    """
+    t = traj.t
+    e = traj.error
+    if limit is None:
+        limit = traj.scenario.plant.voltage_limit
+    y_d = float(traj.y_d[0])
+    x0 = float(traj.x[0, 0])
+    direction = math.copysign(1.0, y_d - x0) if y_d != x0 else 1.0
+    tail = t >= t[0] + (1.0 - TAIL_FRACTION) * (t[-1] - t[0])
+    sat = saturated_mask(traj.applied, limit)
+    est_err = traj.sigma - traj.sigma_hat
+    band = SETTLING_BAND * abs(y_d) if y_d != 0 else SETTLING_BAND
+    return {
+        "final_abs_error": float(abs(e[-1])),
+        "max_abs_x2": float(np.max(np.abs(traj.x[:, 1]))),
+        "max_abs_u_applied": float(np.max(np.abs(traj.applied))),
+        "saturated_fraction": float(np.mean(sat)),
+        "settling_time": settling_time(t, e, band),
+        "iae": float(np.trapezoid(np.abs(e), t)),
+        "ise": float(np.trapezoid(e**2, t)),
+        "itae": float(np.trapezoid((t - t[0]) * np.abs(e), t)),
+        "overshoot": float(max(0.0, np.max(direction * e))),
+        "sigma_est_rms_error": _rms(est_err),
+        "control_energy": float(np.trapezoid(traj.applied**2, t)),
+        "tail_max_abs_error": float(np.max(np.abs(e[tail]))),
+        "tail_sigma_rms": _rms(traj.sigma[tail]),
+        "tail_sigma_est_rms_error": _rms(est_err[tail]),
+        "tail_saturated_fraction": float(np.mean(sat[tail])),
+    }

@@ -1,0 +1,107 @@
+"""The entry point :func:`simulate`: one closed-loop scenario, on the compiled or the Python loop.
+
+Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
+Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
+Access: plant (4), disturbance (5), observer (9), controller (10), adaptive law (17).
+
+:func:`simulate` resolves the gains, builds the plant, asks :func:`twin.sim.fast.choose_path`
+which loop runs the case, and runs :func:`twin.sim.fast.run` (compiled) or
+:func:`twin.sim.loop.run_loop` (Python, the oracle); the timing contract of both is described
+in :mod:`twin.sim.loop`. No I/O.
+"""
+
+from __future__ import annotations
+
+from twin.config import Scenario
+from twin.control.controller import Controller, DobcController, dobc_coefficients
+from twin.control.gains import Gains, resolve_gains
+from twin.plant.engines import Engine, make_engine
+from twin.plant.model import make_plant
+from twin.sim import fast as compiled
+from twin.sim import loop
+from twin.sim.trajectory import ChunkFn, ProgressFn, Trajectory, realize_disturbance
+
+__all__ = ["simulate"]
+
+
+def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
+             controller: Controller | None = None, progress: ProgressFn | None = None,
+             on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
+             fast: bool | None = None) -> Trajectory:
+    """Run one closed-loop scenario.
+
+    Parameters
+    ----------
+    scenario
+        What to run.
+    gains
+        Gains of the DOBC; default: resolved from ``scenario.controller.gains``.
+    controller
+        Another controller to run instead of the DOBC (e.g. a baseline); ``gains`` is then
+        only recorded.
+    engine
+        A ready engine; default: built from ``scenario.simulation.engine``.
+    progress
+        Called with the completed fraction (0..1) about a hundred times per run.
+    on_chunk
+        Called with every ``chunk_size`` newly recorded samples (and the remainder at the
+        end), e.g. to stream a live recording; see :data:`ChunkFn`.
+    fast
+        Run the compiled path of :mod:`twin.sim.fast` (the same loop without Python per step):
+        ``True`` requires it, ``False`` runs this module's Python loop (the oracle), ``None``
+        (default) compiles when numba is installed, the controller is a
+        :class:`twin.control.controller.DobcController` (the DOBC, ``k-only``, ``lqr``; not PID or
+        ADRC), the engine supports it, and the run has at least
+        :data:`twin.sim.fast.AUTO_MIN_STEPS` steps (shorter ones finish sooner in Python).
+        ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationError
+        The state left ``divergence_limit`` or became non-finite; ``.trajectory`` holds the
+        finite part recorded before.
+    ConfigError
+        ``fast=True`` but the compiled path cannot run this case (the message says why).
+    """
+    sim = scenario.simulation
+    plant = make_plant(scenario.plant)
+    if gains is None and controller is None:
+        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+    choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
+                                  n_eps=None if gains is None else gains.design_model.order)
+    dist = realize_disturbance(scenario)
+    if choice.compiled:
+        if controller is not None:
+            controller.reset()
+        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
+                            controller=controller, progress=progress, on_chunk=on_chunk,
+                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+    if controller is None:
+        co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
+                               sim.control_period)
+        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}")
+    else:
+        controller.reset()
+    own_engine = engine is None
+    if engine is None:
+        engine = make_engine(sim.engine, plant, sim.dt)
+    try:
+        traj = loop.run_loop(scenario, gains, plant.voltage_limit, engine, controller, dist,
+                             progress, on_chunk, max(1, int(chunk_size)))
+    finally:
+        if own_engine:
+            engine.close()
+    traj.extras.update(path="python", path_reason=choice.reason)
+    return traj
+
+
+
+
+
+
+
+
