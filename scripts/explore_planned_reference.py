@@ -6,7 +6,7 @@ changes) to measure what the planned reference and anti-windup buy before the pa
 controller is changed. Uses only the public API.
 
 The prototype law, at control sample k (t_k = k·T) with the plan's state x_ref,k, reference
-r_k = x_ref,k[0] and feedforward voltage v_ff,k (:func:`twin.planning.plan_reference`):
+r_k = x_ref,k[0] and feedforward voltage v_ff,k (:func:`twin.control.planning.plan_reference`):
 
     u_k = v_ff,k + K_P (x_k - x_ref,k) + K_I z_k - σ̂2,k              (eq. (10) about the plan)
 
@@ -39,14 +39,14 @@ import time
 
 import numpy as np
 
-from twin.controller import Controller, dobc_coefficients, reference_value
-from twin.gains import resolve_gains
-from twin.metrics import summarize
-from twin.model import make_plant
-from twin.observer import observer_step
-from twin.params import load_scenario
-from twin.planning import check_reference, min_time, plan_reference
-from twin.simulate import simulate
+from twin.config import load_scenario
+from twin.control.controller import Controller, dobc_coefficients, reference_value
+from twin.control.gains import resolve_gains
+from twin.control.observer import observer_step
+from twin.control.planning import check_reference, min_time, plan_reference
+from twin.plant.model import make_plant
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
 
 VARIANTS = ("none", "conditional", "back-calculation")
 

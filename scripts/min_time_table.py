@@ -12,10 +12,10 @@ import argparse
 
 import numpy as np
 
+from twin.config import load_scenario
+from twin.control.planning import min_time
 from twin.errors import PlanningError
-from twin.model import make_plant
-from twin.params import load_scenario
-from twin.planning import min_time
+from twin.plant.model import make_plant
 
 
 def main():

@@ -46,7 +46,7 @@ HEAVY_EDGES = {
     "mujoco": {"twin.plant.engines.mujoco", "twin.plant.engines.native"},
     "cvxpy": {"twin.control.synthesis.lmi", "twin.control.synthesis.solve",
               "twin.control.synthesis.verification", "twin.control.synthesis.analysis",
-              "twin.control.synthesis.problem"},
+              "twin.control.synthesis.problem", "twin.control.planning"},
     "rerun": set(),  # twin.io.recording imports it inside functions only
     "matplotlib": {"twin.io.figures"},
     "numba": {"twin.sim.kernels"},

@@ -1,4 +1,4 @@
-"""Minimum-time bound and planned reference (twin.planning)."""
+"""Minimum-time bound and planned reference (twin.control.planning)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from twin.errors import ParameterError, PlanningError
-from twin.model import StepMatrices, make_plant
-from twin.params import PlantParams
-from twin.planning import (
+from twin.config import PlantParams
+from twin.control.planning import (
     SCP_TOLERANCE,
     check_reference,
     min_time,
@@ -19,6 +17,8 @@ from twin.planning import (
     plan_reference,
     rest_state,
 )
+from twin.errors import ParameterError, PlanningError
+from twin.plant.model import StepMatrices, make_plant
 
 X0 = [2.0, -2.0, -3.0, 0.0, 0.0]  # Sec. V, AH case
 Y_D = 25.0

@@ -12,7 +12,7 @@ open:
 
        x_{k+1} = Φ x_k + Γ_B v_k + Γ_C h̄_k,                                (ZOH of eq. (4))
 
-   (:func:`twin.model.step_matrices`), and for a horizon N "is there a v that reaches x_f
+   (:func:`twin.plant.model.step_matrices`), and for a horizon N "is there a v that reaches x_f
    at k = N inside the limits" is a convex feasibility problem; N is bisected (feasibility
    is monotone in N: the rest state is an equilibrium, so a move that arrives early can
    wait). Gravity h = -M g l sin(x1) enters through h̄_k = (h(x1_k) + h(x1_{k+1}))/2
@@ -41,13 +41,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cvxpy as cp
 import numpy as np
 
 from twin.errors import ConfigError, ParameterError, PlanningError
-from twin.model import N_STATE, Plant, StepMatrices, step_matrices
+from twin.plant.model import N_STATE, Plant, StepMatrices, make_plant, step_matrices
 
 __all__ = [
     "MinTimeResult",
@@ -419,7 +419,7 @@ def _resample(x1: np.ndarray, n_steps: int) -> np.ndarray:
 def _verify(plant: Plant, x0: np.ndarray, voltage: np.ndarray, dt: float,
             verify_dt: float) -> np.ndarray:
     """Knot states of the nonlinear reference engine driven by the held planned voltage."""
-    from twin.engines.reference import ReferenceEngine
+    from twin.plant.engines.reference import ReferenceEngine
 
     sub = round(dt / verify_dt)
     if sub < 1 or abs(sub * verify_dt - dt) > 1e-9 * dt:
@@ -541,10 +541,6 @@ def min_time(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: float, x2_
     if use_gravity:
         x_final, v_final = _check_request(plant, x0, y_d, v_max, x2_max, dt)
     else:
-        from dataclasses import replace
-
-        from twin.model import make_plant
-
         # the bound without gravity is the bound of the plant with gravity switched off
         flat = make_plant(replace(plant.params, gravity=False))
         x_final, v_final = _check_request(flat, x0, y_d, v_max, x2_max, dt)
