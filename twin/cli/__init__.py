@@ -9,7 +9,7 @@ code  meaning
 0     success
 1     internal error (a bug; rerun with ``--debug`` for the traceback)
 2     bad input: usage, configuration, parameter (ConfigError, ParameterError)
-3     synthesis failed: infeasible LMI, inaccurate solve, failed verification
+3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, failed verification
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
 6     recording failed: the Rerun recording process failed, died or did not finish
@@ -18,9 +18,10 @@ code  meaning
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
-:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`), each with ``register(sub)`` and its
-handler. Layer 7 (top): it may import every layer; nothing imports it. Importing it loads no
-heavy dependency (each command imports the library inside its handler).
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`), each with
+``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
+it. Importing it loads no heavy dependency (each command imports the library inside its
+handler).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from twin.cli import bench, campaign, crosscheck, reproduce, simulate, synthesize
+from twin.cli import bench, campaign, crosscheck, limits, reproduce, simulate, synthesize
 from twin.cli.common import EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Parser
 from twin.cli.reproduce import README_END, README_START
 from twin.errors import TwinError
@@ -43,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
-    for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench):
+    for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits):
         command.register(sub)
     return parser
 
