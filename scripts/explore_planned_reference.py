@@ -19,7 +19,9 @@ saturation-aware input of the shipped scenarios). Anti-windup variants on z:
 - ``conditional``: the increment of z is skipped while the command u + σ̂2 is beyond the
   limit and the increment would push it further;
 - ``back-calculation``: z_{k+1} = z_k + T e + T (sat(c_k) - c_k)/(K_I T_t), c = u + σ̂2,
-  with the tracking time T_t (``--tracking-time``).
+  with the tracking time T_t (``--tracking-time``);
+- ``conditional-shared``: ``conditional``, but the observer is fed the conditioned z (the
+  naive implementation), to measure what the separate pure integral buys.
 
 The same prototype about the shipped ramp (x_ref = [r, 0, r, 0, 0], no feedforward) is the
 shipped law; its ``none`` row must equal the shipped run (an oracle of the copy).
@@ -48,7 +50,7 @@ from twin.plant.model import make_plant
 from twin.sim.metrics import summarize
 from twin.sim.simulate import simulate
 
-VARIANTS = ("none", "conditional", "back-calculation")
+VARIANTS = ("none", "conditional", "back-calculation", "conditional-shared")
 
 
 class PlannedDobc(Controller):
@@ -74,6 +76,7 @@ class PlannedDobc(Controller):
         self.r_prev = 0.0
         self.w_prev = 0.0
         self.excess = 0.0  # sat(c) - c at the last sample [V]
+        self.last_c = 0.0  # the command c = u + σ̂2 at the last sample [V]
         self.chi = [0.0] * 6
         self.eps = [0.0] * n
         self.aleph = [[0.0] * n for _ in range(n)]
@@ -92,10 +95,20 @@ class PlannedDobc(Controller):
         if self.k > 0:
             inc = 0.5 * T * (self.e_prev + e)  # trapezoid, as the shipped controller
             self.z_obs += inc
-            observer_step(self.eps, self.aleph, self.work, self.chi, x, self.z_obs,
+            if self.anti_windup == "conditional-shared":
+                # the observer sees the conditioned z: decided before its step, from the last
+                # sample's command (what a single shared integrator would do)
+                pushes = ((self.last_c > lim and K[5] * inc > 0.0)
+                          or (self.last_c < -lim and K[5] * inc < 0.0))
+                z_seen = self.z if pushes else self.z + inc
+            else:
+                z_seen = self.z_obs
+            observer_step(self.eps, self.aleph, self.work, self.chi, x, z_seen,
                           self.w_prev, self.h_prev + h, 0.5 * (self.r_prev + r), co)
             if self.anti_windup == "back-calculation":
                 self.z += inc + T * self.excess / (K[5] * self.tracking_time)
+            elif self.anti_windup == "conditional-shared":
+                self.z = z_seen
             elif self.anti_windup == "conditional":
                 sigma = sum(m * v for m, v in zip(co.M2, self.eps, strict=True))
                 trial = self._law(x, xr, j, self.z + inc, sigma) + sigma
@@ -109,9 +122,10 @@ class PlannedDobc(Controller):
         c = u + sigma
         s = min(lim, max(-lim, c))
         self.excess = s - c
+        self.last_c = c
         self.w_prev = s - sigma  # saturation-aware observer input (ERRATA 14)
         self.chi[:5] = x
-        self.chi[5] = self.z_obs
+        self.chi[5] = self.z if self.anti_windup == "conditional-shared" else self.z_obs
         self.e_prev, self.h_prev, self.r_prev = e, h, r
         self._sigma_hat, self._r = sigma, r
         self.k += 1
@@ -172,6 +186,8 @@ def metrics(traj, bound_time):
         "settling": settle,
         "ratio": None if settle is None else settle / bound_time,
         "peak_u": float(np.max(np.abs(traj.u))),
+        "t_peak_u": float(traj.t[np.argmax(np.abs(traj.u))]),
+        "peak_u_after_2s": float(np.max(np.abs(traj.u[late]))),
         "peak_int": float(np.max(np.abs(traj.integral))),
         "overshoot": s["overshoot"],
         "max_y_r_after_2s": float(np.max(np.abs(traj.x[late, 0] - traj.reference[late]))),
@@ -196,7 +212,8 @@ def main():
     ap.add_argument("--references", nargs="+", default=["ramp", "planned"],
                     help="prototype runs about the shipped ramp and/or the planned reference")
     args = ap.parse_args()
-    print("| case | controller | settling [s] | ratio | peak u [V] | peak ∫e [rad·s] | "
+    print("| case | controller | settling [s] | ratio | peak u [V] (at t [s]; after 2 s) | "
+          "peak ∫e [rad·s] | "
           "overshoot [rad] | max|y-r| t>2s [rad] | max|x2| [rad/s] | tail max|e| [rad] |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for case in args.cases:
@@ -239,7 +256,8 @@ def main():
                 rows.append((f"{label}, anti-windup {variant}", metrics(traj, bound.time)))
         for name, m in rows:
             print(f"| {case} | {name} | {fmt(m['settling'])} | {fmt(m['ratio'])} | "
-                  f"{m['peak_u']:.2f} | {m['peak_int']:.2f} | {m['overshoot']:.3f} | "
+                  f"{m['peak_u']:.2f} ({m['t_peak_u']:.2f}; {m['peak_u_after_2s']:.2f}) | "
+                  f"{m['peak_int']:.2f} | {m['overshoot']:.3f} | "
                   f"{m['max_y_r_after_2s']:.3f} | {m['max_x2']:.1f} | "
                   f"{m['tail_max_e']:.2e} |", flush=True)
 
