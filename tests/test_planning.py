@@ -196,6 +196,7 @@ def test_too_small_voltage_to_hold_gravity_is_one_clear_error(plant):
     ({"x2_max": -1.0}, r"x2_max must be positive and finite; got -1\.0 \[rad/s\]"),
     ({"dt": math.nan}, r"dt must be positive and finite; got nan \[s\]"),
     ({"x2_max": 1.0}, r"x0\[1\] must satisfy \|x0\[1\]\| <= x2_max = 1; got -2 \[rad/s\]"),
+    ({"dt": 0.01234}, r"dt must be an integer multiple of verify_dt = 0\.0001; got 0\.01234"),
 ])
 def test_bad_requests_raise_parameter_error(plant, kwargs, match):
     args = {"v_max": 1.0, "x2_max": 30.0, "dt": DT, **kwargs}

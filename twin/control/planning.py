@@ -66,8 +66,9 @@ ACCEPTED_STATUS = cp.OPTIMAL
 #: Solver of every problem here (conic, interior point; accurate on the scaled problem).
 SOLVER = cp.CLARABEL
 #: SCP stops when the link-angle trajectory changes by less than this between iterations.
-#: [rad] 1e-6 rad is far below anything the loop can see (the encoder-free state is exact)
-#: and well above the solver's equality accuracy on the scaled problem (~1e-8 of 25 rad).
+#: [rad] 1e-6 rad is far below the 2 % settling band (0.5 rad) and the discretisation error
+#: of the gravity term (1e-4 rad at 10 ms), and well above the solver's equality accuracy
+#: on the scaled problem (~1e-8 of 25 rad).
 SCP_TOLERANCE = 1e-6
 #: The SCP's horizon search stops at this multiple of the horizon without gravity: a
 #: linearisation that needs more is taken as failed (its linearised h grows without bound
@@ -416,15 +417,23 @@ def _resample(x1: np.ndarray, n_steps: int) -> np.ndarray:
     return np.interp(np.linspace(0.0, 1.0, n_steps + 1), np.linspace(0.0, 1.0, x1.size), x1)
 
 
+def _substeps(dt: float, fine: float, name: str) -> int:
+    """dt / fine as an integer; ParameterError unless dt is an integer multiple of fine."""
+    if not (math.isfinite(fine) and fine > 0.0):
+        raise ParameterError(f"{name} must be positive and finite; got {fine} [s]")
+    sub = round(dt / fine)
+    if sub < 1 or abs(sub * fine - dt) > 1e-9 * dt:
+        raise ParameterError(f"dt must be an integer multiple of {name} = {fine:g}; "
+                             f"got {dt:g} [s]")
+    return sub
+
+
 def _verify(plant: Plant, x0: np.ndarray, voltage: np.ndarray, dt: float,
             verify_dt: float) -> np.ndarray:
     """Knot states of the nonlinear reference engine driven by the held planned voltage."""
     from twin.plant.engines.reference import ReferenceEngine
 
-    sub = round(dt / verify_dt)
-    if sub < 1 or abs(sub * verify_dt - dt) > 1e-9 * dt:
-        raise ParameterError(f"dt must be an integer multiple of verify_dt = {verify_dt:g}; "
-                             f"got {dt:g} [s]")
+    sub = _substeps(dt, verify_dt, "verify_dt")
     engine = ReferenceEngine(plant, verify_dt)
     engine.reset(x0.tolist())
     out = np.empty((voltage.size + 1, N_STATE))
@@ -544,6 +553,8 @@ def min_time(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: float, x2_
         # the bound without gravity is the bound of the plant with gravity switched off
         flat = make_plant(replace(plant.params, gravity=False))
         x_final, v_final = _check_request(flat, x0, y_d, v_max, x2_max, dt)
+    if verify:
+        _substeps(dt, verify_dt, "verify_dt")  # before any solve
     steps = step_matrices(plant, dt)
     limit = np.array([math.inf, x2_max, math.inf, math.inf, math.inf])
     scale = _scale(plant, x0, x_final, v_max, x2_max)
@@ -706,12 +717,7 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
             raise ParameterError(f"{name} must be in (0, 1]; got {value}")
     if not (math.isfinite(horizon_factor) and horizon_factor >= 1.0):
         raise ParameterError(f"horizon_factor must be >= 1; got {horizon_factor}")
-    if not (math.isfinite(control_period) and control_period > 0.0):
-        raise ParameterError(f"control_period must be positive; got {control_period} [s]")
-    sub = round(dt / control_period)
-    if sub < 1 or abs(sub * control_period - dt) > 1e-9 * dt:
-        raise ParameterError(f"dt must be an integer multiple of control_period = "
-                             f"{control_period:g}; got {dt:g} [s]")
+    sub = _substeps(dt, control_period, "control_period")
     v_lim, x2_lim = v_max * voltage_margin, x2_max * velocity_margin
     if bound is None:
         bound = min_time(plant, x0, y_d, v_max=v_max, x2_max=x2_max, dt=dt, gravity=gravity,
