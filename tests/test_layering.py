@@ -46,7 +46,7 @@ HEAVY_EDGES = {
     "mujoco": {"twin.plant.engines.mujoco", "twin.plant.engines.native"},
     "cvxpy": {"twin.control.synthesis.lmi", "twin.control.synthesis.solve",
               "twin.control.synthesis.verification", "twin.control.synthesis.analysis",
-              "twin.control.synthesis.problem", "twin.control.planning"},
+              "twin.control.synthesis.problem", "twin.control.planning.problem"},
     "rerun": set(),  # twin.io.recording imports it inside functions only
     "matplotlib": {"twin.io.figures"},
     "numba": {"twin.sim.kernels"},
@@ -54,7 +54,8 @@ HEAVY_EDGES = {
     "dask": set(),
 }
 #: Modules a light layer may hold that load a heavy dependency (the edges above, by package).
-EDGE_MODULES = {m for edges in HEAVY_EDGES.values() for m in edges} | {"twin.control.synthesis"}
+EDGE_MODULES = ({m for edges in HEAVY_EDGES.values() for m in edges}
+                | {"twin.control.synthesis", "twin.control.planning"})
 
 
 def _module_name(path: Path) -> str:

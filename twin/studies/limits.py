@@ -10,12 +10,14 @@ without gravity still stands.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.config import Scenario
-from twin.control.planning import MinTimeResult, min_time
 from twin.errors import PlanningError
 from twin.plant.model import make_plant
+
+if TYPE_CHECKING:
+    from twin.control.planning import MinTimeResult
 
 __all__ = ["DEFAULT_PLAN_DT", "LimitsReport", "limits"]
 
@@ -77,6 +79,8 @@ class LimitsReport:
 
 def limits(scenario: Scenario, *, dt: float = DEFAULT_PLAN_DT) -> LimitsReport:
     """The minimum-time bound of ``scenario`` with and without gravity (module docstring)."""
+    from twin.control.planning import min_time  # cvxpy: loaded only when a bound is asked
+
     plant = make_plant(scenario.plant)
     x0, ref = list(scenario.simulation.x0), scenario.reference
     args = {"v_max": plant.voltage_limit, "x2_max": ref.x2d, "dt": dt}
