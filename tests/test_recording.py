@@ -109,7 +109,7 @@ def test_every_signal_reads_back_sample_for_sample(run):
     traj, _, table = run
     n = traj.t.size
     expected = _expected(traj)
-    # n_ε = 2 (AH model): 13 fixed signals + 2 ε + 2 ε̂ + 4 ℵ̂
+    # n_ε = 2 (AH model): 14 fixed signals + 2 ε + 2 ε̂ + 4 ℵ̂
     assert len(expected) == len(SIGNALS) + 8
     # Every sample sits on the sim_time grid, rounded to the nanosecond (the timeline's unit).
     assert len(table) == n
@@ -170,8 +170,11 @@ def test_series_names_and_geometry_are_static(run):
         assert list(static[f"/{sig.path}:SeriesLines:names"][0]) == [sig.name]
     for entity in _order_paths(traj):
         assert f"/{entity}:SeriesLines:names" in static.columns, entity
-    for col in ("/world/link:Boxes3D:half_sizes", "/world/motor/rotor:Boxes3D:half_sizes",
-                "/world/motor:Transform3D:translation", "/run/description:TextDocument:text"):
+    for col in ("/world/link:Boxes3D:half_sizes", "/world/motor/rotor:Cylinders3D:radii",
+                "/world/motor/rotor/mark:Boxes3D:half_sizes", "/world/spring:LineStrips3D:strips",
+                "/world/gravity:Arrows3D:vectors", "/world/dial:LineStrips3D:strips",
+                "/world/target:LineStrips3D:strips", "/world/motor:Transform3D:translation",
+                "/run/description:TextDocument:text"):
         assert col in static.columns, col
     # No time series leaks into the static store.
     assert not any(c.endswith(":Scalars:scalars") for c in static.columns)

@@ -55,6 +55,7 @@ import numpy as np
 
 from twin.errors import ConfigError
 from twin.io import atomic_path
+from twin.viewer import default_blueprint, scene_for
 
 __all__ = [
     "APP_ID",
@@ -101,7 +102,12 @@ _Arrays = Mapping[str, np.ndarray]
 # Colours (RGB): matplotlib's default 'tab10' cycle, so the viewer matches the PNG figures of
 # :mod:`twin.plotting`.
 _BLUE, _ORANGE, _GREEN, _RED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
-_PURPLE, _GREY, _BLACK = (148, 103, 189), (127, 127, 127), (20, 20, 20)
+_PURPLE, _GREY = (148, 103, 189), (127, 127, 127)
+# Not in tab10, chosen for the viewer's dark theme: y_d in yellow (matplotlib draws it black,
+# which vanishes on a dark background; Okabe-Ito's yellow, unlike any other series colour),
+# light marks for what must stand out from the link and rotor.
+_YELLOW, _LIGHT, _DIM = (240, 228, 66), (230, 230, 230), (90, 90, 90)
+_SPRING_RELAXED = (190, 190, 190)
 _PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
             (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
@@ -152,7 +158,8 @@ SIGNALS: tuple[Signal, ...] = (
            values=lambda a: a["sigma"] - a["sigma_hat"]),
     Signal(path="controller/integral", name="∫e [rad·s]", color=_PURPLE,
            values=_key("integral")),
-    Signal(path="reference/y_d", name="y_d [rad]", color=_BLACK, values=_key("y_d")),
+    Signal(path="reference/y_d", name="y_d [rad]", color=_YELLOW, values=_key("y_d")),
+    Signal(path="reference/r", name="r [rad]", color=_GREEN, values=_key("reference")),
     Signal(path="reference/error", name="e = y - y_d [rad]", color=_RED,
            values=lambda a: a["x"][:, 0] - a["y_d"]),
 )
@@ -164,9 +171,9 @@ def _order_signals(n_eps: int, n_eps_hat: int) -> tuple[Signal, ...]:
                   color=_PALETTE[i % len(_PALETTE)],
                   values=lambda a, i=i: a["eps"][:, i]) for i in range(n_eps)]
     out += [Signal(path=f"observer/eps_hat/{i + 1}", name=f"ε̂{i + 1}",
-                   color=_PALETTE[i % len(_PALETTE)],
+                   color=_PALETTE[(n_eps + i) % len(_PALETTE)],
                    values=lambda a, i=i: a["eps_hat"][:, i]) for i in range(n_eps_hat)]
-    out += [Signal(path=f"observer/aleph_hat/{i + 1}_{j + 1}", name=f"ℵ̂{i + 1}{j + 1}",
+    out += [Signal(path=f"observer/aleph_hat/{i + 1}_{j + 1}", name=f"aleph_hat{i + 1}{j + 1}",
                    color=_PALETTE[(i * n_eps_hat + j) % len(_PALETTE)],
                    values=lambda a, i=i, j=j: a["aleph_hat"][:, i, j])
             for i in range(n_eps_hat) for j in range(n_eps_hat)]
@@ -175,76 +182,17 @@ def _order_signals(n_eps: int, n_eps_hat: int) -> tuple[Signal, ...]:
 
 #: Bands drawn as two lines (+bound, -bound): entity path, legend names, colour.
 _BANDS = (
-    ("constraints/x2d", ("+x_2d [rad/s]", "-x_2d [rad/s]"), _RED),
-    ("constraints/voltage_limit", ("+limit [V]", "-limit [V]"), _RED),
+    ("constraints/x2d", ("±x_2d [rad/s]", "±x_2d [rad/s]"), _RED),
+    ("constraints/voltage_limit", ("±limit [V]", "±limit [V]"), _RED),
 )
 
-# 3-D scene: z up, the joint axis along y, q = 0 with the link hanging down (-z), since
-# h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
+# 3-D scene (sizes: twin.viewer.Scene): z up, the joint axis along y, q = 0 with the link
+# hanging down (-z), since h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
 _JOINT_AXIS = (0.0, 1.0, 0.0)
-#: Rotor disc centre, behind the link on the joint axis (drawing only). [m]
-_ROTOR_OFFSET = (0.0, -0.15, 0.0)
-#: Link length drawn when the plant gives no centre of mass (the printed ``paper`` matrices
-#: have no geometry). [m]
-_FALLBACK_LINK_LENGTH = 0.8
-
-
-# ----------------------------------------------------------------------------------------
-# blueprint
-# ----------------------------------------------------------------------------------------
-def default_blueprint():
-    """The default viewer layout: the 3-D scene beside the paper's figure groups.
-
-    Groups (one column each, Sec. V): states (Figs. 2, 7, 12), disturbance + estimate + error
-    (Figs. 3, 8, 13), saturated input (Figs. 4, 9, 14), output vs y_d (Figs. 5, 10, 15) and
-    the DNN weights (Figs. 6, 11, 16).
-
-    Returns
-    -------
-    rerun.blueprint.Blueprint
-    """
-    import rerun.blueprint as rrb
-
-    def plot(name: str, *paths: str):
-        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}" for p in paths])
-
-    groups = rrb.Grid(
-        rrb.Vertical(
-            plot("States: q, q_m [rad]", "link/q", "motor/q_m"),
-            plot("States: q̇, q̇_m, ±x_2d [rad/s]", "link/q_dot", "motor/q_m_dot",
-                 "constraints/x2d"),
-            plot("States: i_q [A]", "motor/i_q"),
-            name="States",
-        ),
-        rrb.Vertical(
-            plot("Disturbance σ2 and estimate σ̂2 [V]", "disturbance/sigma",
-                 "disturbance/sigma_hat"),
-            plot("Estimation error σ2 - σ̂2 [V]", "disturbance/error"),
-            name="Disturbance",
-        ),
-        rrb.Vertical(
-            plot("Saturated input sat(u + σ2), ±limit [V]", "input/applied",
-                 "constraints/voltage_limit"),
-            plot("Controller output u [V]", "input/u"),
-            name="Saturated input",
-        ),
-        rrb.Vertical(
-            plot("Output y = q and reference y_d [rad]", "link/q", "reference/y_d"),
-            plot("Tracking error e = y - y_d [rad]", "reference/error"),
-            plot("Integral of the error ∫e [rad·s]", "controller/integral"),
-            name="Output",
-        ),
-        rrb.Vertical(
-            plot("DNN weight ℵ̂", "observer/aleph_hat/**"),
-            plot("Observer ε̂ and model ε", "observer/eps_hat/**", "disturbance/eps/**"),
-            name="DNN weights",
-        ),
-        grid_columns=3,
-        name="Figures",
-    )
-    scene = rrb.Spatial3DView(name="Link and rotor", origin="/world")
-    return rrb.Blueprint(rrb.Horizontal(scene, groups, column_shares=[1, 2]),
-                         collapse_panels=True)
+#: Turns of the drawn torsional spring between rotor and link.
+_SPRING_TURNS = 5
+#: Points per turn of the drawn spring (a smooth helix at any zoom a person uses).
+_SPRING_POINTS_PER_TURN = 24
 
 
 # ----------------------------------------------------------------------------------------
@@ -353,6 +301,37 @@ def _axis_quaternions(angle: np.ndarray) -> np.ndarray:
     return np.column_stack([ax[0] * s, ax[1] * s, ax[2] * s, c])
 
 
+def _on_dial(angle: float, radius: float, *, y: float = 0.0) -> list[float]:
+    """Point at link angle ``angle`` [rad] and ``radius`` [m] in the link's plane (x, y, z)."""
+    return [-radius * float(np.sin(angle)), y, -radius * float(np.cos(angle))]
+
+
+def _helix(*, start: float, stop: float, radius: float) -> np.ndarray:
+    """A coil along the joint axis (y) from ``start`` to ``stop`` [m], shape (n, 3)."""
+    n = _SPRING_TURNS * _SPRING_POINTS_PER_TURN + 1
+    phase = np.linspace(0.0, 2.0 * np.pi * _SPRING_TURNS, n)
+    return np.column_stack([radius * np.sin(phase), np.linspace(start, stop, n),
+                            -radius * np.cos(phase)])
+
+
+def _spring_level(deflection: np.ndarray, scale: float) -> np.ndarray:
+    """|q - q_m| / scale, clipped to [0, 1]: how hard the spring is wound, shape (n,)."""
+    return np.clip(np.abs(np.asarray(deflection, dtype=float)) / scale, 0.0, 1.0)
+
+
+def _spring_colors(deflection: np.ndarray, scale: float) -> np.ndarray:
+    """Spring colour per sample, light grey (relaxed) to red (full scale), uint8 (n, 4)."""
+    level = _spring_level(deflection, scale)[:, None]
+    rgb = (1.0 - level) * np.array(_SPRING_RELAXED) + level * np.array(_RED)
+    return np.column_stack([np.rint(rgb), np.full(len(level), 255)]).astype(np.uint8)
+
+
+def _spring_radii(deflection: np.ndarray, scale: float, length: float) -> np.ndarray:
+    """Spring wire radius per sample: 0.4 % of the link length, three times that at full
+    scale, float32 (n,). [m]"""
+    return (0.004 * length * (1.0 + 2.0 * _spring_level(deflection, scale))).astype(np.float32)
+
+
 class ChunkSink:
     """What simulate's ``on_chunk`` feeds: ``sink(arrays)`` per chunk, counted in ``n_sent``."""
 
@@ -386,6 +365,7 @@ class Recorder(ChunkSink):
         self.stream = stream
         self.scenario = scenario
         self.n_sent = 0
+        self.scene = scene_for(scenario.plant)
         self._order_signals: tuple[Signal, ...] | None = None
         self._log_static()
 
@@ -417,21 +397,52 @@ class Recorder(ChunkSink):
         import rerun as rr
 
         p = self.scenario.plant
-        length = 2.0 * p.link_com if p.link_com > 0 else _FALLBACK_LINK_LENGTH
+        scene = self.scene
+        length = scene.link_length
         thick = 0.03 * length  # drawing proportions only
         self._static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         self._static("world/link", rr.Boxes3D(
             centers=[[0.0, 0.0, -0.5 * length]], half_sizes=[[thick, thick, 0.5 * length]],
-            colors=[_BLUE], labels=["link q"], fill_mode="solid"))
-        self._static("world/motor", rr.Transform3D(translation=_ROTOR_OFFSET))
-        r = 0.15 * length
-        # a square plate and a tab on its rim, so that its turning is visible
-        self._static("world/motor/rotor", rr.Boxes3D(
-            centers=[[0.0, 0.0, 0.0], [0.0, 0.0, -r]],
-            half_sizes=[[r, 0.01, r], [0.2 * r, 0.015, 0.2 * r]],
-            colors=[_ORANGE, _BLACK], labels=["rotor q_m", ""], fill_mode="solid"))
+            colors=[_BLUE], fill_mode="solid"))
+        rotor_at = (0.0, scene.rotor_offset, 0.0)
+        self._static("world/motor", rr.Transform3D(translation=rotor_at))
+        r, half_width = scene.rotor_radius, 0.04 * length
+        self._static("world/motor/rotor", rr.Cylinders3D(
+            lengths=[2.0 * half_width], radii=[r], colors=[_ORANGE],
+            rotation_axis_angles=[rr.RotationAxisAngle(axis=(1.0, 0.0, 0.0), degrees=90.0)],
+            fill_mode="solid"))
+        # a light bar from the centre to the rim, along the link when q = q_m: the angle
+        # between bar and link is the spring's twist
+        self._static("world/motor/rotor/mark", rr.Boxes3D(
+            centers=[[0.0, half_width, -0.5 * r]],
+            half_sizes=[[0.12 * r, 0.1 * half_width, 0.5 * r]], colors=[_LIGHT],
+            fill_mode="solid"))
         self._static("world/shaft", rr.LineStrips3D(
-            [[[0.0, 0.0, 0.0], list(_ROTOR_OFFSET)]], colors=[_GREY], radii=[0.2 * thick]))
+            [[[0.0, 0.0, 0.0], list(rotor_at)]], colors=[_GREY], radii=[0.15 * thick]))
+        self._static("world/spring", rr.LineStrips3D(
+            [_helix(start=scene.rotor_offset + half_width, stop=-thick, radius=0.55 * r)],
+            colors=[_spring_colors(np.zeros(1), 1.0)[0]],
+            radii=[_spring_radii(np.zeros(1), 1.0, length)[0]]))
+        # the angle dial the link sweeps (q = 0 down, increasing counter-clockwise as seen
+        # from +y, where the camera is) and the target angle y_d on it
+        dial = scene.dial_radius
+        circle = [_on_dial(a, dial) for a in np.linspace(0.0, 2.0 * np.pi, 97)]
+        ticks = [[_on_dial(a, 0.94 * dial), _on_dial(a, 1.06 * dial)]
+                 for a in 0.5 * np.pi * np.arange(4)]
+        self._static("world/dial", rr.LineStrips3D([circle, *ticks], colors=[_DIM],
+                                                   radii=[0.1 * thick]))
+        self._static("world/dial/labels", rr.Points3D(
+            [_on_dial(a, 1.16 * dial) for a in 0.5 * np.pi * np.arange(4)],
+            labels=["q = 0", "π/2", "π", "3π/2"], colors=[_DIM], radii=[0.0]))
+        y_d = self.scenario.reference.y_d
+        self._static("world/target", rr.LineStrips3D(
+            [[[0.0, 0.02 * length, 0.0], _on_dial(y_d, dial, y=0.02 * length)]],
+            colors=[_YELLOW], radii=[0.25 * thick], labels=[f"y_d = {y_d:g} rad"]))
+        g = p.gravity_accel if p.gravity else 0.0
+        self._static("world/gravity", rr.Arrows3D(
+            origins=[scene.gravity_origin], vectors=[[0.0, 0.0, -0.6 * length]],
+            colors=[_LIGHT if p.gravity else _DIM], radii=[0.3 * thick],
+            labels=[f"g = {g:g} m/s²" if p.gravity else "gravity off"]))
 
     def _log_order_styles(self, arrays: _Arrays) -> None:
         import rerun as rr
@@ -467,6 +478,11 @@ class Recorder(ChunkSink):
         for path, angle in (("world/link", x[:, 0]), ("world/motor/rotor", x[:, 2])):
             self.stream.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
                 quaternion=_axis_quaternions(angle)), strict=True)
+        twist = x[:, 0] - x[:, 2]
+        scene = self.scene
+        self.stream.send_columns("world/spring", indexes=index, columns=rr.LineStrips3D.columns(
+            colors=_spring_colors(twist, scene.deflection_scale),
+            radii=_spring_radii(twist, scene.deflection_scale, scene.link_length)), strict=True)
         self.n_sent += n
 
     send = __call__
@@ -543,7 +559,7 @@ def open_recording(scenario, target: RecordingTarget, file: Path | None, *,
             sinks.append(rr.GrpcSink(target.address))
         if file is not None:
             sinks.append(rr.FileSink(file))
-        stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint(scenario))
         yield Recorder(stream, scenario)
         stream.flush(timeout_sec=FLUSH_TIMEOUT)
     finally:

@@ -1,0 +1,187 @@
+"""How a person sees a recording: the 3-D scene's sizes, the camera framing it, the layout.
+
+:func:`default_blueprint` is the layout that ``.rrd`` files of :mod:`twin.recording` carry:
+the 3-D joint and the paper's figure groups (Zhou, Lin, Yi, IEEE Access, Sec. V: states,
+disturbance and estimate, input, output, DNN weights), each group a labelled tab. The scene
+sizes (:class:`Scene`) come from the plant (the link length is twice its centre of mass), so
+that the camera can be placed to show the whole joint whatever the plant.
+
+Like :mod:`twin.recording`, this module imports ``rerun`` only inside the functions that need
+it. Panel titles use only glyphs of the viewer's built-in font: ``rerun --headless`` panics on
+others (the Hebrew-letter ℵ, U+2135, is spelled ``aleph``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["GROUPS", "Scene", "default_blueprint", "scene_for"]
+
+#: Link length drawn when the plant gives no centre of mass. [m]
+FALLBACK_LINK_LENGTH = 0.8
+#: Deflection scale when the plant gives no stall torque (see :attr:`Scene.deflection_scale`).
+#: [rad]
+FALLBACK_DEFLECTION_SCALE = 1.0
+#: Vertical field of view of the viewer's 3-D camera (Rerun's default). [rad]
+_FOV_Y = math.radians(55.0)
+#: Camera direction from the scene centre: in front (+y, the joint axis points at the viewer),
+#: a little to the left (+x) and above (+z), so that the rotor behind the link shows.
+_EYE_DIRECTION = (1.0, 1.0, 0.45)
+#: Time axes span the run and this fraction more, so that the last tick label is not clipped.
+_TIME_AXIS_MARGIN = 1.05
+#: Margin around the swept disc of the link in the camera's frame (fraction of its size).
+_FRAME_MARGIN = 1.4
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Scene:
+    """Sizes of the 3-D joint (drawing only; z up, the joint axis along y, pivot at 0).
+
+    Attributes
+    ----------
+    link_length
+        Drawn link length, twice the link's centre of mass. [m]
+    rotor_offset
+        Rotor disc centre on the joint axis, behind the link (-y). [m]
+    deflection_scale
+        Twist q - q_m at which the spring is drawn at full colour and width: the twist at
+        which it carries the motor's stall torque l_p·ψ·u_max/R_s (so full colour means the
+        spring holds as much as the motor can push). [rad]
+    """
+
+    link_length: float
+    rotor_offset: float
+    deflection_scale: float
+
+    @property
+    def rotor_radius(self) -> float:
+        """Radius of the rotor disc. [m]"""
+        return 0.22 * self.link_length
+
+    @property
+    def dial_radius(self) -> float:
+        """Radius of the angle dial around the link's sweep. [m]"""
+        return 1.12 * self.link_length
+
+    @property
+    def gravity_origin(self) -> tuple[float, float, float]:
+        """Tail of the gravity arrow, above the dial's left (+x) side. [m]"""
+        return (1.25 * self.link_length, 0.0, 1.3 * self.link_length)
+
+    def eye(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Camera position and look target [m] that frame the dial, rotor and gravity arrow.
+
+        The target is the centre of the drawn extent; the distance puts the dial's diameter
+        plus margin inside the vertical field of view.
+        """
+        target = (0.0, 0.5 * self.rotor_offset, 0.0)
+        half = _FRAME_MARGIN * self.dial_radius
+        distance = half / math.tan(0.5 * _FOV_Y)
+        norm = math.sqrt(sum(c * c for c in _EYE_DIRECTION))
+        position = tuple(t + distance * c / norm for t, c in zip(target, _EYE_DIRECTION,
+                                                                   strict=True))
+        return position, target
+
+
+def scene_for(plant) -> Scene:
+    """The scene sizes of a :class:`twin.params.PlantParams`."""
+    length = 2.0 * plant.link_com if plant.link_com > 0 else FALLBACK_LINK_LENGTH
+    stall_torque = plant.pole_pairs * plant.flux_linkage * plant.voltage_limit / plant.resistance
+    scale = (stall_torque / plant.spring_stiffness
+             if stall_torque > 0 and plant.spring_stiffness > 0 else FALLBACK_DEFLECTION_SCALE)
+    return Scene(link_length=length, rotor_offset=-0.6 * length, deflection_scale=scale)
+
+
+#: The figure groups: tab label -> the panels (title, entity paths, legend corner or None for
+#: no legend: the title names the series). Paths are those of :mod:`twin.recording`.
+GROUPS: tuple[tuple[str, tuple[tuple[str, tuple[str, ...], str | None], ...]], ...] = (
+    ("Output (Figs. 5, 10, 15)", (
+        ("y = q (blue), r (green), y_d (yellow) [rad]",
+         ("link/q", "reference/r", "reference/y_d"), None),
+        ("Tracking error e = y - y_d [rad]", ("reference/error",), None),
+        ("Integral of the error [rad s]", ("controller/integral",), None),
+    )),
+    ("Input (Figs. 4, 9, 14)", (
+        ("Command u (orange), applied sat(u + σ2) (blue), ±limit (red) [V]",
+         ("input/u", "input/applied", "constraints/voltage_limit"), None),
+    )),
+    ("States (Figs. 2, 7, 12)", (
+        ("q (blue), q_m (orange) [rad]", ("link/q", "motor/q_m"), None),
+        ("q̇ (blue), q̇_m (orange), ±x_2d (red) [rad/s]",
+         ("link/q_dot", "motor/q_m_dot", "constraints/x2d"), None),
+        ("Current i_q [A]", ("motor/i_q",), None),
+    )),
+    ("Disturbance (Figs. 3, 8, 13)", (
+        ("σ2 (blue) and estimate σ̂2 (orange) [V]",
+         ("disturbance/sigma", "disturbance/sigma_hat"), None),
+        ("Estimation error σ2 - σ̂2 [V]", ("disturbance/error",), None),
+    )),
+    ("DNN weights (Figs. 6, 11, 16)", (
+        ("Weights aleph_hat_ij of (17)", ("observer/aleph_hat/**",), "LeftTop"),
+        ("Observer ε̂_i and true model ε_i of (5)",
+         ("observer/eps_hat/**", "disturbance/eps/**"), "RightBottom"),
+    )),
+)
+
+
+def default_blueprint(scenario=None):
+    """The default viewer layout: the 3-D joint and the paper's figure groups, all in view.
+
+    Three columns of two cells each: [joint, states], [output, disturbance], [input, DNN
+    weights]; every group is a tab labelled with its name and the paper's figures. The camera
+    is placed from the scene sizes of ``scenario.plant`` (:meth:`Scene.eye`), the time axes
+    span the run (``scenario.simulation.duration``) and are linked, and the time cursor follows
+    the newest sample (the end of a saved run, the present of a live one).
+
+    Parameters
+    ----------
+    scenario
+        The :class:`twin.params.Scenario` recorded; None: a generic layout (fallback sizes,
+        time axes fitted to the data).
+
+    Returns
+    -------
+    rerun.blueprint.Blueprint
+    """
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    scene = (scene_for(scenario.plant) if scenario is not None else
+             Scene(link_length=FALLBACK_LINK_LENGTH, rotor_offset=-0.6 * FALLBACK_LINK_LENGTH,
+                   deflection_scale=FALLBACK_DEFLECTION_SCALE))
+    if scenario is not None:
+        time_axis = rrb.TimeAxis(view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+            end=rrb.TimeRangeBoundary.absolute(
+                seconds=_TIME_AXIS_MARGIN * scenario.simulation.duration)))
+    else:
+        time_axis = None
+
+    def plot(title: str, paths: tuple[str, ...], corner: str | None):
+        legend = (rrb.PlotLegend(visible=False) if corner is None else
+                  rrb.PlotLegend(corner=getattr(rrb.Corner2D, corner), visible=True))
+        return rrb.TimeSeriesView(name=title, origin="/", contents=[f"/{p}" for p in paths],
+                                  plot_legend=legend, axis_x=time_axis)
+
+    tabs = {name: rrb.Tabs(rrb.Vertical(*(plot(*p) for p in panels), name=name), name=name)
+            for name, panels in GROUPS}
+    position, target = scene.eye()
+    joint = rrb.Spatial3DView(
+        name="Joint: link q (blue), rotor q_m (orange), spring q - q_m (grey to red)",
+        origin="/world",
+        eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=position,
+                                       look_target=target, eye_up=(0.0, 0.0, 1.0)),
+        line_grid=rrb.LineGrid3D(visible=True, spacing=0.25 * scene.link_length,
+                                 plane=rr.components.Plane3D(
+                                     normal=(0.0, 0.0, 1.0),
+                                     distance=-1.2 * scene.link_length)))
+    names = [name for name, _ in GROUPS]
+    output, inputs, states, disturbance, weights = (tabs[n] for n in names)
+    layout = rrb.Horizontal(
+        rrb.Vertical(joint, states, row_shares=[1.0, 1.0]),
+        rrb.Vertical(output, disturbance, row_shares=[1.2, 0.8]),
+        rrb.Vertical(inputs, weights, row_shares=[0.8, 1.2]),
+        column_shares=[1.0, 1.0, 1.0])
+    return rrb.Blueprint(layout, rrb.TimePanel(state="collapsed", play_state="following"),
+                         collapse_panels=True)
