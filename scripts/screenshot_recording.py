@@ -146,7 +146,7 @@ def _start_xvfb(width: int, height: int) -> tuple[subprocess.Popen, int]:
     try:
         proc = subprocess.Popen(
             [xvfb, "-displayfd", str(write_fd), "-screen", "0", f"{width}x{height}x24",
-             "-nolisten", "tcp"],
+             "-nolisten", "tcp", "-noreset"],  # no reset (pointer re-centred) between clients
             pass_fds=(write_fd,), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE, start_new_session=True)
     finally:

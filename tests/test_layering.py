@@ -14,7 +14,8 @@ HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "dask")
                                     "twin.observer", "twin.controller", "twin.simulate",
                                     "twin.baselines", "twin.metrics", "twin.cli",
                                     "twin.reproduce", "twin.campaign", "twin.fast",
-                                    "twin.bench", "twin.recording", "twin.sidecar"])
+                                    "twin.bench", "twin.recording", "twin.sidecar",
+                                    "twin.viewer"])
 def test_core_modules_import_no_heavy_dependency(module):
     code = (f"import sys, {module}; "
             f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))")

@@ -162,6 +162,51 @@ def test_constraints_are_the_bounds_at_start_and_end(run):
         np.testing.assert_array_equal(_scalars(table, entity), [[bound, -bound]] * 2)
 
 
+def test_spring_colour_and_width_follow_the_twist_q_minus_q_m(run):
+    traj, _, table = run
+    p = traj.scenario.plant
+    twist = traj.x[:, 0] - traj.x[:, 2]
+    # Full colour and width where the spring carries the motor's stall torque l_p·ψ·u_max/R_s.
+    full = p.pole_pairs * p.flux_linkage * p.voltage_limit / p.resistance / p.spring_stiffness
+    level = np.clip(np.abs(twist) / full, 0.0, 1.0)
+    assert level.max() == 1.0  # both ends of the scale occur (x0 twists the spring by 5 rad)
+    assert level.min() < 0.5
+    radii = np.stack([_flat(v) for v in table["/world/spring:LineStrips3D:radii"]])[:, 0]
+    colours = np.array([_rgb(int(v[0])) for v in table["/world/spring:LineStrips3D:colors"]])
+    assert radii.shape == colours.shape[:1] == (traj.t.size,)
+    thin = 0.004 * 2.0 * p.link_com
+    # three times as wide at full scale; float32 storage: 1e-6 relative
+    np.testing.assert_allclose(radii, thin * (1.0 + 2.0 * level), rtol=1e-6)
+    np.testing.assert_array_equal(colours[level == 1.0], [[214, 39, 40]] * int(np.sum(level == 1)))
+    order = np.argsort(level)
+    assert np.all(np.diff(colours[order, 1].astype(int)) <= 0)  # greener when relaxed
+    assert np.ptp(colours[:, 1]) > 50
+
+
+def test_gravity_arrow_points_down_and_says_when_gravity_is_off(run, tmp_path):
+    traj, path, _ = run
+    static = _static(path)
+    (vector,) = static["/world/gravity:Arrows3D:vectors"][0]
+    # h = -M g l sin(q) of (4) pulls the link towards q = 0, which the scene draws as -z.
+    np.testing.assert_array_equal(np.sign(vector), [0.0, 0.0, -1.0])
+    assert static["/world/gravity:Arrows3D:labels"][0][0] == "g = 9.8 m/s²"
+    off = dataclasses.replace(traj, scenario=dataclasses.replace(
+        traj.scenario, plant=dataclasses.replace(traj.scenario.plant, gravity=False)))
+    labels = _static(save_trajectory(off, tmp_path / "off.rrd"))["/world/gravity:Arrows3D:labels"]
+    assert labels[0][0] == "gravity off"
+
+
+def test_target_marker_points_at_y_d_on_the_dial(run):
+    traj, path, _ = run
+    strip = _static(path)["/world/target:LineStrips3D:strips"][0][0]
+    x, _, z = np.asarray(strip[-1], dtype=float)
+    # The link's angle q is measured from -z, counter-clockwise seen from +y: (-sin q, ·, -cos q)
+    angle = np.arctan2(-x, -z)
+    y_d = traj.scenario.reference.y_d
+    # float32 storage of the point: ~1e-7 rad
+    assert abs(np.angle(np.exp(1j * (angle - y_d)))) < 1e-5
+
+
 def test_series_names_and_geometry_are_static(run):
     traj, path, _ = run
     static = RrdReader(path).stream().collect().reader(index=None).to_pandas()
@@ -204,44 +249,206 @@ def test_rerun_rrd_verify_passes_and_catches_a_truncated_copy(run, tmp_path):
 # ----------------------------------------------------------------------------------------
 # blueprint
 # ----------------------------------------------------------------------------------------
-def _blueprint_table(path: Path):
+def _blueprint(path: Path) -> dict[str, dict[str, list]]:
+    """The embedded blueprint: entity path -> {"Archetype:field": last logged batch}."""
     reader = RrdReader(path)
     (entry,) = reader.blueprints()
     assert entry.application_id == "twin"
-    return reader.stream(store=entry).collect().reader(index="blueprint").to_pandas()
+    # Arrow, not pandas: the time-axis ranges are a union type pandas cannot hold.
+    table = reader.stream(store=entry).collect().reader(index="blueprint").to_arrow_table()
+    out: dict[str, dict[str, list]] = {}
+    for name in table.column_names:
+        if ":" in name:
+            entity, field = name.split(":", 1)
+            values = [v for v in table.column(name).to_pylist() if v is not None]
+            if values:
+                out.setdefault(entity, {})[field] = values[-1]
+    return out
 
 
-def _cells(table, suffix: str) -> list[list[str]]:
-    return [[str(v) for v in cell] for c in table.columns if c.endswith(suffix)
-            for cell in table[c].dropna()]
+def _views(bp) -> dict[str, dict]:
+    """View entity -> kind, title, queries, legend (visible, corner) and eye (if any)."""
+    out = {}
+    for entity, fields in bp.items():
+        if "ViewBlueprint:class_identifier" in fields:
+            legend = bp.get(f"{entity}/PlotLegend", {})
+            out[entity] = {
+                "kind": fields["ViewBlueprint:class_identifier"][0],
+                "title": fields["ViewBlueprint:display_name"][0],
+                "queries": bp[f"{entity}/ViewContents"]["ViewContents:query"],
+                "legend": (legend.get("PlotLegend:visible", [None])[0],
+                           legend.get("PlotLegend:corner", [None])[0]),
+                "eye": bp.get(f"{entity}/EyeControls3D"),
+            }
+    return out
+
+
+def _matches(query: str, logged: set[str]) -> set[str]:
+    if query.endswith("/**"):
+        return {e for e in logged if e.startswith(query[:-2])}
+    return {query} & logged
+
+
+#: Colour words the panel titles use for the series colours of twin.recording.
+_COLOUR_WORDS = {(31, 119, 180): "blue", (255, 127, 14): "orange", (44, 160, 44): "green",
+                 (214, 39, 40): "red", (240, 228, 66): "yellow"}
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    """0xRRGGBBAA (Rerun's colour component) -> (r, g, b)."""
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
 
 
 def test_blueprint_builds_and_is_embedded_in_the_file(run):
     _, path, _ = run
-    assert default_blueprint() is not None
-    bp = _blueprint_table(path)
-    kinds = sorted(k for (k,) in _cells(bp, ":ViewBlueprint:class_identifier"))
-    assert kinds == ["3D", *["TimeSeries"] * 12]
-    names = {n for (n,) in _cells(bp, ":ContainerBlueprint:display_name")}
-    assert {"States", "Disturbance", "Saturated input", "Output", "DNN weights"} <= names
+    assert default_blueprint() is not None  # the generic layout (no scenario) builds too
+    views = _views(_blueprint(path))
+    kinds = sorted(v["kind"] for v in views.values())
+    assert kinds == ["3D", *["TimeSeries"] * 11]
+
+
+def test_blueprint_groups_are_labelled_tabs_without_empty_cells(run):
+    _, path, _ = run
+    bp = _blueprint(path)
+    containers = {e: f for e, f in bp.items() if "ContainerBlueprint:container_kind" in f}
+    tabs = [f["ContainerBlueprint:display_name"][0] for f in containers.values()
+            if f["ContainerBlueprint:container_kind"][0] == 1]  # ContainerKind.Tabs
+    for group in ("States", "Disturbance", "Input", "Output", "DNN weights"):
+        assert any(t.startswith(f"{group} (Figs. ") for t in tabs), (group, tabs)
+    for entity, fields in containers.items():
+        # no grid (whose last row can have an empty cell) and no empty container
+        assert fields["ContainerBlueprint:container_kind"][0] != 4, entity  # Grid
+        assert fields.get("ContainerBlueprint:contents"), entity
+
+
+def test_blueprint_puts_command_and_applied_input_and_output_and_references_together(run):
+    _, path, _ = run
+    panels = [set(v["queries"]) for v in _views(_blueprint(path)).values()]
+    assert {"/input/u", "/input/applied", "/constraints/voltage_limit"} in panels
+    assert {"/link/q", "/reference/r", "/reference/y_d"} in panels
 
 
 def test_blueprint_views_show_every_logged_series_and_only_logged_ones(run):
     _, path, table = run
     logged = {c.split(":")[0] for c in table.columns if c.endswith(":Scalars:scalars")}
-    bp = _blueprint_table(path)
-    queries = [q for cell in _cells(bp, "/ViewContents:ViewContents:query") for q in cell
+    queries = [q for v in _views(_blueprint(path)).values() for q in v["queries"]
                if q != "$origin/**"]
-
-    def matches(q: str) -> set[str]:
-        if q.endswith("/**"):
-            return {e for e in logged if e.startswith(q[:-2])}
-        return {q} & logged
-
     for q in queries:
-        assert matches(q), f"blueprint query {q!r} matches no logged entity"
-    shown = set().union(*(matches(q) for q in queries))
+        assert _matches(q, logged), f"blueprint query {q!r} matches no logged entity"
+    shown = set().union(*(_matches(q, logged) for q in queries))
     assert shown == logged
+
+
+def test_hidden_legends_are_said_by_the_title(run):
+    # A panel without a legend names its series' colours in its title (one series: none).
+    _, path, table = run
+    logged = {c.split(":")[0] for c in table.columns if c.endswith(":Scalars:scalars")}
+    static = _static(path)
+    n_checked = 0
+    for view in _views(_blueprint(path)).values():
+        if view["kind"] != "TimeSeries":
+            continue
+        visible, corner = view["legend"]
+        assert visible is not None, view["title"]  # every panel chooses
+        if visible:
+            assert corner is not None, view["title"]
+            continue
+        entities = set().union(*(_matches(q, logged) for q in view["queries"]))
+        colours = {_rgb(c) for e in entities
+                   for c in static[f"{e}:SeriesLines:colors"][0]}
+        if len(colours) > 1:
+            n_checked += 1
+            for colour in colours:
+                assert f"({_COLOUR_WORDS[colour]})" in view["title"], (view["title"], colour)
+    assert n_checked >= 5
+
+
+def _relative_luminance(rgb) -> float:
+    """WCAG 2 relative luminance of an sRGB colour, 0..1."""
+    c = np.asarray(rgb, dtype=float) / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return float(lin @ [0.2126, 0.7152, 0.0722])
+
+
+#: The viewer's dark background, measured in its screenshots.
+DARK_BACKGROUND = (13, 13, 13)
+
+
+def test_every_series_colour_stands_out_on_the_dark_theme(run):
+    _, path, _ = run
+    static = _static(path)
+    background = _relative_luminance(DARK_BACKGROUND)
+    series = [c.split(":")[0] for c in static.columns if c.endswith(":SeriesLines:colors")]
+    assert "/reference/y_d" in series
+    for entity in series:
+        for packed in static[f"{entity}:SeriesLines:colors"][0]:
+            contrast = (_relative_luminance(_rgb(packed)) + 0.05) / (background + 0.05)
+            # 3:1 is WCAG's minimum for graphics against their background; the old y_d
+            # colour (20, 20, 20) had 1.1:1.
+            assert contrast >= 3.0, (entity, _rgb(packed), contrast)
+
+
+def _font_safe(text: str) -> bool:
+    """Only Latin, Latin-1, Greek, combining accents and a few symbols (± ² π...)."""
+    return all(ord(ch) < 0x250 or 0x300 <= ord(ch) < 0x400 or ch in "–" for ch in text)
+
+
+def test_titles_and_series_names_use_no_glyph_outside_the_viewer_font(run):
+    # `rerun --headless` panics on ℵ (U+2135), which the old "DNN weight ℵ̂" title used.
+    _, path, _ = run
+    assert not _font_safe("DNN weight ℵ̂")  # the check catches the glyph that panicked
+    texts = [v["title"] for v in _views(_blueprint(path)).values()]
+    bp = _blueprint(path)
+    texts += [f["ContainerBlueprint:display_name"][0] for f in bp.values()
+              if "ContainerBlueprint:display_name" in f]
+    static = _static(path)
+    texts += [n for c in static.columns if c.endswith((":SeriesLines:names", ":labels"))
+              for n in static[c][0]]
+    assert len(texts) > 30
+    for text in texts:
+        assert _font_safe(text), text
+
+
+def _scene_points(static) -> np.ndarray:
+    """Every point of the static 3-D scene that must be in view, world frame (k, 3). [m]"""
+    strips = static["/world/dial:LineStrips3D:strips"][0]
+    labels = static["/world/dial/labels:Points3D:positions"][0]
+    origin = np.asarray(static["/world/gravity:Arrows3D:origins"][0][0], dtype=float)
+    vector = np.asarray(static["/world/gravity:Arrows3D:vectors"][0][0], dtype=float)
+    rotor = np.asarray(static["/world/motor:Transform3D:translation"][0][0], dtype=float)
+    return np.vstack([*(np.asarray(v, dtype=float) for strip in strips for v in strip),
+                      *(np.asarray(v, dtype=float) for v in labels),
+                      origin, origin + vector, rotor])
+
+
+def test_camera_frames_the_whole_joint(run):
+    traj, path, _ = run
+    static = _static(path)
+    (view,) = [v for v in _views(_blueprint(path)).values() if v["kind"] == "3D"]
+    eye = np.asarray(view["eye"]["EyeControls3D:position"][0])
+    target = np.asarray(view["eye"]["EyeControls3D:look_target"][0])
+    np.testing.assert_array_equal(view["eye"]["EyeControls3D:eye_up"][0], [0.0, 0.0, 1.0])
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    # The dial circle is the link's sweep plus 12 %: the whole joint at every angle.
+    circle = np.asarray([np.asarray(v, dtype=float)
+                         for v in static["/world/dial:LineStrips3D:strips"][0][0]])
+    np.testing.assert_allclose(np.linalg.norm(circle[:, [0, 2]], axis=1),
+                               1.12 * 2.0 * traj.scenario.plant.link_com,
+                               rtol=1e-6)  # float32 storage
+    points = _scene_points(static)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rel = points - eye
+    depth = rel @ forward
+    assert depth.min() > 0.0  # all in front of the camera
+    horizontal, vertical = np.abs(rel @ right) / depth, np.abs(rel @ up) / depth
+    # Rerun's 3-D camera has a vertical field of view of 55° (tan 27.5° = 0.52); the panel
+    # is wider than tall, so the same bound is safe horizontally.
+    half = np.tan(np.radians(27.5))
+    assert max(horizontal.max(), vertical.max()) < half
+    # ... and the scene is not a speck: it fills most of the view.
+    assert vertical.max() > 0.6 * half
 
 
 # ----------------------------------------------------------------------------------------
@@ -257,7 +464,8 @@ def test_live_chunked_stream_equals_the_saved_trajectory(run, tmp_path):
     live = _table(live_path)
     assert list(live.columns) == list(saved.columns)
     for col in live.columns:
-        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion")):
+        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion", ":LineStrips3D:colors",
+                         ":LineStrips3D:radii")):
             a = np.stack([_flat(v) for v in live[col].dropna()])
             b = np.stack([_flat(v) for v in saved[col].dropna()])
             # Exact: the same deterministic run, stored with the same dtypes.
@@ -329,19 +537,16 @@ def _static(path: Path):
 
 def _layout(path: Path) -> list[tuple]:
     """The blueprint's views and containers without their random ids, sorted."""
-    bp = _blueprint_table(path)
     items: dict[str, list[tuple[str, str]]] = {}
-    for col in bp.columns:
-        kind, _, rest = col.lstrip("/").partition("/")
+    for entity, fields in _blueprint(path).items():
+        kind, _, rest = entity.lstrip("/").partition("/")
         if kind not in ("view", "container"):
             continue
-        entity, _, component = rest.partition(":")
-        uid, _, sub = entity.partition("/")
-        for cell in bp[col].dropna():
+        uid, _, sub = rest.partition("/")
+        for field, value in fields.items():
             # A container's contents name its children by id: keep only their number.
-            value = (len(cell) if component.endswith(":contents") else
-                     [str(v) for v in np.atleast_1d(cell)])
-            items.setdefault(f"{kind}/{uid}", []).append((f"{sub}:{component}", str(value)))
+            shown = len(value) if field.endswith(":contents") else value
+            items.setdefault(f"{kind}/{uid}", []).append((f"{sub}:{field}", str(shown)))
     return sorted(tuple(sorted(v)) for v in items.values())
 
 
@@ -351,7 +556,8 @@ def assert_same_recording(got: Path, expected: Path) -> None:
     assert list(a.columns) == list(b.columns)
     np.testing.assert_array_equal(a["sim_time"], b["sim_time"])
     for col in a.columns:
-        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion")):
+        if col.endswith((":Scalars:scalars", ":Transform3D:quaternion", ":LineStrips3D:colors",
+                         ":LineStrips3D:radii")):
             x = np.stack([_flat(v) for v in a[col].dropna()])
             y = np.stack([_flat(v) for v in b[col].dropna()])
             # Exact: the same deterministic samples, stored with the same dtypes.

@@ -156,7 +156,7 @@ SIGNALS: tuple[Signal, ...] = (
            values=_key("sigma_hat")),
     Signal(path="disturbance/error", name="σ2 - σ̂2 [V]", color=_RED,
            values=lambda a: a["sigma"] - a["sigma_hat"]),
-    Signal(path="controller/integral", name="∫e [rad·s]", color=_PURPLE,
+    Signal(path="controller/integral", name="integral of e [rad·s]", color=_PURPLE,
            values=_key("integral")),
     Signal(path="reference/y_d", name="y_d [rad]", color=_YELLOW, values=_key("y_d")),
     Signal(path="reference/r", name="r [rad]", color=_GREEN, values=_key("reference")),
@@ -419,10 +419,9 @@ class Recorder(ChunkSink):
             fill_mode="solid"))
         self._static("world/shaft", rr.LineStrips3D(
             [[[0.0, 0.0, 0.0], list(rotor_at)]], colors=[_GREY], radii=[0.15 * thick]))
+        # colour and width per sample (a static one would shadow them)
         self._static("world/spring", rr.LineStrips3D(
-            [_helix(start=scene.rotor_offset + half_width, stop=-thick, radius=0.55 * r)],
-            colors=[_spring_colors(np.zeros(1), 1.0)[0]],
-            radii=[_spring_radii(np.zeros(1), 1.0, length)[0]]))
+            [_helix(start=scene.rotor_offset + half_width, stop=-thick, radius=0.55 * r)]))
         # the angle dial the link sweeps (q = 0 down, increasing counter-clockwise as seen
         # from +y, where the camera is) and the target angle y_d on it
         dial = scene.dial_radius
@@ -432,7 +431,7 @@ class Recorder(ChunkSink):
         self._static("world/dial", rr.LineStrips3D([circle, *ticks], colors=[_DIM],
                                                    radii=[0.1 * thick]))
         self._static("world/dial/labels", rr.Points3D(
-            [_on_dial(a, 1.16 * dial) for a in 0.5 * np.pi * np.arange(4)],
+            [_on_dial(a, scene.label_radius) for a in 0.5 * np.pi * np.arange(4)],
             labels=["q = 0", "π/2", "π", "3π/2"], colors=[_DIM], radii=[0.0]))
         y_d = self.scenario.reference.y_d
         self._static("world/target", rr.LineStrips3D(
@@ -440,7 +439,7 @@ class Recorder(ChunkSink):
             colors=[_YELLOW], radii=[0.25 * thick], labels=[f"y_d = {y_d:g} rad"]))
         g = p.gravity_accel if p.gravity else 0.0
         self._static("world/gravity", rr.Arrows3D(
-            origins=[scene.gravity_origin], vectors=[[0.0, 0.0, -0.6 * length]],
+            origins=[scene.gravity_origin], vectors=[scene.gravity_vector],
             colors=[_LIGHT if p.gravity else _DIM], radii=[0.3 * thick],
             labels=[f"g = {g:g} m/s²" if p.gravity else "gravity off"]))
 

@@ -30,8 +30,9 @@ _FOV_Y = math.radians(55.0)
 _EYE_DIRECTION = (1.0, 1.0, 0.45)
 #: Time axes span the run and this fraction more, so that the last tick label is not clipped.
 _TIME_AXIS_MARGIN = 1.05
-#: Margin around the swept disc of the link in the camera's frame (fraction of its size).
-_FRAME_MARGIN = 1.4
+#: Fraction of the half field of view the farthest drawn point may reach (the rest is room
+#: for its text label).
+_FRAME_FILL = 0.85
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -65,23 +66,76 @@ class Scene:
         return 1.12 * self.link_length
 
     @property
+    def label_radius(self) -> float:
+        """Radius at which the dial's angles are labelled. [m]"""
+        return 1.16 * self.dial_radius
+
+    @property
     def gravity_origin(self) -> tuple[float, float, float]:
         """Tail of the gravity arrow, above the dial's left (+x) side. [m]"""
-        return (1.25 * self.link_length, 0.0, 1.3 * self.link_length)
+        return (1.1 * self.link_length, 0.0, 1.25 * self.link_length)
+
+    @property
+    def gravity_vector(self) -> tuple[float, float, float]:
+        """The gravity arrow, downwards (-z). [m]"""
+        return (0.0, 0.0, -0.6 * self.link_length)
+
+    def extent(self) -> list[tuple[float, float, float]]:
+        """Points that must be in view: the dial's labels all round, the gravity arrow's
+        ends and the rotor's rim. [m]"""
+        r = self.label_radius
+        ring = [(-r * math.sin(a), 0.0, -r * math.cos(a))
+                for a in (2.0 * math.pi * k / 16 for k in range(16))]
+        gx, gy, gz = self.gravity_origin
+        head = (gx, gy, gz + self.gravity_vector[2])
+        rim = [(sx * self.rotor_radius, self.rotor_offset, sz * self.rotor_radius)
+               for sx in (-1.0, 1.0) for sz in (-1.0, 1.0)]
+        return [*ring, self.gravity_origin, head, *rim]
 
     def eye(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Camera position and look target [m] that frame the dial, rotor and gravity arrow.
+        """Camera position and look target [m] framing every point of :meth:`extent`.
 
-        The target is the centre of the drawn extent; the distance puts the dial's diameter
-        plus margin inside the vertical field of view.
+        The target is the centre of the extent's bounding box; the camera looks at it from
+        the direction ``_EYE_DIRECTION`` at the smallest distance that keeps every point
+        within ``_FRAME_FILL`` of the half field of view, vertically and horizontally
+        (panels are wider than tall, so the vertical angle is the tighter one).
         """
-        target = (0.0, 0.5 * self.rotor_offset, 0.0)
-        half = _FRAME_MARGIN * self.dial_radius
-        distance = half / math.tan(0.5 * _FOV_Y)
+        points = self.extent()
+        target = tuple(0.5 * (min(p[i] for p in points) + max(p[i] for p in points))
+                       for i in range(3))
         norm = math.sqrt(sum(c * c for c in _EYE_DIRECTION))
-        position = tuple(t + distance * c / norm for t, c in zip(target, _EYE_DIRECTION,
-                                                                   strict=True))
+        back = tuple(c / norm for c in _EYE_DIRECTION)  # from the target to the camera
+        right = _unit(_cross((-back[0], -back[1], -back[2]), (0.0, 0.0, 1.0)))
+        up = _cross(right, (-back[0], -back[1], -back[2]))
+        limit = _FRAME_FILL * math.tan(0.5 * _FOV_Y)
+
+        def fits(distance: float) -> bool:
+            for p in points:
+                rel = [p[i] - target[i] - distance * back[i] for i in range(3)]
+                depth = -sum(rel[i] * back[i] for i in range(3))
+                if depth <= 0.0 or max(abs(_dot(rel, right)), abs(_dot(rel, up))) > limit * depth:
+                    return False
+            return True
+
+        low, high = 0.0, 100.0 * self.link_length
+        for _ in range(60):  # bisection to ~1e-16 of the bracket
+            mid = 0.5 * (low + high)
+            low, high = (low, mid) if fits(mid) else (mid, high)
+        position = tuple(target[i] + high * back[i] for i in range(3))
         return position, target
+
+
+def _dot(a, b) -> float:
+    return sum(x * y for x, y in zip(a, b, strict=True))
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _unit(a) -> tuple[float, float, float]:
+    n = math.sqrt(_dot(a, a))
+    return (a[0] / n, a[1] / n, a[2] / n)
 
 
 def scene_for(plant) -> Scene:
@@ -131,7 +185,8 @@ def default_blueprint(scenario=None):
     Three columns of two cells each: [joint, states], [output, disturbance], [input, DNN
     weights]; every group is a tab labelled with its name and the paper's figures. The camera
     is placed from the scene sizes of ``scenario.plant`` (:meth:`Scene.eye`), the time axes
-    span the run (``scenario.simulation.duration``) and are linked, and the time cursor follows
+    span the run (``scenario.simulation.duration``, plus a margin for the last tick label),
+    and the time cursor follows
     the newest sample (the end of a saved run, the present of a live one).
 
     Parameters
