@@ -18,14 +18,21 @@ Access, shared ``paper/paper.md``), plant (4), observer (9), controller (10), la
 ``observer/aleph_hat/<i>_<j>``     ℵ̂_ij of (17), i, j = 1..n_ε̂
 ``controller/integral``            ∫e, the 6th component of χ̄ [rad·s]
 ``reference/y_d``, ``reference/error``   y_d and e = y - y_d [rad]
+``reference/r``                    r(t), the reference the controller tracks (y_d or a ramp)
 ``constraints/x2d``                ±x_2d, the bound on |x2| [rad/s] (two samples: t = 0, end)
 ``constraints/voltage_limit``      ±the saturation limit [V] (two samples: t = 0, end)
-``world/link``, ``world/motor/rotor``   3-D boxes turned by q and q_m
+``world/link``                     3-D link (a box), turned by q
+``world/motor/rotor``              rotor disc with a mark (``…/mark``), turned by q_m
+``world/spring``                   torsional spring between them: colour and width per
+                                   sample from the twist q - q_m (:class:`twin.viewer.Scene`)
+``world/gravity``                  arrow along gravity (-z), or "gravity off"
+``world/dial``, ``world/target``   the link's angle dial (q = 0 down) and y_d on it
 =================================  ===================================================
 
 Indices in entity paths are 1-based, as in the paper (ε̂1, ℵ̂11). Series names and colours,
 the 3-D geometry and a short run description are logged static; every time series goes in
-fixed-size chunks through ``send_columns`` (never one ``log`` per sample).
+fixed-size chunks through ``send_columns`` (never one ``log`` per sample). The sizes of the
+scene, the camera and the default layout are :mod:`twin.viewer`'s.
 
 Two entry points:
 
@@ -107,7 +114,6 @@ _PURPLE, _GREY = (148, 103, 189), (127, 127, 127)
 # which vanishes on a dark background; Okabe-Ito's yellow, unlike any other series colour),
 # light marks for what must stand out from the link and rotor.
 _YELLOW, _LIGHT, _DIM = (240, 228, 66), (230, 230, 230), (90, 90, 90)
-_SPRING_RELAXED = (190, 190, 190)
 _PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
             (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
@@ -189,10 +195,6 @@ _BANDS = (
 # 3-D scene (sizes: twin.viewer.Scene): z up, the joint axis along y, q = 0 with the link
 # hanging down (-z), since h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
 _JOINT_AXIS = (0.0, 1.0, 0.0)
-#: Turns of the drawn torsional spring between rotor and link.
-_SPRING_TURNS = 5
-#: Points per turn of the drawn spring (a smooth helix at any zoom a person uses).
-_SPRING_POINTS_PER_TURN = 24
 
 
 # ----------------------------------------------------------------------------------------
@@ -301,37 +303,6 @@ def _axis_quaternions(angle: np.ndarray) -> np.ndarray:
     return np.column_stack([ax[0] * s, ax[1] * s, ax[2] * s, c])
 
 
-def _on_dial(angle: float, radius: float, *, y: float = 0.0) -> list[float]:
-    """Point at link angle ``angle`` [rad] and ``radius`` [m] in the link's plane (x, y, z)."""
-    return [-radius * float(np.sin(angle)), y, -radius * float(np.cos(angle))]
-
-
-def _helix(*, start: float, stop: float, radius: float) -> np.ndarray:
-    """A coil along the joint axis (y) from ``start`` to ``stop`` [m], shape (n, 3)."""
-    n = _SPRING_TURNS * _SPRING_POINTS_PER_TURN + 1
-    phase = np.linspace(0.0, 2.0 * np.pi * _SPRING_TURNS, n)
-    return np.column_stack([radius * np.sin(phase), np.linspace(start, stop, n),
-                            -radius * np.cos(phase)])
-
-
-def _spring_level(deflection: np.ndarray, scale: float) -> np.ndarray:
-    """|q - q_m| / scale, clipped to [0, 1]: how hard the spring is wound, shape (n,)."""
-    return np.clip(np.abs(np.asarray(deflection, dtype=float)) / scale, 0.0, 1.0)
-
-
-def _spring_colors(deflection: np.ndarray, scale: float) -> np.ndarray:
-    """Spring colour per sample, light grey (relaxed) to red (full scale), uint8 (n, 4)."""
-    level = _spring_level(deflection, scale)[:, None]
-    rgb = (1.0 - level) * np.array(_SPRING_RELAXED) + level * np.array(_RED)
-    return np.column_stack([np.rint(rgb), np.full(len(level), 255)]).astype(np.uint8)
-
-
-def _spring_radii(deflection: np.ndarray, scale: float, length: float) -> np.ndarray:
-    """Spring wire radius per sample: 0.4 % of the link length, three times that at full
-    scale, float32 (n,). [m]"""
-    return (0.004 * length * (1.0 + 2.0 * _spring_level(deflection, scale))).astype(np.float32)
-
-
 class ChunkSink:
     """What simulate's ``on_chunk`` feeds: ``sink(arrays)`` per chunk, counted in ``n_sent``."""
 
@@ -399,14 +370,14 @@ class Recorder(ChunkSink):
         p = self.scenario.plant
         scene = self.scene
         length = scene.link_length
-        thick = 0.03 * length  # drawing proportions only
+        thick = scene.link_half_thickness
         self._static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         self._static("world/link", rr.Boxes3D(
             centers=[[0.0, 0.0, -0.5 * length]], half_sizes=[[thick, thick, 0.5 * length]],
             colors=[_BLUE], fill_mode="solid"))
         rotor_at = (0.0, scene.rotor_offset, 0.0)
         self._static("world/motor", rr.Transform3D(translation=rotor_at))
-        r, half_width = scene.rotor_radius, 0.04 * length
+        r, half_width = scene.rotor_radius, scene.rotor_half_width
         self._static("world/motor/rotor", rr.Cylinders3D(
             lengths=[2.0 * half_width], radii=[r], colors=[_ORANGE],
             rotation_axis_angles=[rr.RotationAxisAngle(axis=(1.0, 0.0, 0.0), degrees=90.0)],
@@ -420,22 +391,22 @@ class Recorder(ChunkSink):
         self._static("world/shaft", rr.LineStrips3D(
             [[[0.0, 0.0, 0.0], list(rotor_at)]], colors=[_GREY], radii=[0.15 * thick]))
         # colour and width per sample (a static one would shadow them)
-        self._static("world/spring", rr.LineStrips3D(
-            [_helix(start=scene.rotor_offset + half_width, stop=-thick, radius=0.55 * r)]))
+        self._static("world/spring", rr.LineStrips3D([scene.spring_coil()]))
         # the angle dial the link sweeps (q = 0 down, increasing counter-clockwise as seen
         # from +y, where the camera is) and the target angle y_d on it
         dial = scene.dial_radius
-        circle = [_on_dial(a, dial) for a in np.linspace(0.0, 2.0 * np.pi, 97)]
-        ticks = [[_on_dial(a, 0.94 * dial), _on_dial(a, 1.06 * dial)]
+        circle = [scene.dial_point(a, dial) for a in np.linspace(0.0, 2.0 * np.pi, 97)]
+        ticks = [[scene.dial_point(a, 0.94 * dial), scene.dial_point(a, 1.06 * dial)]
                  for a in 0.5 * np.pi * np.arange(4)]
         self._static("world/dial", rr.LineStrips3D([circle, *ticks], colors=[_DIM],
                                                    radii=[0.1 * thick]))
         self._static("world/dial/labels", rr.Points3D(
-            [_on_dial(a, scene.label_radius) for a in 0.5 * np.pi * np.arange(4)],
+            [scene.dial_point(a, scene.label_radius) for a in 0.5 * np.pi * np.arange(4)],
             labels=["q = 0", "π/2", "π", "3π/2"], colors=[_DIM], radii=[0.0]))
         y_d = self.scenario.reference.y_d
         self._static("world/target", rr.LineStrips3D(
-            [[[0.0, 0.02 * length, 0.0], _on_dial(y_d, dial, y=0.02 * length)]],
+            # in front of the link (+y), which covers it once y = y_d
+            [[[0.0, 2.0 * thick, 0.0], scene.dial_point(y_d, dial, y=2.0 * thick)]],
             colors=[_YELLOW], radii=[0.25 * thick], labels=[f"y_d = {y_d:g} rad"]))
         g = p.gravity_accel if p.gravity else 0.0
         self._static("world/gravity", rr.Arrows3D(
@@ -480,8 +451,7 @@ class Recorder(ChunkSink):
         twist = x[:, 0] - x[:, 2]
         scene = self.scene
         self.stream.send_columns("world/spring", indexes=index, columns=rr.LineStrips3D.columns(
-            colors=_spring_colors(twist, scene.deflection_scale),
-            radii=_spring_radii(twist, scene.deflection_scale, scene.link_length)), strict=True)
+            colors=scene.spring_colors(twist), radii=scene.spring_radii(twist)), strict=True)
         self.n_sent += n
 
     send = __call__

@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 __all__ = ["GROUPS", "Scene", "default_blueprint", "scene_for"]
 
 #: Link length drawn when the plant gives no centre of mass. [m]
@@ -28,6 +30,11 @@ _FOV_Y = math.radians(55.0)
 #: Camera direction from the scene centre: in front (+y, the joint axis points at the viewer),
 #: a little to the left (+x) and above (+z), so that the rotor behind the link shows.
 _EYE_DIRECTION = (1.0, 1.0, 0.45)
+#: Turns of the drawn torsional spring, and points per turn (a smooth coil at any zoom).
+_SPRING_TURNS, _SPRING_POINTS_PER_TURN = 5, 24
+#: Spring colours (RGB): relaxed (light grey, lighter than the dial) and at full scale (the
+#: red of the recording's bounds).
+SPRING_RELAXED, SPRING_FULL = (190, 190, 190), (214, 39, 40)
 #: Time axes span the run and this fraction more, so that the last tick label is not clipped.
 _TIME_AXIS_MARGIN = 1.05
 #: Fraction of the half field of view the farthest drawn point may reach (the rest is room
@@ -61,6 +68,16 @@ class Scene:
         return 0.22 * self.link_length
 
     @property
+    def rotor_half_width(self) -> float:
+        """Half the rotor disc's thickness along the axis. [m]"""
+        return 0.04 * self.link_length
+
+    @property
+    def link_half_thickness(self) -> float:
+        """Half the link's square cross-section. [m]"""
+        return 0.03 * self.link_length
+
+    @property
     def dial_radius(self) -> float:
         """Radius of the angle dial around the link's sweep. [m]"""
         return 1.12 * self.link_length
@@ -79,6 +96,40 @@ class Scene:
     def gravity_vector(self) -> tuple[float, float, float]:
         """The gravity arrow, downwards (-z). [m]"""
         return (0.0, 0.0, -0.6 * self.link_length)
+
+    @staticmethod
+    def dial_point(angle: float, radius: float, *, y: float = 0.0) -> list[float]:
+        """Point at link angle ``angle`` [rad] and ``radius`` [m] in the link's plane: q = 0
+        points down (-z), q grows counter-clockwise seen from +y (the camera's side)."""
+        return [-radius * float(np.sin(angle)), y, -radius * float(np.cos(angle))]
+
+    def spring_coil(self) -> np.ndarray:
+        """The torsional spring: a coil along the joint axis from the rotor to the link,
+        shape (n, 3). [m]"""
+        n = _SPRING_TURNS * _SPRING_POINTS_PER_TURN + 1
+        phase = np.linspace(0.0, 2.0 * np.pi * _SPRING_TURNS, n)
+        radius = 0.55 * self.rotor_radius
+        return np.column_stack([
+            radius * np.sin(phase),
+            np.linspace(self.rotor_offset + self.rotor_half_width, -self.link_half_thickness, n),
+            -radius * np.cos(phase)])
+
+    def spring_level(self, twist: np.ndarray) -> np.ndarray:
+        """|q - q_m| / :attr:`deflection_scale`, clipped to [0, 1], shape (n,)."""
+        return np.clip(np.abs(np.asarray(twist, dtype=float)) / self.deflection_scale, 0.0, 1.0)
+
+    def spring_colors(self, twist: np.ndarray) -> np.ndarray:
+        """Spring colour per sample: :data:`SPRING_RELAXED` to :data:`SPRING_FULL` with the
+        level, RGBA uint8 (n, 4)."""
+        level = self.spring_level(twist)[:, None]
+        rgb = (1.0 - level) * np.array(SPRING_RELAXED) + level * np.array(SPRING_FULL)
+        return np.column_stack([np.rint(rgb), np.full(len(level), 255)]).astype(np.uint8)
+
+    def spring_radii(self, twist: np.ndarray) -> np.ndarray:
+        """Spring wire radius per sample: 0.4 % of the link length relaxed, three times that
+        at full scale, float32 (n,). [m]"""
+        level = self.spring_level(twist)
+        return (0.004 * self.link_length * (1.0 + 2.0 * level)).astype(np.float32)
 
     def extent(self) -> list[tuple[float, float, float]]:
         """Points that must be in view: the dial's labels all round, the gravity arrow's
