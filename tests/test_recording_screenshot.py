@@ -2,7 +2,7 @@
 
 ``scripts/screenshot_recording.py`` starts Xvfb and the viewer (Mesa's software Vulkan) and
 lets the viewer write its own PNG. The regions checked follow from the default blueprint of
-:mod:`twin.viewer`: three equal columns; the left one holds the 3-D joint above the states,
+:mod:`twin.io.viewer`: three equal columns; the left one holds the 3-D joint above the states,
 the middle one the output group (60 % of the height) above the disturbance group.
 """
 
@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import with_sim
+from helpers import console_script, with_sim
 
 import twin
-from twin.params import load_scenario
-from twin.recording import save_trajectory
-from twin.simulate import simulate
+from twin.config import load_scenario
+from twin.io.recording import save_trajectory
+from twin.sim.simulate import simulate
 
 REPO = Path(twin.__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "screenshot_recording.py"
@@ -40,7 +40,7 @@ def _missing() -> str | None:
     if not any(d.is_dir() and any(d.glob("lvp_icd*.json")) for d in _VULKAN_ICDS):
         return ("Mesa's software Vulkan driver is not installed "
                 "(apt-get install mesa-vulkan-drivers)")
-    if not ((Path(sys.executable).parent / "rerun").exists() or shutil.which("rerun")):
+    if console_script("rerun") is None:
         return "the rerun CLI of rerun-sdk is not installed"
     return None
 
@@ -48,7 +48,7 @@ def _missing() -> str | None:
 needs_viewer = pytest.mark.skipif(_missing() is not None, reason=str(_missing()))
 PIL = pytest.importorskip("PIL.Image", reason="reading PNGs needs Pillow (a matplotlib dependency)")
 
-#: y_d's colour in the recording (twin.recording) and the viewer's dark background.
+#: y_d's colour in the recording (twin.io.recording) and the viewer's dark background.
 Y_D = np.array([240, 228, 66])
 BACKGROUND = np.array([13, 13, 13])
 #: A pixel "has" a colour within this L1 distance: anti-aliasing blends a 1.5-point line with

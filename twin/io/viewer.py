@@ -190,7 +190,7 @@ def _unit(a) -> tuple[float, float, float]:
 
 
 def scene_for(plant) -> Scene:
-    """The scene sizes of a :class:`twin.params.PlantParams`."""
+    """The scene sizes of a :class:`twin.config.PlantParams`."""
     length = 2.0 * plant.link_com if plant.link_com > 0 else FALLBACK_LINK_LENGTH
     stall_torque = plant.pole_pairs * plant.flux_linkage * plant.voltage_limit / plant.resistance
     scale = (stall_torque / plant.spring_stiffness
@@ -243,7 +243,7 @@ def default_blueprint(scenario=None):
     Parameters
     ----------
     scenario
-        The :class:`twin.params.Scenario` recorded; None: a generic layout (fallback sizes,
+        The :class:`twin.config.Scenario` recorded; None: a generic layout (fallback sizes,
         time axes fitted to the data).
 
     Returns
