@@ -1,12 +1,12 @@
 """How a person sees a recording: the 3-D scene's sizes, the camera framing it, the layout.
 
-:func:`default_blueprint` is the layout that ``.rrd`` files of :mod:`twin.recording` carry:
+:func:`default_blueprint` is the layout that ``.rrd`` files of :mod:`twin.io.recording` carry:
 the 3-D joint and the paper's figure groups (Zhou, Lin, Yi, IEEE Access, Sec. V: states,
 disturbance and estimate, input, output, DNN weights), each group a labelled tab. The scene
 sizes (:class:`Scene`) come from the plant (the link length is twice its centre of mass), so
 that the camera can be placed to show the whole joint whatever the plant.
 
-Like :mod:`twin.recording`, this module imports ``rerun`` only inside the functions that need
+Like :mod:`twin.io.recording`, this module imports ``rerun`` only inside the functions that need
 it. Panel titles use only glyphs of the viewer's built-in font: ``rerun --headless`` panics on
 others (the Hebrew-letter ℵ, U+2135, is spelled ``aleph``).
 """
@@ -35,6 +35,8 @@ _SPRING_TURNS, _SPRING_POINTS_PER_TURN = 5, 24
 #: Spring colours (RGB): relaxed (light grey, lighter than the dial) and at full scale (the
 #: red of the recording's bounds).
 SPRING_RELAXED, SPRING_FULL = (190, 190, 190), (214, 39, 40)
+#: Rotor disc centre behind the link, as a fraction of the link length.
+_ROTOR_BEHIND = 0.6
 #: Time axes span the run and this fraction more, so that the last tick label is not clipped.
 _TIME_AXIS_MARGIN = 1.05
 #: Fraction of the half field of view the farthest drawn point may reach (the rest is room
@@ -195,17 +197,18 @@ def scene_for(plant) -> Scene:
     stall_torque = plant.pole_pairs * plant.flux_linkage * plant.voltage_limit / plant.resistance
     scale = (stall_torque / plant.spring_stiffness
              if stall_torque > 0 and plant.spring_stiffness > 0 else FALLBACK_DEFLECTION_SCALE)
-    return Scene(link_length=length, rotor_offset=-0.6 * length, deflection_scale=scale)
+    return Scene(link_length=length, rotor_offset=-_ROTOR_BEHIND * length,
+                 deflection_scale=scale)
 
 
 #: The figure groups: tab label -> the panels (title, entity paths, legend corner or None for
-#: no legend: the title names the series). Paths are those of :mod:`twin.recording`.
+#: no legend: the title names the series). Paths are those of :mod:`twin.io.recording`.
 GROUPS: tuple[tuple[str, tuple[tuple[str, tuple[str, ...], str | None], ...]], ...] = (
     ("Output (Figs. 5, 10, 15)", (
         ("y = q (blue), r (green), y_d (yellow) [rad]",
          ("link/q", "reference/r", "reference/y_d"), None),
         ("Tracking error e = y - y_d [rad]", ("reference/error",), None),
-        ("Integral of the error [rad s]", ("controller/integral",), None),
+        ("Integral of the error e [rad·s]", ("controller/integral",), None),
     )),
     ("Input (Figs. 4, 9, 14)", (
         ("Command u (orange), applied sat(u + σ2) (blue), ±limit (red) [V]",
@@ -224,7 +227,7 @@ GROUPS: tuple[tuple[str, tuple[tuple[str, tuple[str, ...], str | None], ...]], .
     )),
     ("DNN weights (Figs. 6, 11, 16)", (
         ("Weights aleph_hat_ij of (17)", ("observer/aleph_hat/**",), "LeftTop"),
-        ("Observer ε̂_i and true model ε_i of (5)",
+        ("Observer ε̂_i of (9) and true model ε_i of (5)",
          ("observer/eps_hat/**", "disturbance/eps/**"), "RightBottom"),
     )),
 )
@@ -237,8 +240,8 @@ def default_blueprint(scenario=None):
     weights]; every group is a tab labelled with its name and the paper's figures. The camera
     is placed from the scene sizes of ``scenario.plant`` (:meth:`Scene.eye`), the time axes
     span the run (``scenario.simulation.duration``, plus a margin for the last tick label),
-    and the time cursor follows
-    the newest sample (the end of a saved run, the present of a live one).
+    and the time cursor follows the newest sample (the end of a saved run, the present of a
+    live one).
 
     Parameters
     ----------
@@ -254,7 +257,8 @@ def default_blueprint(scenario=None):
     import rerun.blueprint as rrb
 
     scene = (scene_for(scenario.plant) if scenario is not None else
-             Scene(link_length=FALLBACK_LINK_LENGTH, rotor_offset=-0.6 * FALLBACK_LINK_LENGTH,
+             Scene(link_length=FALLBACK_LINK_LENGTH,
+                   rotor_offset=-_ROTOR_BEHIND * FALLBACK_LINK_LENGTH,
                    deflection_scale=FALLBACK_DEFLECTION_SCALE))
     if scenario is not None:
         time_axis = rrb.TimeAxis(view_range=rrb.TimeRange(
