@@ -18,14 +18,21 @@ Access, shared ``paper/paper.md``), plant (4), observer (9), controller (10), la
 ``observer/aleph_hat/<i>_<j>``     ℵ̂_ij of (17), i, j = 1..n_ε̂
 ``controller/integral``            ∫e, the 6th component of χ̄ [rad·s]
 ``reference/y_d``, ``reference/error``   y_d and e = y - y_d [rad]
+``reference/r``                    r(t), the reference the controller tracks (y_d or a ramp)
 ``constraints/x2d``                ±x_2d, the bound on |x2| [rad/s] (two samples: t = 0, end)
 ``constraints/voltage_limit``      ±the saturation limit [V] (two samples: t = 0, end)
-``world/link``, ``world/motor/rotor``   3-D boxes turned by q and q_m
+``world/link``                     3-D link (a box), turned by q
+``world/motor/rotor``              rotor disc with a mark (``…/mark``), turned by q_m
+``world/spring``                   torsional spring between them: colour and width per
+                                   sample from the twist q - q_m (:class:`twin.io.viewer.Scene`)
+``world/gravity``                  arrow along gravity (-z), or "gravity off"
+``world/dial``, ``world/target``   the link's angle dial (q = 0 down) and y_d on it
 =================================  ===================================================
 
 Indices in entity paths are 1-based, as in the paper (ε̂1, ℵ̂11). Series names and colours,
 the 3-D geometry and a short run description are logged static; every time series goes in
-fixed-size chunks through ``send_columns`` (never one ``log`` per sample).
+fixed-size chunks through ``send_columns`` (never one ``log`` per sample). The sizes of the
+scene, the camera and the default layout are :mod:`twin.io.viewer`'s.
 
 Two entry points:
 
@@ -38,8 +45,9 @@ Two entry points:
 Files are written atomically: to a temporary name in the same folder, renamed when the stream
 is flushed and closed (with its footer); an interrupted run leaves nothing under the final name.
 
-Length (about 620 lines): what is logged, the blueprint, the targets and the recorder are
-one concept (a recording); the Rerun SDK is imported inside functions only.
+Length (about 600 lines): what is logged, the targets and the recorder are one concept (a
+recording; the layout and the scene's sizes are :mod:`twin.io.viewer`'s); the Rerun SDK is
+imported inside functions only.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ import numpy as np
 
 from twin.errors import ConfigError
 from twin.io import atomic_path
+from twin.io.viewer import default_blueprint, scene_for
 
 __all__ = [
     "APP_ID",
@@ -104,7 +113,11 @@ _Arrays = Mapping[str, np.ndarray]
 # Colours (RGB): matplotlib's default 'tab10' cycle, so the viewer matches the PNG figures of
 # :mod:`twin.io.figures`.
 _BLUE, _ORANGE, _GREEN, _RED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
-_PURPLE, _GREY, _BLACK = (148, 103, 189), (127, 127, 127), (20, 20, 20)
+_PURPLE, _GREY = (148, 103, 189), (127, 127, 127)
+# Not in tab10, chosen for the viewer's dark theme: y_d in yellow (matplotlib draws it black,
+# which vanishes on a dark background; Okabe-Ito's yellow, unlike any other series colour),
+# light marks for what must stand out from the link and rotor.
+_YELLOW, _LIGHT, _DIM = (240, 228, 66), (230, 230, 230), (90, 90, 90)
 _PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
             (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
@@ -153,9 +166,10 @@ SIGNALS: tuple[Signal, ...] = (
            values=_key("sigma_hat")),
     Signal(path="disturbance/error", name="σ2 - σ̂2 [V]", color=_RED,
            values=lambda a: a["sigma"] - a["sigma_hat"]),
-    Signal(path="controller/integral", name="∫e [rad·s]", color=_PURPLE,
+    Signal(path="controller/integral", name="integral of e [rad·s]", color=_PURPLE,
            values=_key("integral")),
-    Signal(path="reference/y_d", name="y_d [rad]", color=_BLACK, values=_key("y_d")),
+    Signal(path="reference/y_d", name="y_d [rad]", color=_YELLOW, values=_key("y_d")),
+    Signal(path="reference/r", name="r [rad]", color=_GREEN, values=_key("reference")),
     Signal(path="reference/error", name="e = y - y_d [rad]", color=_RED,
            values=lambda a: a["x"][:, 0] - a["y_d"]),
 )
@@ -167,9 +181,9 @@ def _order_signals(n_eps: int, n_eps_hat: int) -> tuple[Signal, ...]:
                   color=_PALETTE[i % len(_PALETTE)],
                   values=lambda a, i=i: a["eps"][:, i]) for i in range(n_eps)]
     out += [Signal(path=f"observer/eps_hat/{i + 1}", name=f"ε̂{i + 1}",
-                   color=_PALETTE[i % len(_PALETTE)],
+                   color=_PALETTE[(n_eps + i) % len(_PALETTE)],
                    values=lambda a, i=i: a["eps_hat"][:, i]) for i in range(n_eps_hat)]
-    out += [Signal(path=f"observer/aleph_hat/{i + 1}_{j + 1}", name=f"ℵ̂{i + 1}{j + 1}",
+    out += [Signal(path=f"observer/aleph_hat/{i + 1}_{j + 1}", name=f"aleph_hat{i + 1}{j + 1}",
                    color=_PALETTE[(i * n_eps_hat + j) % len(_PALETTE)],
                    values=lambda a, i=i, j=j: a["aleph_hat"][:, i, j])
             for i in range(n_eps_hat) for j in range(n_eps_hat)]
@@ -178,76 +192,13 @@ def _order_signals(n_eps: int, n_eps_hat: int) -> tuple[Signal, ...]:
 
 #: Bands drawn as two lines (+bound, -bound): entity path, legend names, colour.
 _BANDS = (
-    ("constraints/x2d", ("+x_2d [rad/s]", "-x_2d [rad/s]"), _RED),
-    ("constraints/voltage_limit", ("+limit [V]", "-limit [V]"), _RED),
+    ("constraints/x2d", ("±x_2d [rad/s]", "±x_2d [rad/s]"), _RED),
+    ("constraints/voltage_limit", ("±limit [V]", "±limit [V]"), _RED),
 )
 
-# 3-D scene: z up, the joint axis along y, q = 0 with the link hanging down (-z), since
-# h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
+# 3-D scene (sizes: twin.io.viewer.Scene): z up, the joint axis along y, q = 0 with the link
+# hanging down (-z), since h = -M g l sin(x1) of (4) makes q = 0 the stable equilibrium.
 _JOINT_AXIS = (0.0, 1.0, 0.0)
-#: Rotor disc centre, behind the link on the joint axis (drawing only). [m]
-_ROTOR_OFFSET = (0.0, -0.15, 0.0)
-#: Link length drawn when the plant gives no centre of mass (the printed ``paper`` matrices
-#: have no geometry). [m]
-_FALLBACK_LINK_LENGTH = 0.8
-
-
-# ----------------------------------------------------------------------------------------
-# blueprint
-# ----------------------------------------------------------------------------------------
-def default_blueprint():
-    """The default viewer layout: the 3-D scene beside the paper's figure groups.
-
-    Groups (one column each, Sec. V): states (Figs. 2, 7, 12), disturbance + estimate + error
-    (Figs. 3, 8, 13), saturated input (Figs. 4, 9, 14), output vs y_d (Figs. 5, 10, 15) and
-    the DNN weights (Figs. 6, 11, 16).
-
-    Returns
-    -------
-    rerun.blueprint.Blueprint
-    """
-    import rerun.blueprint as rrb
-
-    def plot(name: str, *paths: str):
-        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}" for p in paths])
-
-    groups = rrb.Grid(
-        rrb.Vertical(
-            plot("States: q, q_m [rad]", "link/q", "motor/q_m"),
-            plot("States: q̇, q̇_m, ±x_2d [rad/s]", "link/q_dot", "motor/q_m_dot",
-                 "constraints/x2d"),
-            plot("States: i_q [A]", "motor/i_q"),
-            name="States",
-        ),
-        rrb.Vertical(
-            plot("Disturbance σ2 and estimate σ̂2 [V]", "disturbance/sigma",
-                 "disturbance/sigma_hat"),
-            plot("Estimation error σ2 - σ̂2 [V]", "disturbance/error"),
-            name="Disturbance",
-        ),
-        rrb.Vertical(
-            plot("Saturated input sat(u + σ2), ±limit [V]", "input/applied",
-                 "constraints/voltage_limit"),
-            plot("Controller output u [V]", "input/u"),
-            name="Saturated input",
-        ),
-        rrb.Vertical(
-            plot("Output y = q and reference y_d [rad]", "link/q", "reference/y_d"),
-            plot("Tracking error e = y - y_d [rad]", "reference/error"),
-            plot("Integral of the error ∫e [rad·s]", "controller/integral"),
-            name="Output",
-        ),
-        rrb.Vertical(
-            plot("DNN weight ℵ̂", "observer/aleph_hat/**"),
-            plot("Observer ε̂ and model ε", "observer/eps_hat/**", "disturbance/eps/**"),
-            name="DNN weights",
-        ),
-        grid_columns=3,
-        name="Figures",
-    )
-    scene = rrb.Spatial3DView(name="Link and rotor", origin="/world")
-    return rrb.Blueprint(rrb.Horizontal(scene, groups, column_shares=[1, 2]),
-                         collapse_panels=True)
 
 
 # ----------------------------------------------------------------------------------------
@@ -389,6 +340,7 @@ class Recorder(ChunkSink):
         self.stream = stream
         self.scenario = scenario
         self.n_sent = 0
+        self.scene = scene_for(scenario.plant)
         self._order_signals: tuple[Signal, ...] | None = None
         self._log_static()
 
@@ -420,21 +372,51 @@ class Recorder(ChunkSink):
         import rerun as rr
 
         p = self.scenario.plant
-        length = 2.0 * p.link_com if p.link_com > 0 else _FALLBACK_LINK_LENGTH
-        thick = 0.03 * length  # drawing proportions only
+        scene = self.scene
+        length = scene.link_length
+        thick = scene.link_half_thickness
         self._static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         self._static("world/link", rr.Boxes3D(
             centers=[[0.0, 0.0, -0.5 * length]], half_sizes=[[thick, thick, 0.5 * length]],
-            colors=[_BLUE], labels=["link q"], fill_mode="solid"))
-        self._static("world/motor", rr.Transform3D(translation=_ROTOR_OFFSET))
-        r = 0.15 * length
-        # a square plate and a tab on its rim, so that its turning is visible
-        self._static("world/motor/rotor", rr.Boxes3D(
-            centers=[[0.0, 0.0, 0.0], [0.0, 0.0, -r]],
-            half_sizes=[[r, 0.01, r], [0.2 * r, 0.015, 0.2 * r]],
-            colors=[_ORANGE, _BLACK], labels=["rotor q_m", ""], fill_mode="solid"))
+            colors=[_BLUE], fill_mode="solid"))
+        rotor_at = (0.0, scene.rotor_offset, 0.0)
+        self._static("world/motor", rr.Transform3D(translation=rotor_at))
+        r, half_width = scene.rotor_radius, scene.rotor_half_width
+        self._static("world/motor/rotor", rr.Cylinders3D(
+            lengths=[2.0 * half_width], radii=[r], colors=[_ORANGE],
+            rotation_axis_angles=[rr.RotationAxisAngle(axis=(1.0, 0.0, 0.0), degrees=90.0)],
+            fill_mode="solid"))
+        # a light bar from the centre to the rim, along the link when q = q_m: the angle
+        # between bar and link is the spring's twist
+        self._static("world/motor/rotor/mark", rr.Boxes3D(
+            centers=[[0.0, half_width, -0.5 * r]],
+            half_sizes=[[0.12 * r, 0.1 * half_width, 0.5 * r]], colors=[_LIGHT],
+            fill_mode="solid"))
         self._static("world/shaft", rr.LineStrips3D(
-            [[[0.0, 0.0, 0.0], list(_ROTOR_OFFSET)]], colors=[_GREY], radii=[0.2 * thick]))
+            [[[0.0, 0.0, 0.0], list(rotor_at)]], colors=[_GREY], radii=[0.15 * thick]))
+        # colour and width per sample (a static one would shadow them)
+        self._static("world/spring", rr.LineStrips3D([scene.spring_coil()]))
+        # the angle dial the link sweeps (q = 0 down, increasing counter-clockwise as seen
+        # from +y, where the camera is) and the target angle y_d on it
+        dial = scene.dial_radius
+        circle = [scene.dial_point(a, dial) for a in np.linspace(0.0, 2.0 * np.pi, 97)]
+        ticks = [[scene.dial_point(a, 0.94 * dial), scene.dial_point(a, 1.06 * dial)]
+                 for a in 0.5 * np.pi * np.arange(4)]
+        self._static("world/dial", rr.LineStrips3D([circle, *ticks], colors=[_DIM],
+                                                   radii=[0.1 * thick]))
+        self._static("world/dial/labels", rr.Points3D(
+            [scene.dial_point(a, scene.label_radius) for a in 0.5 * np.pi * np.arange(4)],
+            labels=["q = 0", "π/2", "π", "3π/2"], colors=[_DIM], radii=[0.0]))
+        y_d = self.scenario.reference.y_d
+        self._static("world/target", rr.LineStrips3D(
+            # in front of the link (+y), which covers it once y = y_d
+            [[[0.0, 2.0 * thick, 0.0], scene.dial_point(y_d, dial, y=2.0 * thick)]],
+            colors=[_YELLOW], radii=[0.25 * thick], labels=[f"y_d = {y_d:g} rad"]))
+        g = p.gravity_accel if p.gravity else 0.0
+        self._static("world/gravity", rr.Arrows3D(
+            origins=[scene.gravity_origin], vectors=[scene.gravity_vector],
+            colors=[_LIGHT if p.gravity else _DIM], radii=[0.3 * thick],
+            labels=[f"g = {g:g} m/s²" if p.gravity else "gravity off"]))
 
     def _log_order_styles(self, arrays: _Arrays) -> None:
         import rerun as rr
@@ -470,6 +452,10 @@ class Recorder(ChunkSink):
         for path, angle in (("world/link", x[:, 0]), ("world/motor/rotor", x[:, 2])):
             self.stream.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
                 quaternion=_axis_quaternions(angle)), strict=True)
+        twist = x[:, 0] - x[:, 2]
+        scene = self.scene
+        self.stream.send_columns("world/spring", indexes=index, columns=rr.LineStrips3D.columns(
+            colors=scene.spring_colors(twist), radii=scene.spring_radii(twist)), strict=True)
         self.n_sent += n
 
     send = __call__
@@ -546,7 +532,7 @@ def open_recording(scenario, target: RecordingTarget, file: Path | None, *,
             sinks.append(rr.GrpcSink(target.address))
         if file is not None:
             sinks.append(rr.FileSink(file))
-        stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint(scenario))
         yield Recorder(stream, scenario)
         stream.flush(timeout_sec=FLUSH_TIMEOUT)
     finally:
