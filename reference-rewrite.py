@@ -118,6 +118,17 @@ PAIRS: list[tuple[str, str]] = [
     ('by a measured factor (report §6: 8-17)', 'by a measured factor (docs/synthesis.md: 9-15)'),
     ('assert 1.0 < slab < 100.0  # report: 14.9 for the prototype\'s gains',
      'assert 1.0 < slab < 100.0  # docs/synthesis.md: 15.0 for the shipped ITW gains'),
+    # --- WN is not noise (errata E9) ----------------------------------------------------
+    ('# Sec. V, Model 3: white-noise-like (WN) disturbance, of Zhou, Lin, Yi (IEEE Access).',
+     '# Sec. V, Model 3: the "white noise" (WN) disturbance of Zhou, Lin, Yi (IEEE Access). It is\n'
+     '# not noise: with these numbers eq. (5) gives a decaying ~0.2 Hz oscillation (errata E9).'),
+    ('description = "Model 3: white-noise-like (WN) disturbance"',
+     'description = "Model 3: WN disturbance (\'white noise\' in the paper; a decaying ~0.2 Hz '
+     'oscillation)"'),
+    ('help="ah, itw, wn, none, step, sine, triangle, noise (signals use the "',
+     'help="ah (attenuated harmonic), itw (irregular triangular wave), wn (the "\n'
+     '                        "paper\'s \'white noise\': a decaying ~0.2 Hz oscillation), none, "\n'
+     '                        "step, sine, triangle, noise (signals use the "'),
     # --- README and docs -------------------------------------------------------------------
     ('writes `bench.json`; numbers on a loaded 2-core machine\nare in the closing notes of issue 7.',
      'writes `bench.json` (run it to get the numbers of your machine).'),
@@ -149,7 +160,8 @@ REGEXES: list[tuple[re.Pattern, str]] = [
 
 def files() -> list[Path]:
     out = set()
-    for g in GLOBS:
+    only = [a for a in sys.argv[1:] if not a.startswith("--")]
+    for g in only or GLOBS:
         out.update(p for p in ROOT.glob(g) if p.is_file() and not p.is_symlink())
     return sorted(p for p in out if p.relative_to(ROOT).as_posix() not in SKIP)
 
