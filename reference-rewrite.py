@@ -129,6 +129,15 @@ PAIRS: list[tuple[str, str]] = [
      'help="ah (attenuated harmonic), itw (irregular triangular wave), wn (the "\n'
      '                        "paper\'s \'white noise\': a decaying ~0.2 Hz oscillation), none, "\n'
      '                        "step, sine, triangle, noise (signals use the "'),
+    # --- the torque convention where datasheet values are entered ------------------------
+    ('    flux_linkage\n        Rotor flux linkage ψ. [Wb]\n    resistance\n        Stator resistance R_s. [Ω]\n'
+     '    inductance\n        Stator inductance L_s. [H]',
+     '    flux_linkage\n        Rotor flux linkage ψ. The motor torque is l_p·ψ·i_q as in eq. (1), without the\n'
+     '        3/2 factor of the amplitude-invariant dq transform of most datasheets and drive tools:\n'
+     '        a datasheet\'s ψ is used as it is, its R_s and L_s divided by 1.5\n'
+     '        (docs/conventions.md). [Wb]\n'
+     '    resistance\n        Stator resistance R_s, in that convention (a datasheet\'s value / 1.5). [Ω]\n'
+     '    inductance\n        Stator inductance L_s, in that convention (a datasheet\'s value / 1.5). [H]'),
     # --- README and docs -------------------------------------------------------------------
     ('writes `bench.json`; numbers on a loaded 2-core machine\nare in the closing notes of issue 7.',
      'writes `bench.json` (run it to get the numbers of your machine).'),
@@ -156,6 +165,66 @@ REGEXES: list[tuple[re.Pattern, str]] = [
     (re.compile(r"ERRATA (\d+)-(\d+)"), r"errata E\1-E\2"),
     (re.compile(r"ERRATA (\d+)"), r"errata E\1"),
 ]
+
+
+# 3. (--modules, Markdown only) old module names and paths -> the layout's
+MODULES = [
+    ("twin.engines.mujoco", "twin.plant.engines.mujoco"),
+    ("twin.engines.reference", "twin.plant.engines.reference"),
+    ("twin.engines.native", "twin.plant.engines.native"),
+    ("twin.engines", "twin.plant.engines"),
+    ("twin.params", "twin.config"),
+    ("twin.model", "twin.plant.model"),
+    ("twin.disturbance", "twin.plant.disturbance"),
+    ("twin.observer", "twin.control.observer"),
+    ("twin.controller", "twin.control.controller"),
+    ("twin.gains", "twin.control.gains"),
+    ("twin.baselines", "twin.control.baselines"),
+    ("twin.synthesis", "twin.control.synthesis"),
+    ("twin.simulate", "twin.sim.simulate"),
+    ("twin.fast", "twin.sim.fast"),
+    ("twin.kernels", "twin.sim.kernels"),
+    ("twin.metrics", "twin.sim.metrics"),
+    ("twin.plotting", "twin.io.figures"),
+    ("twin.progress", "twin.io.progress"),
+    ("twin.recording", "twin.io.recording"),
+    ("twin.sidecar", "twin.io.sidecar"),
+    ("twin.crosscheck", "twin.studies.crosscheck"),
+    ("twin.reproduce", "twin.studies.reproduce"),
+    ("twin.campaign", "twin.studies.campaign"),
+    ("twin.bench", "twin.studies.bench"),
+]
+PATHS = [
+    ("twin/engines/", "twin/plant/engines/"),
+    ("twin/scenarios/", "twin/config/scenarios/"),
+    ("twin/data/", "twin/control/data/"),
+    ("twin/campaigns/", "twin/studies/campaigns/"),
+    ("twin/params.py", "twin/config/"),
+    ("twin/model.py", "twin/plant/model.py"),
+    ("twin/disturbance.py", "twin/plant/disturbance.py"),
+    ("twin/observer.py", "twin/control/observer.py"),
+    ("twin/controller.py", "twin/control/controller.py"),
+    ("twin/gains.py", "twin/control/gains.py"),
+    ("twin/baselines.py", "twin/control/baselines.py"),
+    ("twin/synthesis.py", "twin/control/synthesis/"),
+    ("twin/simulate.py", "twin/sim/simulate.py"),
+    ("twin/fast.py", "twin/sim/fast.py"),
+    ("twin/kernels.py", "twin/sim/kernels.py"),
+    ("twin/metrics.py", "twin/sim/metrics.py"),
+    ("twin/plotting.py", "twin/io/figures.py"),
+    ("twin/progress.py", "twin/io/progress.py"),
+    ("twin/recording.py", "twin/io/recording.py"),
+    ("twin/sidecar.py", "twin/io/sidecar.py"),
+    ("twin/crosscheck.py", "twin/studies/crosscheck.py"),
+    ("twin/reproduce.py", "twin/studies/reproduce.py"),
+    ("twin/campaign.py", "twin/studies/campaign/"),
+    ("twin/bench.py", "twin/studies/bench.py"),
+]
+if "--modules" in sys.argv:
+    PAIRS = []
+    REGEXES = ([(re.compile(rf"(?<![\w.]){re.escape(a)}(?![\w])"), b) for a, b in MODULES]
+               + [(re.compile(rf"(?<![\w./-]){re.escape(a)}"), b) for a, b in PATHS])
+    GLOBS = ("README.md", "docs/**/*.md")
 
 
 def files() -> list[Path]:
