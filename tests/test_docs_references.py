@@ -75,7 +75,7 @@ def markdown_files() -> list[Path]:
 
 def code_files() -> list[Path]:
     files = _files("twin/**/*.py", "twin/**/*.toml", "twin/**/*.xml", "scripts/**/*.py",
-                   "tests/**/*.py", "models/**/*.xml", "pyproject.toml")
+                   "tests/**/*.py", "models/**/*.xml", "pyproject.toml", ".ci/*")
     return [p for p in files if p != THIS]
 
 
