@@ -37,6 +37,23 @@ PAIRS: list[tuple[str, str]] = [
     ('match=r"physical plant .*ERRATA 5"', 'match=r"physical plant .*docs/errata.md#e5"'),
     ('match=r"must be given a physical plant.*ERRATA 5"',
      'match=r"must be given a physical plant.*docs/errata.md#e5"'),
+    # --- more verdict reasons name their errata entry ---------------------------------------
+    ('                      "shown for reference"),',
+     '                      "shown for reference; docs/errata.md#e21"),'),
+    ('            reason="vertex 2 of (16) contains sym(A* Q1 + B* V2) + Q1 < 0, i.e. A*+B*G1 Hurwitz",',
+     '            reason=("vertex 2 of (16) contains sym(A* Q1 + B* V2) + Q1 < 0, i.e. A*+B*G1 "\n'
+     '                    "Hurwitz; docs/errata.md#e21"),'),
+    ('                        "and Table 1\'s, gravity as printed and off"),',
+     '                        "and Table 1\'s, gravity as printed and off; docs/errata.md#e21, "\n'
+     '                        "#e22"),'),
+    ('                        f"{DECAYED_SIGMA_RMS:g} V)"),',
+     '                        f"{DECAYED_SIGMA_RMS:g} V); the printed L is blind, "\n'
+     '                        "docs/errata.md#e12"),'),
+    ('                        "engines"),',
+     '                        "engines; docs/errata.md#e14, #e18, #e22, #e23"),'),
+    ('                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g}"),',
+     '                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g} "\n'
+     '                    "(docs/errata.md#e16)"),'),
     # --- module docstrings -------------------------------------------------------------
     ('misprints are read as documented in\nthe project\'s ERRATA.',
      'misprints are read as documented in\ndocs/errata.md (cited as "errata E<n>").'),

@@ -49,7 +49,7 @@ FORBIDDEN = (
 
 #: Citations of docs/errata.md: "errata E5", "errata E18-E20", "errata.md#e5".
 CITATION = re.compile(r"errata\s+E(\d+)(?:\s*[-–]\s*E?(\d+))?", re.IGNORECASE)
-LINK_CITATION = re.compile(r"errata\.md#e(\d+)")
+LINK_CITATION = re.compile(r"errata\.md#e\d+(?:(?:, | to | and )#e\d+)*")
 ANCHOR = re.compile(r'<a id="([\w-]+)"></a>')
 
 #: A repository path; the look-behind keeps "twin-runs/..." and "a/twin/b" out.
@@ -170,7 +170,11 @@ def test_every_errata_citation_has_its_anchor():
                 lo = int(m.group(1))
                 hi = int(m.group(2)) if m.group(2) else lo
                 cited.extend(range(lo, hi + 1))
-            cited.extend(int(n) for n in LINK_CITATION.findall(line))
+            for m in LINK_CITATION.finditer(line):
+                nums = [int(n) for n in re.findall(r"#e(\d+)", m.group(0))]
+                if " to " in m.group(0):  # "#e18 to #e20"
+                    nums = list(range(nums[0], nums[-1] + 1))
+                cited.extend(nums)
             seen += len(cited)
             bad.extend(f"{where}: E{n}" for n in cited if f"e{n}" not in anchors)
     assert not bad, "citations of missing errata entries:\n" + "\n".join(bad)
@@ -298,6 +302,8 @@ def test_checker_flags_what_it_should(tmp_path):
         assert not any(pat.search(line) for pat, _ in FORBIDDEN), line
     assert REPO_PATH.search("twin-runs/simulate/x") is None
     assert [int(m.group(1)) for m in CITATION.finditer("errata E18-E20, errata E3")] == [18, 3]
+    assert LINK_CITATION.search("see docs/errata.md#e14, #e18 and more").group(0) == (
+        "errata.md#e14, #e18")
 
 
 @pytest.mark.parametrize("name", ["README.md", "docs/errata.md", "docs/conventions.md"])
