@@ -54,6 +54,8 @@ PAIRS: list[tuple[str, str]] = [
     ('                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g}"),',
      '                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g} "\n'
      '                    "(docs/errata.md#e16)"),'),
+    ("and Table 1's physical consistency (ERRATA 5-6).",
+     "and Table 1's consistency (errata E5-E6)."),
     # --- module docstrings -------------------------------------------------------------
     ('misprints are read as documented in\nthe project\'s ERRATA.',
      'misprints are read as documented in\ndocs/errata.md (cited as "errata E<n>").'),
