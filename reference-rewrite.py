@@ -181,6 +181,12 @@ REGEXES: list[tuple[re.Pattern, str]] = [
     (re.compile(r" \(shared ``paper/paper\.md``\)"), ""),
     (re.compile(r"``paper/ERRATA\.md`` items (\d+)-(\d+)"), r"``docs/errata.md``, errata E\1-E\2"),
     (re.compile(r"``paper/ERRATA\.md``"), "``docs/errata.md``"),
+    (re.compile(r'\(cited as(\s+)"ERRATA n"\)'), r'(cited as\1"errata E<n>")'),
+    (re.compile(r'``docs/errata\.md``(\s+)items (\d+)-(\d+) \("ERRATA n"\)'),
+     r"``docs/errata.md``,\1errata E\2-E\3"),
+    (re.compile(r'``docs/errata\.md``(\s+)items (\d+)-(\d+)'), r"``docs/errata.md``,\1errata E\2-E\3"),
+    (re.compile(r'\(\s*"ERRATA n"\s*\)'), '("errata E<n>")'),
+    (re.compile(r" \((?:[Ii]ssue \d+)(?:[,:][^)\n]*)?\)"), ""),
     (re.compile(r"ERRATA (\d+)-(\d+)"), r"errata E\1-E\2"),
     (re.compile(r"ERRATA (\d+)"), r"errata E\1"),
 ]
