@@ -1,357 +1,52 @@
-"""Composite anti-disturbance controller (10), sampled, with its observer and integrator.
+"""Deprecated import path ``twin.controller``: use ``twin.control.controller``.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (6), (9), (10), (17);
-readings per ``paper/ERRATA.md`` items 10-15.
-
-At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid), the observer
-(:mod:`twin.observer`) and the adaptive weight, and outputs
-
-    u_k = K (χ̄_k - χ̄_ref) - σ̂2_k,    σ̂2 = M2 ε̂,                        eq. (10)
-
-held until the next sample; χ̄_ref = 0 for the printed ``raw`` coordinates and
-[r, 0, r, 0, 0, 0] for ``error`` coordinates (see :data:`twin.gains.COORDINATES`). The plant
-receives sat(u + σ2) (saturation in :func:`twin.model.saturate`).
-
-The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
-from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
-the loop out of long saturated transients in which ∫e winds up; see the synthesis notes).
-∫e integrates e = y - r.
-
-Like the observer, the sample function is written once in a restricted style and built
-either as plain Python (the oracle) or compiled (:func:`build_dobc_sample`).
+Kept for one release (issue 11); importing it warns (DeprecationWarning) and re-exports the
+public names from their new place.
 """
 
-from __future__ import annotations
+import warnings
 
-import math
-from abc import ABC, abstractmethod
-from typing import Any, NamedTuple
-
-import numpy as np
-
-from twin.disturbance import ACTIVATION_CODES
-from twin.gains import Gains
-from twin.model import Plant, extended_system
-from twin.observer import build_observer_step
-from twin.params import ObserverParams, ReferenceParams
+from twin.control.controller import (
+    MEM_E,
+    MEM_H,
+    MEM_K,
+    MEM_R,
+    MEM_R0,
+    MEM_SIGMA_HAT,
+    MEM_SIZE,
+    MEM_STARTED,
+    MEM_U,
+    MEM_W,
+    MEM_Z,
+    Controller,
+    DobcCoefficients,
+    DobcController,
+    build_dobc_sample,
+    dobc_coefficients,
+    dobc_sample,
+    reference_value,
+)
 
 __all__ = [
+    "MEM_E",
+    "MEM_H",
+    "MEM_K",
+    "MEM_R",
+    "MEM_R0",
+    "MEM_SIGMA_HAT",
     "MEM_SIZE",
+    "MEM_STARTED",
+    "MEM_U",
+    "MEM_W",
+    "MEM_Z",
     "Controller",
     "DobcCoefficients",
     "DobcController",
     "build_dobc_sample",
     "dobc_coefficients",
     "dobc_sample",
+    "reference_value",
 ]
 
-# Layout of the controller's scalar memory ``mem``.
-MEM_Z = 0  # ∫e at the last sample [rad·s]
-MEM_E = 1  # e = y - y_d at the last sample [rad]
-MEM_H = 2  # h(x) at the last sample [N·m]
-MEM_W = 3  # observer model input w held since the last sample [V]
-MEM_U = 4  # u at the last sample [V]
-MEM_SIGMA_HAT = 5  # σ̂2 at the last sample [V]
-MEM_STARTED = 6  # 0 before the first sample, 1 after
-MEM_R = 7  # reference r at the last sample [rad]
-MEM_R0 = 8  # start of the reference ramp: x1 at the first sample [rad]
-MEM_K = 9  # samples taken so far
-MEM_SIZE = 10
-
-
-def reference_value(t: float, start: float, target: float, rate: float) -> float:
-    """Reference r(t): ``target`` for ``rate`` <= 0, else a ramp from ``start`` at ``rate``.
-
-    The ramp moves towards ``target`` at ``rate`` [rad/s] and stays there once reached.
-    """
-    if rate <= 0.0:
-        return target
-    distance = target - start
-    travelled = rate * t
-    if travelled >= abs(distance):
-        return target
-    return start + math.copysign(travelled, distance)
-
-
-class DobcCoefficients(NamedTuple):
-    """Constant coefficients of the sampled controller (precomputed products).
-
-    Sequences are lists (plain Python) or arrays (compiled); n = n_ε.
-
-    Attributes
-    ----------
-    K : (6,)
-        [K_P, K_I].
-    chi_ref : (6,)
-        Multipliers of r in χ̄_ref: zeros (raw) or [1, 0, 1, 0, 0, 0] (error coordinates).
-    M2 : (n,)
-    Fo : (n, n)
-        M1 + L B* M2.
-    LB : (n,)
-        L B*.
-    Lm, Lp : (n, 6)
-        T/2·L A* - L and T/2·L A* + L.
-    LCh : (n,)
-        T/2·L C*.
-    LCbar : (n,)
-        L C̄ (multiplies the reference r in (9)).
-    P2 : (n, n)
-        Weight of the adaptive law (17).
-    zeta
-        ζ of (17).
-    aleph_sign
-        Sign of the ℵ̂Ψ(ε̂) term in ε̂' (-1 as printed in (9)).
-    act_code
-        Activation code (:data:`twin.disturbance.ACTIVATION_CODES`).
-    aware
-        1.0 for the saturation-aware observer input, 0.0 for the printed one.
-    limit
-        Voltage limit of sat(). [V]
-    T
-        Control period. [s]
-    y_d
-        Target of the reference. [rad]
-    ramp_rate
-        Rate of the reference ramp; 0 for the printed step. [rad/s]
-    gravity_torque
-        M g l of the model's h(x). [N·m]
-    """
-
-    K: Any
-    chi_ref: Any
-    M2: Any
-    Fo: Any
-    LB: Any
-    Lm: Any
-    Lp: Any
-    LCh: Any
-    LCbar: Any
-    P2: Any
-    zeta: float
-    aleph_sign: float
-    act_code: int
-    aware: float
-    limit: float
-    T: float
-    y_d: float
-    ramp_rate: float
-    gravity_torque: float
-
-
-def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
-                      reference: ReferenceParams, control_period: float) -> DobcCoefficients:
-    """Precompute the controller's coefficients (as nested lists) for one scenario."""
-    ext = extended_system(plant)
-    model = gains.design_model
-    L = gains.L_matrix
-    M1, M2 = np.asarray(model.M1), np.asarray(model.M2)
-    T = float(control_period)
-    LB = L @ ext.B
-    LA = L @ ext.A
-    if observer.adaptation_weight == "gains" and gains.P2 is not None:
-        P2 = np.asarray(gains.P2)
-    else:
-        P2 = np.eye(model.order)
-    chi_ref = [0.0] * 6 if gains.coordinates == "raw" else [1.0, 0.0, 1.0, 0.0, 0.0, 0.0]
-    return DobcCoefficients(
-        K=gains.K.tolist(),
-        chi_ref=chi_ref,
-        M2=M2.tolist(),
-        Fo=(M1 + np.outer(LB, M2)).tolist(),
-        LB=LB.tolist(),
-        Lm=(0.5 * T * LA - L).tolist(),
-        Lp=(0.5 * T * LA + L).tolist(),
-        LCh=(0.5 * T * (L @ ext.C)).tolist(),
-        LCbar=(L @ ext.Cbar).tolist(),
-        P2=P2.tolist(),
-        zeta=float(observer.adaptation_rate),
-        aleph_sign=-1.0 if observer.aleph_sign == "printed" else 1.0,
-        act_code=ACTIVATION_CODES[model.activation],
-        aware=1.0 if observer.variant == "saturation-aware" else 0.0,
-        limit=float(plant.voltage_limit),
-        T=T,
-        y_d=float(reference.y_d),
-        ramp_rate=float(reference.ramp_rate),
-        gravity_torque=float(plant.gravity_torque),
-    )
-
-
-def build_dobc_sample(jit=None):
-    """Return ``dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co) -> u``, optionally jitted.
-
-    One control sample: measure ``x`` (5), advance ∫e, the observer (9) and the adaptive law
-    (17) from the previous sample, and return u of (10). State lives in the mutable
-    ``mem`` (:data:`MEM_SIZE`), ``chi`` (6, χ̄ at the last sample), ``eps_hat`` (n),
-    ``aleph_hat`` (n × n) and ``work`` (2n).
-    """
-    observer_step = build_observer_step(jit)
-    ref = reference_value if jit is None else jit(reference_value)
-
-    def dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co):
-        x0 = x[0]
-        if mem[MEM_STARTED] == 0.0:
-            mem[MEM_R0] = x0
-        # Departs from (6) as printed when ramp_rate > 0: the reference is a ramp r(t) from
-        # x1(0) to y_d instead of the step y_d, so that ∫e does not wind up in the long
-        # saturated transient (measured: all three cases fail with the step)
-        r_new = ref(mem[MEM_K] * co.T, mem[MEM_R0], co.y_d, co.ramp_rate)
-        e_new = x0 - r_new  # e = y - r (r = y_d as printed), eq. (6)
-        h_new = -co.gravity_torque * math.sin(x0)  # h = -M g l sin(x1), eq. (4)
-        if mem[MEM_STARTED] > 0.0:
-            z_new = mem[MEM_Z] + 0.5 * co.T * (mem[MEM_E] + e_new)  # ∫e, trapezoid
-            observer_step(eps_hat, aleph_hat, work, chi, x, z_new, mem[MEM_W],
-                          mem[MEM_H] + h_new, 0.5 * (mem[MEM_R] + r_new), co)
-        else:
-            z_new = mem[MEM_Z]
-            mem[MEM_STARTED] = 1.0
-        mem[MEM_K] += 1.0
-        mem[MEM_R] = r_new
-        chi[0] = x0
-        chi[1] = x[1]
-        chi[2] = x[2]
-        chi[3] = x[3]
-        chi[4] = x[4]
-        chi[5] = z_new
-        mem[MEM_Z] = z_new
-        mem[MEM_E] = e_new
-        mem[MEM_H] = h_new
-        M2 = co.M2
-        sigma_hat = 0.0
-        for j in range(len(eps_hat)):
-            sigma_hat += M2[j] * eps_hat[j]  # σ̂2 = M2 ε̂, eq. (9)
-        K, r = co.K, co.chi_ref
-        # u = K (χ̄ - χ̄_ref) - σ̂2, eq. (10). Departs from (10) as printed for error
-        # coordinates (χ̄_ref = [r, 0, r, 0, 0, 0]): the same law about the target
-        # equilibrium, equal to (10) with a shifted ∫e(0) in the linear region
-        u = (K[0] * (x0 - r[0] * r_new) + K[1] * (x[1] - r[1] * r_new)
-             + K[2] * (x[2] - r[2] * r_new) + K[3] * (x[3] - r[3] * r_new)
-             + K[4] * (x[4] - r[4] * r_new) + K[5] * (z_new - r[5] * r_new) - sigma_hat)
-        w = u
-        if co.aware > 0.0:
-            # Departs from (9) as printed: the model input is the input the plant receives,
-            # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (ERRATA 14).
-            s = u + sigma_hat
-            if s > co.limit:
-                s = co.limit
-            elif s < -co.limit:
-                s = -co.limit
-            w = s - sigma_hat
-        mem[MEM_W] = w
-        mem[MEM_U] = u
-        mem[MEM_SIGMA_HAT] = sigma_hat
-        return u
-
-    return dobc_sample if jit is None else jit(dobc_sample)
-
-
-#: The plain-Python controller sample (the oracle of every compiled path).
-dobc_sample = build_dobc_sample()
-
-
-class Controller(ABC):
-    """Interface of every controller the closed loop runs (the DOBC and the baselines).
-
-    ``sample(x)`` is called at each control sample with the measured state (5 floats) and
-    returns the voltage command u, held until the next sample; the plant receives
-    sat(u + σ2). The properties are recorded after each sample.
-    """
-
-    #: Label used in summaries and plots.
-    name: str = "controller"
-    #: Length of :attr:`eps_hat` (0 for controllers without an exogenous-model observer).
-    n_eps: int = 0
-
-    @abstractmethod
-    def reset(self) -> None:
-        """Return to the initial controller state."""
-
-    @abstractmethod
-    def sample(self, x) -> float:
-        """One control sample at the measured state ``x``; returns u. [V]"""
-
-    @property
-    def integral(self) -> float:
-        """∫e at the last sample, if the controller integrates the error. [rad·s]"""
-        return 0.0
-
-    @property
-    def sigma_hat(self) -> float:
-        """Disturbance estimate σ̂2 at the last sample (0 without an observer). [V]"""
-        return 0.0
-
-    @property
-    def reference(self) -> float:
-        """Reference r the controller tracked at the last sample. [rad]"""
-        return math.nan
-
-    @property
-    def eps_hat(self) -> list[float]:
-        """Observer state ε̂ (empty without one)."""
-        return []
-
-    @property
-    def aleph_hat(self) -> list[list[float]]:
-        """Adaptive weight ℵ̂ (empty without one)."""
-        return []
-
-
-class DobcController(Controller):
-    """Thin stateful wrapper around :func:`dobc_sample` (plain Python floats).
-
-    Parameters
-    ----------
-    co
-        Coefficients from :func:`dobc_coefficients`.
-    n_eps
-        Observer order n_ε.
-    z0
-        Initial ∫e. [rad·s]
-    """
-
-    def __init__(self, co: DobcCoefficients, n_eps: int, *, z0: float = 0.0,
-                 name: str = "dobc"):
-        self.co = co
-        self.n_eps = n_eps
-        self.z0 = float(z0)
-        self.name = name
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the observer (ε̂(0) = 0, ℵ̂(0) = 0) and set ∫e to z0."""
-        n = self.n_eps
-        self.mem = [0.0] * MEM_SIZE
-        self.mem[MEM_Z] = self.z0
-        self.chi = [0.0] * 6
-        self._eps_hat = [0.0] * n
-        self._aleph_hat = [[0.0] * n for _ in range(n)]
-        self.work = [0.0] * (2 * n)
-
-    def sample(self, x) -> float:
-        """One control sample at the measured state ``x`` (5 floats); returns u. [V]"""
-        return dobc_sample(x, self.mem, self.chi, self._eps_hat, self._aleph_hat, self.work,
-                           self.co)
-
-    @property
-    def eps_hat(self) -> list[float]:
-        """ε̂ at the last sample."""
-        return self._eps_hat
-
-    @property
-    def aleph_hat(self) -> list[list[float]]:
-        """ℵ̂ at the last sample."""
-        return self._aleph_hat
-
-    @property
-    def sigma_hat(self) -> float:
-        """σ̂2 at the last sample. [V]"""
-        return self.mem[MEM_SIGMA_HAT]
-
-    @property
-    def integral(self) -> float:
-        """∫e at the last sample. [rad·s]"""
-        return self.mem[MEM_Z]
-
-    @property
-    def reference(self) -> float:
-        """Reference r at the last sample. [rad]"""
-        return self.mem[MEM_R]
+warnings.warn(f"{__name__} is deprecated and will be removed in the next release; import from "
+              "twin.control.controller instead", DeprecationWarning, stacklevel=2)

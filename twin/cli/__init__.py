@@ -1,0 +1,76 @@
+"""Command-line interface ``twin``: parses, loads configuration, calls the library, writes files.
+
+No math lives here. Every error a user can cause is printed as one line on stderr and
+mapped to an exit code (also in README):
+
+====  ==================================================================
+code  meaning
+====  ==================================================================
+0     success
+1     internal error (a bug; rerun with ``--debug`` for the traceback)
+2     bad input: usage, configuration, parameter (ConfigError, ParameterError)
+3     synthesis failed: infeasible LMI, inaccurate solve, failed verification
+4     simulation failed: divergence, non-finite state, physics engine error
+5     a check failed: cross-check tolerance, reproduction or campaign acceptance
+6     recording failed: the Rerun recording process failed, died or did not finish
+130   interrupted (Ctrl-C); no partial file is left under a final name
+====  ==================================================================
+
+Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
+files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`), each with ``register(sub)`` and its
+handler. Layer 7 (top): it may import every layer; nothing imports it. Importing it loads no
+heavy dependency (each command imports the library inside its handler).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from twin.cli import bench, campaign, crosscheck, reproduce, simulate, synthesize
+from twin.cli.common import EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Parser
+from twin.cli.reproduce import README_END, README_START
+from twin.errors import TwinError
+
+__all__ = ["EXIT_CHECK_FAILED", "README_END", "README_START", "build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``twin`` argument parser with all subcommands."""
+    parser = Parser(prog="twin", description=__doc__.split("\n")[0])
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
+
+    for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench):
+        command.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "handler", None) is None:
+            parser.print_help()
+            return EXIT_OK
+        return int(args.handler(args))
+    except TwinError as e:
+        if debug:
+            raise
+        print(f"twin: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as e:  # the CLI never shows a traceback unless --debug
+        if debug:
+            raise
+        print(f"twin: internal error: {type(e).__name__}: {e} (rerun with --debug)",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+
