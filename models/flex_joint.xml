@@ -1,6 +1,6 @@
 <!--
   Single-joint flexible manipulator driven by a PMSM: the mechanics of eq. (1)-(3) of Zhou, Lin,
-  Yi, IEEE Access (shared paper/paper.md), read as in paper/ERRATA.md items 1-6.
+  Yi, IEEE Access, read as in docs/errata.md, errata E1-E6.
 
     F q''   + H q'  + M g l sin q = K (q_m - q)     link on hinge "link_hinge"
     J q_m''                       = K (q - q_m) + l_p psi i_q     rotor on hinge "rotor_hinge"
@@ -21,7 +21,7 @@
   - Rotor: inertia J about its axis; its COM is on the axis, so gravity exerts no torque on it.
   - Torsional spring K: a fixed tendon of length q - q_m with stiffness K and springlength 0
     (passive torque -K (q - q_m) on the link, +K (q - q_m) on the rotor). Not an equality
-    constraint (see the project FACTS).
+    constraint: one gave a torque 100x off.
   - Motor: a `motor` actuator on the rotor hinge whose control is the q-axis current i_q [A]
     and whose gear is the torque constant l_p psi [N m / A] (eq. (1): torque l_p psi i_q, no 3/2
     factor). The PMSM's electrical dynamics live in twin (or in MuJoCo's dcmotor actuator, which

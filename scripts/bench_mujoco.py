@@ -1,4 +1,4 @@
-"""Speed of the MuJoCo twin: closed loop vs bare ``mj_step`` of the same model (issue 4).
+"""Speed of the MuJoCo twin: closed loop vs bare ``mj_step`` of the same model.
 
 Runs, interleaved and repeated (medians reported), on the default scenario (paper-ah,
 consistent plant, dt = 1e-4 s):
@@ -11,8 +11,8 @@ consistent plant, dt = 1e-4 s):
   controller at 10 kHz and 1 kHz; ``reference@1e-4``: the same with the reference engine.
 
 The real-time factor (RTF) is simulated seconds per wall second; the headline number is
-RTF(closed) / RTF(bare). Gains: the LQR + observer design of ``tests/_designs.py`` (repeated
-here so the script needs only the public API), or ``--gains FILE.json``.
+RTF(closed) / RTF(bare). Gains: the LQR + observer design of the tests (``lqr_observer_gains``,
+repeated here so the script needs only the public API), or ``--gains FILE.json``.
 
 Usage: ``python scripts/bench_mujoco.py [--repeats 5] [--duration 2] [--json out.json]``
 """

@@ -24,7 +24,7 @@ Usage::
     python scripts/bench_rerun.py --duration 60         # also shows the size of a 60 s run.rrd
     python scripts/bench_rerun.py --baseline /tmp/main  # vs the recording of another checkout
 
-Not a test: timings depend on the machine. Target (issue 5): end-to-end ratio <= 1.10.
+Not a test: timings depend on the machine. Target: end-to-end ratio <= 1.10.
 """
 
 from __future__ import annotations

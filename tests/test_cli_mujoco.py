@@ -52,7 +52,7 @@ def test_mujoco_engine_refuses_the_paper_plant_with_one_line(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "physical plant" in err[0]
-    assert "ERRATA 5" in err[0]
+    assert "docs/errata.md#e5" in err[0]
 
 
 def test_crosscheck_writes_its_files_and_passes(tmp_path, gains_file):

@@ -1,4 +1,4 @@
-"""Old import paths (before issue 11) still work for one release: they warn and re-export."""
+"""Old import paths (before the layered layout) work for one release: they warn and re-export."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Layering (STYLE.md, issue 11): imports point down the stack, no cycles, heavy deps at the edges.
+"""Layering: imports point down the stack, no cycles, heavy deps at the edges.
 
 Every module under ``twin/`` is found on disk (new files included), its imports are read with
 ``ast`` (module-level and function-level), and each is mapped to its layer by :data:`RANKS`.

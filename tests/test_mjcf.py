@@ -140,7 +140,7 @@ def test_table1_link_uses_the_equivalent_mass_encoding():
     p = PlantParams.table1()
     enc = link_inertial(p)
     assert enc.encoding == "equivalent"
-    # M l² = 47.2 kg m² could not have inertia F = 0.023 about the joint (ERRATA 6)
+    # M l² = 47.2 kg m² could not have inertia F = 0.023 about the joint (errata E6)
     assert p.link_mass * p.link_com**2 > 1000 * p.link_inertia
     assert enc.first_moment == pytest.approx(p.link_mass * p.link_com, rel=EXACT)
     assert enc.hinge_inertia == pytest.approx(p.link_inertia, rel=EXACT)
@@ -171,7 +171,7 @@ def test_dcmotor_actuator_integrates_the_q_axis_current_and_clips_the_voltage():
 
 
 def test_paper_plant_is_refused_because_it_is_not_a_mechanical_system():
-    with pytest.raises(ConfigError, match=r"physical plant .*ERRATA 5"):
+    with pytest.raises(ConfigError, match=r"physical plant .*docs/errata.md#e5"):
         build_spec(make_plant(PlantParams.paper()), DT)
 
 

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.mujoco
 
 DT = 1e-4
 X0 = (2.0, -2.0, -3.0, 0.0, 0.0)  # the default scenario's x0: a 5 rad spring preload
-#: Issue 4 acceptance at dt = 1e-4: max |Δq| [rad] and max |Δi_q| / max |i_q|.
+#: Acceptance of the MuJoCo engine at dt = 1e-4: max |Δq| [rad] and max |Δi_q| / max |i_q|.
 ACCEPT_Q = 1e-3
 ACCEPT_I = 0.01
 
@@ -272,7 +272,7 @@ def test_mujoco_warning_becomes_physics_error(plant, tmp_path, monkeypatch):
 
 
 def test_paper_plant_and_bad_options_are_refused():
-    with pytest.raises(ConfigError, match=r"must be given a physical plant.*ERRATA 5"):
+    with pytest.raises(ConfigError, match=r"must be given a physical plant.*docs/errata.md#e5"):
         make_engine("mujoco", make_plant(PlantParams.paper()), DT)
     with pytest.raises(ConfigError, match="physical plant"):
         make_engine("dcmotor", make_plant(PlantParams.paper()), DT)

@@ -18,7 +18,7 @@ from twin.sim.simulate import simulate
 @pytest.mark.parametrize("variant", ["paper", "table1", "consistent"])
 @pytest.mark.parametrize("case", ["ah", "itw", "wn"])
 def test_printed_L_is_blind_LB_is_zero(variant, case):
-    """ERRATA 12: the printed L has a zero 5th column, so L·B* = 0 on every plant."""
+    """errata E12: the printed L has a zero 5th column, so L·B* = 0 on every plant."""
     ext = extended_system(make_plant(PlantParams.for_variant(variant)))
     LB = paper_gains(case).L_matrix @ ext.B
     assert np.all(LB == 0.0)
@@ -67,7 +67,7 @@ def _rk4_observer(eps_hat, aleph, w, v, Fo, LB, M1, sign, zeta, P2, act, h, subs
     ("saturation-aware", "printed", (20.0, 0.0, 20.0, 0.0, 0.0), 1.5),
     ("saturation-aware", "consistent", (20.0, 0.0, 20.0, 0.0, 0.0), 1.5)])
 def test_eq13_error_dynamics_match_simulation(variant, sign, x0, duration):
-    """The sampled observer follows the exact reading of (9)/(13) (ERRATA 12) along the plant.
+    """The sampled observer follows the exact reading of (9)/(13) (errata E12) along the plant.
 
     ε - ε̂ from the simulation is compared with ε minus the solution of the continuous
     ε̂' = (M1 + L B* M2) ε̂ + L B* (w - v) ± ℵ̂ Ψ(ε̂) and (17), driven by the recorded w, v.

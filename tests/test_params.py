@@ -24,7 +24,7 @@ def test_table1_values_with_units():
         1.15, 2.3e-2, 4.7e-2, 2.26e-2)
     assert (p.pole_pairs, p.flux_linkage, p.resistance, p.inductance) == (6, 8.1e-2, 0.6, 2.5e-4)
     assert (p.link_mass, p.link_com, p.gravity_accel) == (19.39, 1.56, 9.8)
-    # ERRATA 6: Mgl = 296.4 N·m, stall torque lp·ψ/R_s = 0.81 N·m
+    # errata E6: Mgl = 296.4 N·m, stall torque lp·ψ/R_s = 0.81 N·m
     assert p.gravity_torque == pytest.approx(19.39 * 9.8 * 1.56)
     assert p.stall_torque == pytest.approx(6 * 0.081 / 0.6)
 
@@ -79,7 +79,7 @@ def test_simulation_periods_must_be_consistent():
 
 
 def test_presets_are_printed_values():
-    itw = paper_exogenous("itw")  # ERRATA 9: M2 = [0.43, -2], aleph* = [[-0.3, 5], [-0.04, 0.45]]
+    itw = paper_exogenous("itw")  # errata E9: M2 = [0.43, -2], aleph* = [[-0.3, 5], [-0.04, 0.45]]
     assert itw.M2 == (0.43, -2.0)
     assert itw.aleph == ((-0.3, 5.0), (-0.04, 0.45))
     assert paper_exogenous("wn").eps0 == (2.0, 1.0)

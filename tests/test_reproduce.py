@@ -34,7 +34,7 @@ def test_model_audit_flags_the_printed_matrices_and_accepts_derived_ones():
     assert printed["model/printed-matrices"].verdict == NOT_REPRODUCED
     entries = {(m["matrix"], m["entry"]) for m in
                printed["model/printed-matrices"].data["mismatches"]}
-    # ERRATA 5's table: sign flips, H not divided by F, 150, -0.486, B = 40, C = e2
+    # errata E5's table: sign flips, H not divided by F, 150, -0.486, B = 40, C = e2
     assert {("A", "(2,1)"), ("A", "(2,2)"), ("A", "(4,1)"), ("A", "(5,4)"), ("B", "(5)"),
             ("C", "(2)")} <= entries
     assert ("A", "(4,5)") not in entries

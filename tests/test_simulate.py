@@ -27,7 +27,8 @@ def test_paper_scenarios_with_printed_gains_run_to_completion(variant, case):
     assert traj.t[-1] == pytest.approx(3.0)
     assert np.all(np.isfinite(traj.x))
     m = summarize(traj)
-    # ERRATA measured the input saturated > 99 % of the time with the printed gains; the
+    # the reproduction report measures the input saturated > 99 % of the time with the
+    # printed gains (errata E21); the
     # 90 % bound leaves room for the first 3 s only, but fails for any design that works
     assert m["saturated_fraction"] > 0.9
     assert m["max_abs_u_applied"] <= s.plant.voltage_limit

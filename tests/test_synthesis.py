@@ -1,4 +1,4 @@
-"""Gain synthesis (issue 3): verdicts computed by the solver, verified gains, negative
+"""Gain synthesis: verdicts computed by the solver, verified gains, negative
 controls, shipped gains that regenerate, and the closed loop they give."""
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ from twin.sim.metrics import summarize
 from twin.sim.simulate import simulate
 
 CASES = ("ah", "itw", "wn")
-#: Printed-V3 certificates measured by the independent prototype (min t s.t. (16) <= t I):
+#: Printed-V3 certificates of an independent implementation (min t s.t. (16) <= t I):
 #: 2.430 on the printed matrices, 52.55-52.62 on Table 1 depending on the solver coordinates.
 PAPER_V3_T_STAR = {"paper": 2.430, "table1": 52.6}
-#: Relative agreement asked of t*: the prototype's two scalings differed by 1.3e-3 (Table 1).
+#: Relative agreement asked of t*: its two scalings differed by 1.3e-3 (Table 1).
 T_STAR_RTOL = 5e-3
 #: The centre of the optimal face that Clarabel returns is reproducible to about the square
 #: root of its 1e-8 tolerance, 1e-4 relative in the solver's coordinates, on one dependency
@@ -144,8 +144,8 @@ def test_necessary_conditions_explain_the_verdicts():
     ah, wn = paper_exogenous("ah"), paper_exogenous("wn")
     printed = SynthesisParams.printed()
     blind = synthesis.necessary_conditions(ah, printed, np.array(PAPER_V3), 4000.0)
-    # ERRATA 20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (report 2.3);
-    # abs=1e-3: the report's values are printed to 3-4 digits (closed-form, no solver)
+    # errata E20 at beta = 1, varpi4 = 1: 2 tr M1 + 2 beta + 4 sqrt(c a) = 5.94 (errata E20);
+    # abs=1e-3: docs/errata.md states the values to 3-4 digits (closed-form, no solver)
     assert blind["blind_v3"]["applies"]
     assert blind["blind_v3"]["lhs"] == pytest.approx(5.9437, abs=1e-3)
     assert not blind["blind_v3"]["holds"]
@@ -190,7 +190,7 @@ def test_blmi_returns_verified_gains_on_the_default_plant(cli_gains, case):
     L = g.L_matrix
     assert not np.any(np.delete(L, 4, axis=1))
     assert np.all(np.abs(L[:, 4]) > 0.0)
-    # K_P5 below R_s = 0.6 Ω: the current loop stays stable (report §5)
+    # K_P5 below R_s = 0.6 Ω: the current loop stays stable
     assert g.K_P[4] < PlantParams().resistance
 
 
@@ -301,7 +301,7 @@ def test_shipped_gains_record_the_failing_certificate_conditions():
         cert = resolve_gains("default", case).info["certification"]
         assert cert["applicable"]
         assert cert["summary"]["lyapunov_4_vertices"]
-        # the ellipsoid-in-L(G) condition fails, by a measured factor (report §6: 8-17)
+        # the ellipsoid-in-L(G) condition fails, by a measured factor (docs/synthesis.md: 9-15)
         assert cert["summary"]["max_abs_G_rho_on_E"] > 1.0
         assert not cert["summary"]["theorem2_certificate"]
 
@@ -312,7 +312,7 @@ def test_analysis_of_given_gains_measures_the_slab_and_x2_bound():
     a = synthesis.analyse(g, s.plant, reference=s.reference, x0=s.simulation.x0)
     assert a["vertices_4"]["holds"]
     slab = a["min_slab_on_invariant_E"]["slab"]
-    assert 1.0 < slab < 100.0  # report: 14.9 for the prototype's gains
+    assert 1.0 < slab < 100.0  # docs/synthesis.md: 15.0 for the shipped ITW gains
     # ITW is the one case whose invariant ellipsoid through rho0 respects |x2| <= 30
     assert a["min_x2_bound_rho0_in_E"]["x2_bound"] <= s.reference.x2d
     assert a["min_x2_bound_rho0_in_E"]["V_rho0"] <= 1.0 + 1e-6  # rho0 in E, solver tol
@@ -335,7 +335,7 @@ def test_model_and_simulate_do_not_import_cvxpy():
 # ----------------------------------------------------------------------------------------
 # closed loop with the shipped gains (the scenarios as shipped: gains "default", ζ = 0.1)
 # ----------------------------------------------------------------------------------------
-#: Acceptance of issue 3: |y - y_d| <= 1 % of y_d over the last 20 %.
+#: Acceptance of the shipped gains: |y - y_d| <= 1 % of y_d over the last 20 %.
 TRACKING_FRACTION = 0.01
 #: RMS(σ2 - σ̂2) below 10 % of RMS(σ2) over the last 20 %; absolute 1e-3 when RMS(σ2) < 1e-2.
 ESTIMATION_RATIO = 0.1
@@ -463,7 +463,7 @@ def test_lipschitz_option_adds_the_proofs_pi_block():
 @pytest.mark.parametrize("case", [
     "ah", pytest.param("itw", marks=pytest.mark.slow), pytest.param("wn", marks=pytest.mark.slow)])
 def test_shipped_gains_meet_the_acceptance_on_the_mujoco_twin(case):
-    """Issue 4: the MuJoCo closed loop meets the same numbers as the reference engine."""
+    """The MuJoCo closed loop meets the same numbers as the reference engine."""
     pytest.importorskip("mujoco")
     s = _shipped_scenario(case)
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, engine="mujoco"))

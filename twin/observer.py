@@ -1,6 +1,6 @@
 """Deprecated import path ``twin.observer``: use ``twin.control.observer``.
 
-Kept for one release (issue 11); importing it warns (DeprecationWarning) and re-exports the
+Kept for one release; importing it warns (DeprecationWarning) and re-exports the
 public names from their new place.
 """
 

@@ -59,7 +59,9 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--plant", help="plant variant: paper, table1, consistent")
     g.add_argument("--no-gravity", action="store_true", help="switch the gravity term off")
     g.add_argument("--disturbance",
-                   help="ah, itw, wn, none, step, sine, triangle, noise (signals use the "
+                   help="ah (attenuated harmonic), itw (irregular triangular wave), wn (the "
+                        "paper's 'white noise': a decaying ~0.2 Hz oscillation), none, "
+                        "step, sine, triangle, noise (signals use the "
                         "defaults of twin.config.default_disturbance)")
     g.add_argument("--gains",
                    help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")

@@ -93,7 +93,7 @@ def _format_summary(s: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------------------
-# Rerun recording of a run (issue 5): --rerun off|save|spawn|connect, --rrd, --rerun-address
+# Rerun recording of a run: --rerun off|save|spawn|connect, --rrd, --rerun-address
 # ----------------------------------------------------------------------------------------
 def _add_rerun_options(p: argparse.ArgumentParser) -> None:
     from twin.io.recording import DEFAULT_ADDRESS, MODES  # does not load the Rerun SDK

@@ -1,4 +1,4 @@
-"""``twin synthesize``: LMI gain synthesis (issue 3) -> gains JSON and a table.
+"""``twin synthesize``: LMI gain synthesis -> gains JSON and a table.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ __all__ = [
 
 
 # ========================================================================================
-# twin synthesize (issue 3: gain synthesis). Self-contained block: parser, handler, table.
+# twin synthesize (gain synthesis). Self-contained block: parser, handler, table.
 # ========================================================================================
 def _numbers(text: str) -> tuple[float, ...]:
     try:

@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 Layer: config.
 """
@@ -40,11 +40,11 @@ class ObserverParams:
     variant
         ``"printed"``: the observer's model input is u, as in (9).
         ``"saturation-aware"``: the model input is sat(u + σ̂2) - σ̂2, i.e. the observer
-        predicts the input the plant actually receives (departure, ERRATA 14).
+        predicts the input the plant actually receives (departure, errata E14).
     aleph_sign
         ``"printed"``: the term is -ℵ̂Ψ(ε̂) as in (9), so ℵ̂ estimates -ℵ*;
         ``"consistent"``: +ℵ̂Ψ(ε̂), the sign under which ℵ̃ = ℵ̂ - ℵ* of (13) is an error
-        (ERRATA 13).
+        (errata E13).
     adaptation_rate
         ζ of (17). [-]
     adaptation_weight

@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 Matrices are stored as tuples of tuples (hashable, comparable, TOML-friendly); the plant layer
 (:mod:`twin.plant.disturbance`) realises them. Layer: config.
@@ -57,7 +57,7 @@ class ExogenousParams:
     aleph
         Optimal weight ℵ*, n_ε × n_ε.
     activation
-        Ψ applied component-wise (ERRATA 8): ``"ah"`` [tanh ε1, arctan ε2],
+        Ψ applied component-wise (errata E8): ``"ah"`` [tanh ε1, arctan ε2],
         ``"itw"`` 1/(1+e^{-0.2 ε_j}) for ε_j >= 0 and -2.5 below, ``"wn"`` tanh(0.2 ε_j),
         ``"identity"`` Ψ(ε) = ε.
     eps0
@@ -92,7 +92,7 @@ class ExogenousParams:
 def paper_exogenous(name: str, eps0: Sequence[float] | None = None) -> ExogenousParams:
     """The exogenous model of Sec. V, Model 1 (``ah``), 2 (``itw``) or 3 (``wn``).
 
-    Values as printed; ITW's garbled print read as in ERRATA 9. ``eps0`` defaults to the
+    Values as printed; ITW's garbled print read as in errata E9. ``eps0`` defaults to the
     printed initial value of each case.
     """
     _choice("disturbance.kind", name, PAPER_PRESETS)

@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 A frozen dataclass validated in ``__post_init__``; variants via :func:`dataclasses.replace` or
 :meth:`PlantParams.for_variant`. SI units throughout. Layer: config.
@@ -65,16 +65,16 @@ _PLANT_FLOAT_RULES = (
 class PlantParams:
     """Single-joint flexible manipulator with a surface-mounted PMSM, eq. (1)-(3), Table 1.
 
-    Defaults are Table 1 (ERRATA 4 for the units printed wrongly there). Three variants:
+    Defaults are Table 1 (errata E4 for the units printed wrongly there). Three variants:
 
     ``paper``
         The numeric A, B, C printed in Sec. V, used exactly as printed (not a mechanical
-        system; ERRATA 5). Only ``link_mass``, ``link_com``, ``gravity_accel`` (for the
+        system; errata E5). Only ``link_mass``, ``link_com``, ``gravity_accel`` (for the
         gravity amplitude Mgl) and ``voltage_limit`` are read.
     ``table1``
         A, B, C derived from eq. (3) with these values. Table 1's link (M = 19.39 kg at
         l = 1.56 m) is inconsistent with F = 0.023 kg m^2 and too heavy for the motor
-        (ERRATA 6); this variant keeps it as printed.
+        (errata E6); this variant keeps it as printed.
     ``consistent`` (default)
         Eq. (3) with Table 1's motor, spring, friction and link inertia F, but the link is a
         uniform slender rod of mass 0.1 kg whose inertia about the joint is F: length
@@ -97,11 +97,14 @@ class PlantParams:
     pole_pairs
         Number of pole pairs l_p. [-]
     flux_linkage
-        Rotor flux linkage ψ. [Wb]
+        Rotor flux linkage ψ. The motor torque is l_p·ψ·i_q as in eq. (1), without the
+        3/2 factor of the amplitude-invariant dq transform of most datasheets and drive tools:
+        a datasheet's ψ is used as it is, its R_s and L_s divided by 1.5
+        (docs/conventions.md). [Wb]
     resistance
-        Stator resistance R_s. [Ω]
+        Stator resistance R_s, in that convention (a datasheet's value / 1.5). [Ω]
     inductance
-        Stator inductance L_s. [H]
+        Stator inductance L_s, in that convention (a datasheet's value / 1.5). [H]
     link_mass
         Link and load mass M. [kg]
     link_com

@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access, Sec. V; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 :class:`SimulationParams` (time grid, engine, initial state) and :class:`Scenario`, the value
 the loop receives. Frozen dataclasses validated in ``__post_init__``; variants via

@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 Read by :mod:`twin.control.synthesis`; frozen dataclasses validated in ``__post_init__``.
 Layer: config.
@@ -71,7 +71,7 @@ class CertificationParams:
     var_max
         Upper bound on P1, P2 (solver coordinates), 1e4: keeps the search set compact so an
         infeasible request ends ``optimal`` with t > 0 instead of drifting to
-        ``optimal_inaccurate`` (measured in the prototype).
+        ``optimal_inaccurate`` (measured while the analysis was developed).
     """
 
     beta: float = 0.5
@@ -92,8 +92,8 @@ class CertificationParams:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SynthesisParams:
-    """Every constant of LMI (16), (29), (30) and of the solve (ERRATA 17: the paper leaves
-    most unspecified). Defaults are the working design of the synthesis report (§8);
+    """Every constant of LMI (16), (29), (30) and of the solve (errata E17: the paper leaves
+    most unspecified). Defaults are the working design of docs/synthesis.md;
     :meth:`printed` gives the faithful reading of the paper.
 
     Attributes
@@ -104,7 +104,7 @@ class SynthesisParams:
         for every case, the paper prints no other); ``"v3"``: V3 fixed to :attr:`v3`.
     beta
         Decay rate β in Φ11 = sym(…) + β Q1 and Φ22 = sym(…) + β P2. Printed: 1 (the "+Q1",
-        "+P2" of (16), ERRATA 19). Default 0.5: at β = 1 a necessary condition of (16) fails
+        "+P2" of (16), errata E19). Default 0.5: at β = 1 a necessary condition of (16) fails
         for WN for every V3 (twin.control.synthesis.necessary_conditions). [1/s]
     varpi
         (ϖ1, ϖ2, ϖ3). None: the printed values of the case (AH 0.8, 0.8, 0.8; ITW 1, 1, 1;
@@ -120,7 +120,7 @@ class SynthesisParams:
         ℵ̄ = aleph_bar·I. None: ‖ℵ*‖₂², the bound of ℵ*ℵ*ᵀ that the proof uses.
     vertex_weights
         None (default): one LMI per saturation vertex (ϑ_i are unknown state-dependent
-        weights, ERRATA 17). A pair (ϑ1, ϑ2): the literal "known constants" reading, one
+        weights, errata E17). A pair (ϑ1, ϑ2): the literal "known constants" reading, one
         LMI with those weights.
     cbar
         Column weighted by ϖ1 in (16): ``"paper"`` = C̄ (input y_d, raw coordinates);
@@ -130,7 +130,7 @@ class SynthesisParams:
         others ``error`` gains.
     structured_L
         V3 restricted to its 5th column (default True), the only one that enters the exact
-        observer error dynamics (ERRATA 12); False: a full n_ε × 6 V3.
+        observer error dynamics (errata E12); False: a full n_ε × 6 V3.
     v3
         V3 for mode ``v3`` (n_ε rows of 6), in physical units.
     lipschitz_lambda
@@ -147,13 +147,13 @@ class SynthesisParams:
         the gain bounds and keep P2⁻¹ (hence L = P2⁻¹V3) bounded.
     margin
         Strictness margin of (16): LMI <= -margin·I; 1e-6 = 100x Clarabel's 1e-8
-        tolerance (FACTS: strict LMIs need a margin above the solver tolerance).
+        tolerance (strict LMIs need a margin above the solver tolerance).
     scaling
         Solver coordinates χ = T χ̄ (an exact congruence): ``"balance"`` (default, scipy
         ``matrix_balance`` of [A*, B*, C*]), ``"physical"`` (T = [5 rad, 25 rad/s, 5 rad,
-        25 rad/s, 20 A, 20 rad·s]) or ``"none"``. FACTS: physical units can give
-        inaccurate solves; the balanced scaling is the prototype's, measured to end
-        ``optimal`` for every case.
+        25 rad/s, 20 A, 20 rad·s]) or ``"none"``. Physical units can give
+        inaccurate solves; the balanced scaling was measured to end ``optimal`` for
+        every case.
     max_iter
         Alternating steps allowed in ``blmi`` mode (default 30).
     stall_tol
@@ -163,11 +163,11 @@ class SynthesisParams:
         Set conditions of Theorem 2 imposed on the synthesis, any of ``"29"`` (|y| <= y_bound
         on E; in error coordinates |y - r|), ``"30"`` (|x2| <= x_2d on E), ``"ellipsoid"``
         (E inside L(G), the validity condition of the polytopic model the paper never
-        imposes, ERRATA 16) and ``"rho0"`` (ρ(0) in E). Default none: the report measured
+        imposes, errata E16) and ``"rho0"`` (ρ(0) in E). Default none: docs/synthesis.md measures
         them infeasible together with (16) on the default plant.
     level
         π of E = {ρᵀP*ρ <= π} for the imposed conditions; fixed, so they stay LMIs
-        (ERRATA 19). None: Theorem 2's ϖ1²ū² + ϖ2² + ϖ3² with κ := 0 (κ is infinite as
+        (errata E19). None: Theorem 2's ϖ1²ū² + ϖ2² + ϖ3² with κ := 0 (κ is infinite as
         printed), ū = y_d (cbar paper), s (ramp) or 0 (none).
     y_bound
         Bound of (29); None: the reference's y_d. [rad]

@@ -239,8 +239,8 @@ def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
                        poles=OBSERVER_POLES) -> Gains:
     """The LQR's K (error coordinates) plus an observer L placing eig(M1 + L B* M2) at ``poles``.
 
-    A working DOBC design without synthesis (ERRATA: "an LQR-designed K with a non-blind
-    observer ... tracks" on the default plant); used by tests and ``twin bench``. Only L's
+    A working DOBC design without synthesis (an LQR-designed K with a non-blind
+    observer tracks on the default plant); used by tests and ``twin bench``. Only L's
     5th column is nonzero (the only one that enters L B*).
     """
     from scipy.signal import place_poles

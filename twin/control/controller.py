@@ -1,7 +1,7 @@
 """Composite anti-disturbance controller (10), sampled, with its observer and integrator.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (6), (9), (10), (17);
-readings per ``paper/ERRATA.md`` items 10-15.
+Source: Zhou, Lin, Yi, IEEE Access, eq. (6), (9), (10), (17);
+readings per ``docs/errata.md``, errata E10-E15.
 
 At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid), the observer
 (:mod:`twin.control.observer`) and the adaptive weight, and outputs
@@ -229,7 +229,7 @@ def build_dobc_sample(jit=None):
         w = u
         if co.aware > 0.0:
             # Departs from (9) as printed: the model input is the input the plant receives,
-            # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (ERRATA 14).
+            # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (errata E14).
             s = u + sigma_hat
             if s > co.limit:
                 s = co.limit

@@ -1,8 +1,8 @@
 """Controller and observer gains as an immutable value: printed gains, JSON round trip.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (10) and Sec. V.
-K = [K_P, K_I] (K_P on x, K_I on ∫e; ERRATA 15), L is n_ε × 6 (ERRATA 11), G1 is 1 × 6
-(ERRATA 16). Gains carry the exogenous design model (M1, M2, Ψ) the observer is built on,
+Source: Zhou, Lin, Yi, IEEE Access, eq. (10) and Sec. V.
+K = [K_P, K_I] (K_P on x, K_I on ∫e; errata E15), L is n_ε × 6 (errata E11), G1 is 1 × 6
+(errata E16). Gains carry the exogenous design model (M1, M2, Ψ) the observer is built on,
 because L only makes sense with it.
 """
 
@@ -156,7 +156,7 @@ _PRINTED = {
     },
 }
 
-#: The V3 "preselected" for Model 1 (AH), Sec. V; its 5th column is zero (ERRATA 18).
+#: The V3 "preselected" for Model 1 (AH), Sec. V; its 5th column is zero (errata E18).
 PAPER_V3 = ((0.0, 1.3547, 11.2113, 45.1257, 0.0, 0.0),
             (0.0, 0.0325, -43.4435, -30.2578, 0.0, 0.0))
 

@@ -1,14 +1,14 @@
 """Disturbance observer (9) with the adaptive law (17), sampled.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (9), (13), (17); readings
-per ``paper/ERRATA.md`` items 11-14. With the ERRATA reading ε̂ = ξ - L χ̄, (9) is
+Source: Zhou, Lin, Yi, IEEE Access, eq. (9), (13), (17); readings
+per ``docs/errata.md``, errata E11-E14. With the reading ε̂ = ξ - L χ̄ (errata E11), (9) is
 
     ξ'  = (M1 + L B* M2)(ξ - L χ̄) + L (A* χ̄ + B* w + C* h(χ̄) + C̄ y_d) + s ℵ̂ Ψ(ε̂),
     σ̂2 = M2 ε̂,
 
 with w = u as printed (``printed``) or w = sat(u + σ̂2) - σ̂2 (``saturation-aware``,
-ERRATA 14), and s = -1 as printed or s = +1 (``consistent`` sign, under which ℵ̂ estimates
-+ℵ*; ERRATA 13). Along the plant ẋ = A x + B v + C h this is exactly (ERRATA 12)
+errata E14), and s = -1 as printed or s = +1 (``consistent`` sign, under which ℵ̂ estimates
++ℵ*; errata E13). Along the plant ẋ = A x + B v + C h this is exactly (errata E12)
 
     ε̂'  = (M1 + L B* M2) ε̂ + L B* (w - v) + s ℵ̂ Ψ(ε̂),
     ℵ̂'  = ζ P2 ε̂ Ψ(ε̂)^T - ‖ε̂‖ ℵ̂.                                       eq. (17)
@@ -93,7 +93,7 @@ def build_observer_step(jit=None):
             p2e *= zeta
             al_i = aleph_hat[i]
             for j in range(n):
-                # eq. (17): ℵ̂' = ζ P2 ε̂ Ψ(ε̂)^T - ‖ε̂‖ ℵ̂ (ERRATA 13: σ^T read as Ψ^T)
+                # eq. (17): ℵ̂' = ζ P2 ε̂ Ψ(ε̂)^T - ‖ε̂‖ ℵ̂ (errata E13: σ^T read as Ψ^T)
                 al_i[j] += T * (p2e * work[j] - norm * al_i[j])
         for i in range(n):
             eps_hat[i] = work[n + i]
@@ -110,7 +110,7 @@ def observer_error_rhs(eps_hat: np.ndarray, aleph_hat: np.ndarray, w: float, v: 
                        aleph_sign: float) -> np.ndarray:
     """Continuous-time ε̂' = (M1 + L B* M2) ε̂ + L B* (w - v) + aleph_sign·ℵ̂ Ψ(ε̂).
 
-    The exact consequence of (9) along the plant (ERRATA 12); ``aleph_sign`` is -1 for the
+    The exact consequence of (9) along the plant (errata E12); ``aleph_sign`` is -1 for the
     printed (9). Used by tests as the continuous reference of the sampled observer.
     """
     Fo = M1 + np.outer(LB, M2)

@@ -5,7 +5,7 @@ The only module importing ``rerun``; it does so inside the functions that need i
 
 One run is one explicit :class:`rerun.RecordingStream` (application ``"twin"``) on a
 ``sim_time`` timeline (a duration). Entity paths mirror the model of Zhou, Lin, Yi (IEEE
-Access, shared ``paper/paper.md``), plant (4), observer (9), controller (10), law (17):
+Access), plant (4), observer (9), controller (10), law (17):
 
 =================================  ===================================================
 ``link/q``, ``link/q_dot``         x1, x2 [rad, rad/s]

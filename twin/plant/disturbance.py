@@ -1,7 +1,7 @@
 """Disturbances σ2(t): the exogenous model (5) with the paper's presets, and plain signals.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (5) and Sec. V; the
-presets' activations follow ``paper/ERRATA.md`` items 7-9.
+Source: Zhou, Lin, Yi, IEEE Access, eq. (5) and Sec. V; the
+presets' activations follow ``docs/errata.md``, errata E7-E9.
 
 The disturbance is exogenous (it does not depend on the plant), so a run realises it once
 on the physics time grid before the loop (:func:`realize`), with an accurate integrator,
@@ -41,7 +41,7 @@ __all__ = [
 #: Integer codes of the activations, shared with the compiled control path.
 ACTIVATION_CODES = {"identity": 0, "ah": 1, "itw": 2, "wn": 3}
 
-#: ITW activation, eq. (5) Model 2 as read in ERRATA 8: slope of the logistic branch and the
+#: ITW activation, eq. (5) Model 2 as read in errata E8: slope of the logistic branch and the
 #: constant of the negative branch.
 ITW_SLOPE = 0.2
 ITW_NEGATIVE = -2.5
@@ -57,7 +57,7 @@ _ATOL = 1e-12
 def activation_scalar(code: int, j: int, e: float) -> float:
     """Component ``j`` of the activation Ψ with integer ``code`` at the value ``e``.
 
-    Implements the activations of Sec. V read as in ERRATA 8 (component-wise on ε):
+    Implements the activations of Sec. V read as in errata E8 (component-wise on ε):
     AH Ψ = [tanh ε1, arctan ε2]; ITW Ψ_j = 1/(1 + e^{-0.2 ε_j}) for ε_j >= 0, -2.5 below;
     WN Ψ_j = tanh(0.2 ε_j); identity Ψ_j = ε_j. Plain float code (shared with the compiled path).
     """

@@ -1,7 +1,7 @@
 """Plant model: eq. (1)-(4) and the extended system (7). Pure math, no I/O.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``); readings of misprints follow
-``paper/ERRATA.md``. State x = [x1, x2, x3, x4, x5] = [q, q̇, q_m, q̇_m, i_q]
+Source: Zhou, Lin, Yi, IEEE Access; readings of misprints follow
+``docs/errata.md``. State x = [x1, x2, x3, x4, x5] = [q, q̇, q_m, q̇_m, i_q]
 [rad, rad/s, rad, rad/s, A]; the plant input is the saturated q-axis voltage
 v = sat(u_q + σ2) [V].
 
@@ -46,7 +46,7 @@ def saturate(w: float, limit: float = 1.0) -> float:
     """Saturation sat(w) = sign(w)·min{limit, |w|}.
 
     Implements the sat() of eq. (1) with the absolute value the print lacks and a
-    configurable limit (ERRATA 2; the paper's limit is 1).
+    configurable limit (errata E2; the paper's limit is 1).
     """
     if w > limit:
         return limit
@@ -62,7 +62,7 @@ def _frozen(a) -> np.ndarray:
 
 
 def derived_matrices(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A, B, C of (4) derived symbolically from eq. (3) (ERRATA 3).
+    """A, B, C of (4) derived symbolically from eq. (3) (errata E3).
 
     Returns
     -------
@@ -78,18 +78,18 @@ def derived_matrices(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
     kt, R, L = p.torque_constant, p.resistance, p.inductance
     A = np.array([
         [0.0, 1.0, 0.0, 0.0, 0.0],
-        [-K / F, -H / F, K / F, 0.0, 0.0],  # eq. (3), restoring spring sign (ERRATA 1)
+        [-K / F, -H / F, K / F, 0.0, 0.0],  # eq. (3), restoring spring sign (errata E1)
         [0.0, 0.0, 0.0, 1.0, 0.0],
         [K / J, 0.0, -K / J, 0.0, kt / J],
         [0.0, 0.0, 0.0, -kt / L, -R / L],  # Departs from (4) as printed: -l_p ψ/L, not -l_p ψ
     ])
     B = np.array([0.0, 0.0, 0.0, 0.0, 1.0 / L])
-    C = np.array([0.0, 1.0 / F, 0.0, 0.0, 0.0])  # Departs from (4) as printed: 1/F (ERRATA 3)
+    C = np.array([0.0, 1.0 / F, 0.0, 0.0, 0.0])  # Departs from (4) as printed: 1/F (errata E3)
     return A, B, C
 
 
 def paper_matrices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The numeric A, B, C printed in Sec. V, digit for digit (ERRATA 5).
+    """The numeric A, B, C printed in Sec. V, digit for digit (errata E5).
 
     They are not the matrices eq. (3) gives with Table 1 (signs, -0.047, 150, -0.486, 40,
     C = e2); kept for reproduction only.
@@ -174,7 +174,7 @@ def state_derivative(plant: Plant, x: np.ndarray, v: float) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class ExtendedSystem:
-    """Extended system (7) with χ̄ = [x; ∫e], e = y - y_d (ERRATA 10).
+    """Extended system (7) with χ̄ = [x; ∫e], e = y - y_d (errata E10).
 
     Attributes
     ----------

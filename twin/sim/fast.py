@@ -1,6 +1,6 @@
 """Compiled closed loop: :func:`twin.sim.simulate.simulate` without Python per step, and batches.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): the loop runs the plant (4)
+Source: Zhou, Lin, Yi, IEEE Access: the loop runs the plant (4)
 (reference engine) or MuJoCo with the PMSM q-axis equation (3), the disturbance (5), the
 observer (9), the controller (10) and the adaptive law (17) — all built from the same
 restricted-style sources as the Python oracles (see :mod:`twin.sim.kernels`); the timing contract
@@ -28,10 +28,10 @@ controllers, the ``dcmotor`` engine, the dq electrical model and caller-built en
 room in ``userdata`` run on the Python path, with the reason in
 ``trajectory.extras["path_reason"]``.
 
-Length (about 700 lines, above the ~600 of STYLE.md): one concept, the compiled driver, in
-four sections (kernel timing, scenario preparation, single runs, batches) that share the
-buffer packing and the segment loop of both engines; splitting them would export those
-internals between modules.
+Length (about 700 lines, past the ~600 at which a module is usually two concepts): one
+concept, the compiled driver, in four sections (kernel timing, scenario preparation, single
+runs, batches) that share the buffer packing and the segment loop of both engines; splitting
+them would export those internals between modules.
 """
 
 from __future__ import annotations

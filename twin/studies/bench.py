@@ -12,7 +12,7 @@ pass; the report keeps the medians, the best runs and every sample. Rows:
     repeat (the two ran seconds apart, so a change of machine load hits both) and reported
     as the median over repeats; the ratio of the medians and of the best runs are kept too.
 ``bare mj_step (Python loop)``
-    ``n`` Python calls of ``mj_step`` (the anchor in FACTS.md).
+    ``n`` Python calls of ``mj_step`` (the limit every other row is compared with).
 ``mujoco closed loop, python`` / ``compiled``
     :func:`twin.sim.simulate.simulate` on the MuJoCo engine, ``fast=False`` / ``fast=True``; the
     loop's wall time (setup and JIT excluded) per physics step.
@@ -64,7 +64,7 @@ from twin.errors import ConfigError, TwinError
 
 __all__ = ["BenchConfig", "format_report", "run_bench"]
 
-#: Acceptance levels of issue 7 (reported in bench.json, not enforced).
+#: Acceptance levels (reported in bench.json, not enforced).
 ACCEPT_MUJOCO_RATIO = 0.8  # compiled MuJoCo closed loop / bare mj_step throughput
 ACCEPT_BATCH_MSTEPS = 5.0  # reference batch, N = 1000, one core [M scenario-steps/s]
 

@@ -1,6 +1,6 @@
 """Cross-check of the engines: reference vs MuJoCo vs MuJoCo's dcmotor, open and closed loop.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``): plant (1)-(4), controller
+Source: Zhou, Lin, Yi, IEEE Access: plant (1)-(4), controller
 (9), (10), (17). The reference engine (:mod:`twin.plant.engines.reference`) is exact for the linear
 part of (4), so it is the oracle; the MuJoCo engines (:mod:`twin.plant.engines.mujoco`) must agree
 with it within tolerances that each have a stated reason (:func:`tolerances`).
@@ -77,9 +77,9 @@ PAIRS = (
     ("mujoco", "mujoco-dq", "reduction"),
 )
 
-#: Issue 4 acceptance: max |Δq| at dt = 1e-4 s. [rad]
+#: Acceptance of the MuJoCo engine: max |Δq| at dt = 1e-4 s. [rad]
 POSITION_TOLERANCE = 1e-3
-#: Issue 4 acceptance: max |Δi_q| as a fraction of max |i_q| (also used for u). [-]
+#: Acceptance of the MuJoCo engine: max |Δi_q| as a fraction of max |i_q| (also used for u). [-]
 RELATIVE_TOLERANCE = 0.01
 #: Chirp band of the open-loop case. [Hz]
 CHIRP_BAND = (0.2, 5.0)
@@ -210,7 +210,7 @@ def rotor_acceleration(plant: Plant, x: np.ndarray) -> np.ndarray:
 def tolerances(kind: str, plant: Plant, dt: float, base: Run) -> dict[str, dict[str, Any]]:
     """Tolerance of each channel for a pair of engines, with the reason for its size.
 
-    ``acceptance`` (reference vs mujoco): issue 4's numbers, max |Δq|, |Δq_m| <= 1e-3 rad and
+    ``acceptance`` (reference vs mujoco): the engine's acceptance, max |Δq|, |Δq_m| <= 1e-3 rad and
     max |Δi_q| <= 1 % of max |i_q|; velocities ω_max·1e-3 rad/s (a position error δ on a mode
     of frequency ω is a velocity error ω δ; ω_max from :func:`mechanical_frequency`); u 1 % of
     max |u| (u is a linear map of the measured states, the same relative standard as i_q).
@@ -230,7 +230,7 @@ def tolerances(kind: str, plant: Plant, dt: float, base: Run) -> dict[str, dict[
     omega = mechanical_frequency(plant)
     i_max = float(np.max(np.abs(base.x[:, 4])))
     u_max = float(np.max(np.abs(base.u)))
-    pos = f"issue 4 acceptance, {POSITION_TOLERANCE:g} rad"
+    pos = f"acceptance of the MuJoCo engine, {POSITION_TOLERANCE:g} rad"
     vel = (f"omega_max·{POSITION_TOLERANCE:g} rad with omega_max = {omega:.4g} rad/s, the "
            "fastest mechanical mode")
     out = {
@@ -239,7 +239,7 @@ def tolerances(kind: str, plant: Plant, dt: float, base: Run) -> dict[str, dict[
         "q_m": {"value": POSITION_TOLERANCE, "reason": pos},
         "q_m_dot": {"value": omega * POSITION_TOLERANCE, "reason": vel},
         "i_q": {"value": RELATIVE_TOLERANCE * i_max,
-                "reason": f"issue 4 acceptance, 1 % of max |i_q| = {i_max:.4g} A"},
+                "reason": f"acceptance of the MuJoCo engine, 1 % of max |i_q| = {i_max:.4g} A"},
         "u": {"value": RELATIVE_TOLERANCE * u_max,
               "reason": f"1 % of max |u| = {u_max:.4g} V (u is linear in the states)"},
     }

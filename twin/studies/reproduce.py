@@ -1,7 +1,7 @@
 """Reproduction audit: every printed claim of the paper, with a verdict computed here.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``) Table 1, eq. (4), (9), (16),
-(29)-(30), Sec. V; the readings of ``paper/ERRATA.md``.
+Source: Zhou, Lin, Yi, IEEE Access Table 1, eq. (4), (9), (16),
+(29)-(30), Sec. V; the readings of ``docs/errata.md``.
 
 :func:`reproduce` runs the model audit (printed matrices vs Table 1, physical consistency),
 the gain audit (printed K, L, G1: eigenvalues, observer blindness, LMI (16)), and the
@@ -139,7 +139,7 @@ _ENTRY_NAMES = {"A": "A", "B": "B", "C": "C"}
 
 def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
                 table1: PlantParams | None = None, y_d: float = 25.0) -> list[Claim]:
-    """Printed A, B, C vs eq. (3) with Table 1, and Table 1's physical consistency (ERRATA 5-6)."""
+    """Printed A, B, C vs eq. (3) with Table 1, and Table 1's consistency (errata E5-E6)."""
     printed = paper_matrices() if printed is None else printed
     p = PlantParams.table1() if table1 is None else table1
     derived = derived_matrices(p)
@@ -159,7 +159,7 @@ def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = N
         measured=(f"{len(mismatches)} entries differ: {listing}" if mismatches
                   else "all entries agree"),
         verdict=_verdict(not mismatches),
-        reason=("printed matrices are not eq. (3) with Table 1 (ERRATA 5)" if mismatches
+        reason=("printed matrices are not eq. (3) with Table 1 (docs/errata.md#e5)" if mismatches
                 else f"every entry within {PRINT_RTOL:g} relative"),
         data={"mismatches": mismatches},
     )]
@@ -190,7 +190,7 @@ def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = N
                    f"of inertia F = {p.link_inertia:g} kg·m²."),
         measured=f"M·l² = {_fmt(point)} kg·m² against F = {_fmt(p.link_inertia)} kg·m²",
         verdict=_verdict(point <= p.link_inertia * (1 + PRINT_RTOL)),
-        reason="the parallel-axis theorem needs F >= M·l² (ERRATA 6)",
+        reason="the parallel-axis theorem needs F >= M·l² (docs/errata.md#e6)",
         data={"M_l2": point, "F": p.link_inertia},
     ))
     hold = p.link_mass * p.gravity_accel * p.link_com * abs(math.sin(y_d))
@@ -203,7 +203,7 @@ def model_audit(*, printed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = N
                   f"motor torque l_p·ψ·u_max/R_s = {_fmt(stall)} N·m (amplitude M·g·l = "
                   f"{_fmt(p.link_mass * p.gravity_accel * p.link_com)} N·m)"),
         verdict=_verdict(hold <= stall),
-        reason="the motor must supply the gravity torque at the target (ERRATA 6)",
+        reason="the motor must supply the gravity torque at the target (docs/errata.md#e6)",
         data={"hold_torque": hold, "stall_torque": stall},
     ))
     return claims
@@ -247,7 +247,7 @@ def gain_audit(case: str, gains: Gains | None = None,
                         f"matrices, {_fmt(tb['max_re_AK'])} on Table 1's"),
               verdict=_verdict(pa["max_re_AK"] < -STABLE_TOL),
               reason=("judged on the printed matrices (the paper's own model); Table 1's "
-                      "shown for reference"),
+                      "shown for reference; docs/errata.md#e21"),
               data=rows),
         Claim(id=f"gains/{case}/observer-sees-disturbance", section="gains",
               statement=(f"Sec. V, {case.upper()}: the DO (9) with the printed L estimates σ2 "
@@ -256,7 +256,7 @@ def gain_audit(case: str, gains: Gains | None = None,
                         f"{np.round(tb['LB'], 12).tolist()} (Table 1)"),
               verdict=_verdict(any(abs(v) > 0 for v in pa["LB"] + tb["LB"])),
               reason=("with L·B* = 0 the estimate obeys ε̂' = M1 ε̂ - ℵ̂Ψ(ε̂) from ε̂(0) = 0: "
-                      "σ̂2 ≡ 0, the observer is blind (ERRATA 12)"
+                      "σ̂2 ≡ 0, the observer is blind (docs/errata.md#e12)"
                       if not any(abs(v) > 0 for v in pa["LB"] + tb["LB"])
                       else "L·B* ≠ 0: the innovation reaches the estimate"),
               data={"LB_paper": pa["LB"], "LB_table1": tb["LB"]}),
@@ -269,7 +269,8 @@ def gain_audit(case: str, gains: Gains | None = None,
             measured=(f"max Re eig(A*+B*G1) = {_fmt(pa['max_re_AG1'])} (printed matrices), "
                       f"{_fmt(tb['max_re_AG1'])} (Table 1)"),
             verdict=_verdict(pa["max_re_AG1"] < -STABLE_TOL),
-            reason="vertex 2 of (16) contains sym(A* Q1 + B* V2) + Q1 < 0, i.e. A*+B*G1 Hurwitz",
+            reason=("vertex 2 of (16) contains sym(A* Q1 + B* V2) + Q1 < 0, i.e. A*+B*G1 "
+                    "Hurwitz; docs/errata.md#e21"),
             data={"paper": pa["max_re_AG1"], "table1": tb["max_re_AG1"]}))
     if synthesis_checks is not None:
         claims.extend(synthesis_checks(case, g))
@@ -405,7 +406,8 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                 verdict=_verdict(n_track > 0),
                 reason=(f"criterion |y - y_d| <= {100 * TRACKING_BAND:g} % of y_d over the last "
                         "20 %; runs as printed: step y_d, observer input u, printed plant "
-                        "and Table 1's, gravity as printed and off"),
+                        "and Table 1's, gravity as printed and off; docs/errata.md#e21, "
+                        "#e22"),
                 data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in printed}))
             ok_x2 = [not r.diverged and r.metrics.get("max_abs_x2", math.inf) <= x2d
                      for r in printed]
@@ -429,7 +431,8 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                 verdict=_verdict(n_est > 0),
                 reason=(f"criterion RMS(σ2-σ̂2) < {ESTIMATION_RATIO:g}·RMS(σ2) over the last "
                         f"20 % (< {ESTIMATION_ABSOLUTE:g} V once RMS(σ2) < "
-                        f"{DECAYED_SIGMA_RMS:g} V)"),
+                        f"{DECAYED_SIGMA_RMS:g} V); the printed L is blind, "
+                        "docs/errata.md#e12"),
                 data={}))
             if case == "itw":
                 paper_runs = [r for r in printed if r.spec.plant == "paper" and r.spec.gravity]
@@ -461,7 +464,7 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                 verdict=_verdict(n_track == len(design)),
                 reason=("with the documented departures: V3 free in (16), error "
                         "coordinates, ramp reference, saturation-aware observer; on both "
-                        "engines"),
+                        "engines; docs/errata.md#e14, #e18, #e22, #e23"),
                 data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in design}))
     return claims
 
@@ -524,7 +527,7 @@ def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
                     for k, v in verdicts.items()),
                 verdict=_verdict(feasible),
                 reason=("(16) with V3 fixed is an LMI; min t > 0 means no Q1, P2, V1, V2 "
-                        "exist (the printed V3 makes V3 B* = 0, ERRATA 18-20)"),
+                        "exist (the printed V3 makes V3 B* = 0; docs/errata.md#e18 to #e20)"),
                 data=verdicts))
         else:
             out.append(Claim(
@@ -580,7 +583,8 @@ def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
             verdict=_verdict(bool(summ.get("theorem2_certificate"))),
             reason=("full certificate = 4 vertices + E in L(G) + ρ0 in E; with G = [G1, M2] "
                     "it needs |M2 ε0| <= 1 (Cauchy-Schwarz), but |M2 ε0| = "
-                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g}"),
+                    f"{abs(float(np.dot(s.disturbance.M2, s.disturbance.eps0))):.3g} "
+                    "(docs/errata.md#e16)"),
             data=_jsonable(a.get("summary", {}))))
         return out
 

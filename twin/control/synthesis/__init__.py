@@ -5,7 +5,7 @@ imports cvxpy.
 
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
-Access, Sec. III-V; readings per the project's ``docs/errata.md`` items 10-20.
+Access, Sec. III-V; readings per the project's ``docs/errata.md``, errata E10-E20.
 Symbols: χ̄ = [x; ∫e] (6), ρ = [χ̄; e_ε] (6 + n_ε), K = [K_P, K_I] = V1 Q1⁻¹, L = P2⁻¹ V3,
 G1 = V2 Q1⁻¹, P1 = Q1⁻¹.
 
@@ -23,11 +23,11 @@ LMI (16), one per saturation vertex i, blocks (6, n_ε, 1, 1, 1, n_ε)::
     Φ12 = B* M2 + (V3 B* Ξ_i⁻ (V2 - V1))ᵀ,     vertex 1: Ξ = 1, Ξ⁻ = 0; vertex 2: Ξ = 0, Ξ⁻ = 1.
 
 Departures from (16) as printed, each a parameter of :class:`twin.config.SynthesisParams`:
-row 1 column 4 is C* (printed V3 C*, dimensionally wrong, ERRATA 19); ϑ_i read as vertex
-weights, one LMI per vertex (ERRATA 17); the "+Q1", "+P2" decay made β; the ϖ1 column c̄ is
+row 1 column 4 is C* (printed V3 C*, dimensionally wrong, errata E19); ϑ_i read as vertex
+weights, one LMI per vertex (errata E17); the "+Q1", "+P2" decay made β; the ϖ1 column c̄ is
 C̄ (printed), 0 or the ramp column of error coordinates; V3 may be fixed (printed), given, or
 free (the bilinear problem, solved by alternating convex steps). The solve runs in scaled
-coordinates χ̄ = T χ̄_s (an exact congruence; FACTS: physical units can give inaccurate solves).
+coordinates χ̄ = T χ̄_s (an exact congruence; physical units can give inaccurate solves).
 
 Claims. A result of :func:`synthesize` is "(16)-verified": numpy finds every vertex matrix of
 (16) negative definite and A* + B*K, A* + B*G1, M1 + L B* M2 Hurwitz with the returned

@@ -1,7 +1,7 @@
 """Certification analysis of given gains: invariant ellipsoids, L(G) and ρ0 (Theorem 2).
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 Measures, for fixed gains, how far the polytopic model of (16) is valid (max |Gρ| on an
 invariant ellipsoid) under the scalings of :data:`ANALYSIS_SCALINGS`.

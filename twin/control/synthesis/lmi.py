@@ -1,7 +1,7 @@
 """The LMIs: (16) per saturation vertex, the set conditions (29), (30), E in L(G), ρ0 in E.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 Built as cvxpy expressions (``lib=cp``) or, for the numpy re-check, as arrays (``lib=np``).
 """
@@ -58,7 +58,7 @@ def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=
     if xim != 0.0:
         Phi12 = Phi12 + (xim * V3B @ (V2 - V1)).T
     rows = [
-        # Departs from (16) as printed: row 1, column 4 is C*, not V3 C* (ERRATA 19)
+        # Departs from (16) as printed: row 1, column 4 is C*, not V3 C* (errata E19)
         [Phi11, Phi12, cbar, C, Z((6, 1)), Z((6, n))],
         [Phi12.T, Phi22, Z((n, 1)), Z((n, 1)), V3C, P2],
         [cbar.T, Z((1, n)), -(w1**2) * np.eye(1), Z((1, 1)), Z((1, 1)), Z((1, n))],
@@ -90,7 +90,7 @@ def set_condition_constraints(d: ProblemData, Q1, P2, V2, conditions) -> list:
     - (29): [[Q1, Q1 D*ᵀ], [D* Q1, y_b²/π]] ⪰ 0, i.e. |D* χ̄| <= y_b on E;
     - (30): the same with N = [0, 1, 0, 0, 0, 0] and x_2d;
     - E in L(G): [[1/π, V2, G2], [V2ᵀ, Q1, 0], [G2ᵀ, 0, P2]] ⪰ 0 with G2 = g·M2, i.e.
-      π (G1 Q1 G1ᵀ + G2 P2⁻¹ G2ᵀ) <= 1 (ERRATA 16: needed by (11), never imposed);
+      π (G1 Q1 G1ᵀ + G2 P2⁻¹ G2ᵀ) <= 1 (errata E16: needed by (11), never imposed);
     - ρ0 in E: [[π - e0ᵀP2e0, χ0ᵀ], [χ0, Q1]] ⪰ 0.
     """
     out = []

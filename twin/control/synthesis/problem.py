@@ -1,7 +1,7 @@
 """Problem data of the synthesis: the extended system, scalings, vertices, pre-checks.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 :class:`ProblemData` gathers the matrices of (16) in solver coordinates (χ̄ = T χ̄_s);
 :func:`necessary_conditions` are the pre-checks of (16). The tolerances and constants shared by
@@ -65,11 +65,11 @@ V3_REGULARISATION = 1e-3
 #: ρ0 in E: the solver satisfies them to its 1e-8 tolerance on entries of size <= 1e2.
 SET_TOLERANCE = 1e-6
 #: Typical sizes [5 rad, 25 rad/s, 5 rad, 25 rad/s, 20 A, 20 rad·s] of χ̄ (x5 in units of the
-#: back-EMF current, so row 5 of A* is ~2400): the prototype's scaling for the analysis.
+#: back-EMF current, so row 5 of A* is ~2400): the analysis's first scaling.
 T_PHYSICAL = (5.0, 25.0, 5.0, 25.0, 20.0, 20.0)
 #: Scalings tried in turn by :func:`analyse` until one returns ``optimal``: the analysis LMIs
 #: are exact congruences of each other under these, but Clarabel's accuracy is not invariant
-#: (the prototype found single scalings ending ``optimal_inaccurate`` for some cases).
+#: (single scalings were measured to end ``optimal_inaccurate`` for some cases).
 ANALYSIS_SCALINGS = (T_PHYSICAL, (25.0, 25.0, 25.0, 25.0, 20.0, 100.0),
                      (5.0, 25.0, 5.0, 25.0, 2.0, 20.0))
 #: Lipschitz constants of the activations Ψ (Assumption 1): tanh, arctan 1; tanh(0.2·) 0.2;
@@ -80,10 +80,10 @@ LIPSCHITZ = {"ah": 1.0, "itw": 0.05, "wn": 0.2, "identity": 1.0}
 PSI_SQUARED_SUP = {"itw": 2.5**2, "wn": 1.0}
 #: Ramp column of error coordinates about r(t): x̃1' = x2 - s, x̃3' = x4 - s (input s = r').
 RAMP_COLUMN = (-1.0, 0.0, -1.0, 0.0, 0.0, 0.0)
-#: Rows picking y = x1 (D*) and x2 (N of (30), 1 × 6 per ERRATA 19) from χ̄.
+#: Rows picking y = x1 (D*) and x2 (N of (30), 1 × 6 per errata E19) from χ̄.
 D_ROW = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 N_ROW = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
-#: Saturation vertices of (11) as (Ξ_i, Ξ_i⁻) for a scalar input (ERRATA 16).
+#: Saturation vertices of (11) as (Ξ_i, Ξ_i⁻) for a scalar input (errata E16).
 VERTICES_16 = ((1.0, 0.0), (0.0, 1.0))
 #: (θ, θ') vertices of the analysis: θ for sat(Kχ + M2 e), θ' for sat(Kχ) of the
 #: saturation-aware observer; (1, 1) and (0, 1) are (16)'s two vertices.
@@ -234,13 +234,13 @@ def _vertex_name(params: SynthesisParams, i: int) -> str:
 # ----------------------------------------------------------------------------------------
 def necessary_conditions(model: ExogenousParams, params: SynthesisParams,
                          v3: np.ndarray | None = None, B5: float = 1.0) -> dict[str, Any]:
-    """Necessary conditions of (16) (synthesis report §2.3), with their measured values.
+    """Necessary conditions of (16) (docs/synthesis.md, pre-checks), with their values.
 
     With c = π_ε² + ϖ4⁻² and a = ℵ̄ (scalar multiples of I), the Φ22 block of (16) after
     the Schur complement of its P2 column is sym(P2 (M1 + ℓ M2)) + β P2 + c I + a P2² < 0,
     ℓ = P2⁻¹ V3 B*. Hence
 
-    - ``blind_v3`` (ERRATA 20, when V3 B* = 0): its trace after the congruence P2^-1/2 needs
+    - ``blind_v3`` (errata E20, when V3 B* = 0): its trace after the congruence P2^-1/2 needs
       2 tr M1 + n β + 2 n sqrt(c a) < 0;
     - ``any_v3`` (bounded-real lemma; V3 enters only through the rank-one ℓ M2): for every
       unit v with M2 v = 0, sqrt(c a) < ‖(M1 + β/2 I) v‖, i.e.

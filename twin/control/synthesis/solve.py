@@ -1,7 +1,7 @@
 """Solving the synthesis: fixed-V3 (printed) and the bilinear problem by alternating steps.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n"). :func:`synthesize` solves LMI (16) (and the set conditions it is
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20. :func:`synthesize` solves LMI (16) (and the set conditions it is
 asked to impose) in scaled coordinates, accepts only ``optimal``, converts the variables to
 gains in physical units, re-verifies them with numpy (:mod:`.verification`) and attaches the
 certification analysis (:mod:`.analysis`).
@@ -69,7 +69,7 @@ def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
     if "V3" in fixed:
         v["V3"] = fixed["V3"]
     elif params.structured_L:
-        w = cp.Variable((n, 1))  # V3 = [0, 0, 0, 0, w, 0]: only L B* enters (ERRATA 12)
+        w = cp.Variable((n, 1))  # V3 = [0, 0, 0, 0, w, 0]: only L B* enters (errata E12)
         v["V3"] = cp.hstack([np.zeros((n, 4)), w, np.zeros((n, 1))])
     else:
         v["V3"] = cp.Variable((n, 6))
@@ -131,7 +131,7 @@ def _fixed_v3(d: ProblemData, params: SynthesisParams, V3_phys: np.ndarray, labe
                                 conditions=params.conditions)
     _record(history, "feasibility", f_status, f_secs, None)
     blind = pre["blind_v3"]
-    why = (f"; necessary condition (ERRATA 20, V3 B* = 0): 2 tr M1 + n β + 2n sqrt(c a) = "
+    why = (f"; necessary condition (errata E20, V3 B* = 0): 2 tr M1 + n β + 2n sqrt(c a) = "
            f"{blind['lhs']:.4g} must be < 0" if blind["applies"] else "")
     raise SynthesisError(
         f"LMI (16) with {label} is infeasible: solver status {f_status!r} on the feasibility "
@@ -142,7 +142,7 @@ def _fixed_v3(d: ProblemData, params: SynthesisParams, V3_phys: np.ndarray, labe
 
 
 def _blmi(d: ProblemData, params: SynthesisParams, history: list) -> dict:
-    """Mode ``blmi``: V3 free, (16) bilinear (V3 multiplies V2 - V1 in Φ12, ERRATA 18).
+    """Mode ``blmi``: V3 free, (16) bilinear (V3 multiplies V2 - V1 in Φ12, errata E18).
 
     Alternating convex steps, each minimising t s.t. (16) ⪯ t I:
 

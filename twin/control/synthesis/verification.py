@@ -1,7 +1,7 @@
 """Verification of gains: numpy re-check of (16) and the Hurwitz conditions, the report.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 Every accepted solver result is re-verified here with the returned numbers; nothing is
 trusted from the solver status alone.

@@ -1,7 +1,7 @@
 """MuJoCo engines: the flexible joint's mechanics in MuJoCo, the PMSM advanced per physics step.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (1)-(3); readings of its
-misprints per ``paper/ERRATA.md`` items 1-6. This is the only module of `twin` that imports
+Source: Zhou, Lin, Yi, IEEE Access, eq. (1)-(3); readings of its
+misprints per ``docs/errata.md``, errata E1-E6. This is the only module of `twin` that imports
 ``mujoco``.
 
 Model
@@ -148,7 +148,7 @@ def model_resource() -> Traversable:
 # plant -> MJCF
 # ----------------------------------------------------------------------------------------
 def check_physical(plant: Plant, engine: str = "mujoco") -> None:
-    """Refuse plants MuJoCo cannot represent (the printed ``paper`` matrices, ERRATA 5).
+    """Refuse plants MuJoCo cannot represent (the printed ``paper`` matrices, errata E5).
 
     Raises
     ------
@@ -160,7 +160,8 @@ def check_physical(plant: Plant, engine: str = "mujoco") -> None:
             f"engine {engine} must be given a physical plant (table1 or consistent); got plant "
             f"{plant.name!r}, whose printed Sec. V matrices are not a spring-coupled two-inertia "
             "system (A(2,1) = +50 pushes the link away from the rotor and the coupling is "
-            "asymmetric, K/F·F != 150·J; ERRATA 5), so MuJoCo cannot represent it; use "
+            "asymmetric, K/F·F != 150·J; see docs/errata.md#e5), so MuJoCo cannot represent it; "
+            "use "
             "--engine reference for that plant"
         )
 
@@ -210,7 +211,7 @@ def link_inertial(p: PlantParams) -> LinkInertial:
     COM (a uniform rod of length 2l when F = M (2l)²/3).
 
     ``equivalent`` (``table1``, whose M = 19.39 kg at l = 1.56 m would have M l² = 47.2 kg·m²,
-    not F = 0.023; ERRATA 6): a body with the same first moment and the same F, split evenly,
+    not F = 0.023; errata E6): a body with the same first moment and the same F, split evenly,
     m_eq c_eq² = F/2: m_eq = 2 (M l)²/F = 7.96e4 kg at c_eq = F/(2 M l) = 0.38 mm, inertia F/2
     about the COM. Gravity torque m_eq g c_eq = M g l and hinge inertia F/2 + F/2 = F are
     exact; the huge mass is harmless on a hinge attached to the world (no free motion, no
@@ -308,7 +309,7 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
                            inductance=[p.inductance, 0.0])
         act.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-plant.voltage_limit, plant.voltage_limit]  # sat(), ERRATA 2
+        act.ctrlrange = [-plant.voltage_limit, plant.voltage_limit]  # sat(), errata E2
     return spec
 
 

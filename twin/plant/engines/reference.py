@@ -1,6 +1,6 @@
 """Analytic reference engine: eq. (4) stepped exactly in its linear part.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (3)-(4).
+Source: Zhou, Lin, Yi, IEEE Access, eq. (3)-(4).
 
 Over one step of length h with the applied voltage v held (zero-order hold),
 
