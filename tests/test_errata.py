@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin.disturbance import realize
-from twin.metrics import summarize
-from twin.model import make_plant, state_derivative
-from twin.params import NoiseParams, PlantParams, SynthesisParams, load_scenario, paper_exogenous
-from twin.simulate import simulate
+from twin.config import NoiseParams, PlantParams, SynthesisParams, load_scenario, paper_exogenous
+from twin.control.gains import PAPER_V3
+from twin.plant.disturbance import realize
+from twin.plant.model import make_plant, state_derivative
+from twin.sim.metrics import summarize
+from twin.sim.simulate import simulate
 
 #: 100 s at 100 Hz: ~10 periods of the slowest preset (AH, ~0.11 Hz), 20 samples per period of
 #: the fastest (ITW, ~2 Hz).
@@ -93,13 +94,13 @@ def test_e9_itw_is_a_sustained_lopsided_oscillation():
 
 def test_e20_blind_v3_condition_fails_for_every_case_and_every_varpi4():
     """2 tr M1 + n β + 2n sqrt(c a) < 0 is necessary for (16) when V3 B* = 0; c falls with ϖ4."""
-    from twin import synthesis
+    from twin.control import synthesis
 
     limits = {"ah": 4.64, "itw": 2.11, "wn": 3.95}  # docs/errata.md#e20, ϖ4 -> infinity
     for case, limit in limits.items():
         lhs = [synthesis.necessary_conditions(
             paper_exogenous(case), SynthesisParams.printed(varpi4=v4),
-            np.asarray(synthesis.PAPER_V3), 4000.0)["blind_v3"]["lhs"]
+            np.asarray(PAPER_V3), 4000.0)["blind_v3"]["lhs"]
             for v4 in (1.0, 1e3, 1e12)]
         assert lhs[0] > lhs[1] >= lhs[2] > 0.0  # decreasing in ϖ4, never below 0
         assert lhs[2] == pytest.approx(limit, abs=0.01)  # stated to 3 digits
