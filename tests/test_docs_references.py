@@ -194,19 +194,29 @@ def test_repository_paths_in_code_exist():
     assert seen > 5
 
 
+#: A paragraph that names the old, deprecated import paths on purpose.
+OLD_PATHS_NOTE = re.compile(r"deprecat|before this layout|old import path", re.IGNORECASE)
+
+
 def _md_references(p: Path):
-    """(where, reference, base folder) of backticked spans and link targets of a file."""
-    for where, line in _lines(p):
-        for m in MD_CODE.finditer(line):
-            yield where, m.group(1), ROOT
-        for m in MD_LINK.finditer(line):
-            yield where, m.group(1), p.parent
+    """(where, reference, base folder, paragraph) of backticked spans and link targets."""
+    text = p.read_text(encoding="utf-8")
+    start = 0
+    for par in text.split("\n\n"):
+        first = text.count("\n", 0, start) + 1
+        for k, line in enumerate(par.splitlines()):
+            where = f"{_rel(p)}:{first + k}"
+            for m in MD_CODE.finditer(line):
+                yield where, m.group(1), ROOT, par
+            for m in MD_LINK.finditer(line):
+                yield where, m.group(1), p.parent, par
+        start += len(par) + 2
 
 
 def test_markdown_paths_links_and_anchors_exist():
     bad, seen = [], 0
     for p in markdown_files():
-        for where, ref, base in _md_references(p):
+        for where, ref, base, _par in _md_references(p):
             if base is not ROOT:  # a link target, relative to the file
                 if re.match(r"^[a-z]+:", ref):
                     continue
@@ -243,6 +253,10 @@ def _resolve(dotted: str) -> str | None:
             if e.name and not e.name.startswith("twin"):
                 return None  # an optional dependency is missing here: not the doc's fault
             continue
+        # a shim imported earlier in the session no longer warns: its docstring still says so
+        doc = (obj.__doc__ or "").lstrip()
+        if doc.startswith("Deprecated import path"):
+            return f"{name} is deprecated ({doc.splitlines()[0]})"
         for attr in parts[cut:]:
             if not hasattr(obj, attr):
                 return f"{name} has no {'.'.join(parts[cut:])}"
@@ -263,12 +277,14 @@ def test_markdown_api_names_and_test_names_exist():
     tests = _test_names()
     bad, seen = [], 0
     for p in markdown_files():
-        for where, ref, base in _md_references(p):
+        for where, ref, base, par in _md_references(p):
             if base is not ROOT:
                 continue
             if DOTTED.match(ref):
                 seen += 1
                 why = _resolve(ref)
+                if why and "deprecated" in why and OLD_PATHS_NOTE.search(par):
+                    continue  # named as an old path, on purpose
                 if why:
                     bad.append(f"{where}: {why}")
             elif TEST_NAME.match(ref):
@@ -297,6 +313,8 @@ def test_checker_flags_what_it_should(tmp_path):
              "(issue 7)", "see FACTS", "/work/wt/x"]
     for line in lines:
         assert any(pat.search(line) for pat, _ in FORBIDDEN), line
+    assert OLD_PATHS_NOTE.search("The import paths before this layout (`twin.params`)")
+    assert _resolve("twin.params") is not None  # a shim: flagged unless named as old
     fine = ["errata E5", "docs/errata.md#e5", "Sec. V", "twin-runs/simulate/paper-ah/"]
     for line in fine:
         assert not any(pat.search(line) for pat, _ in FORBIDDEN), line
