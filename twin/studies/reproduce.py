@@ -446,8 +446,11 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                         statement=("Sec. V, Model 2, Fig. 9: 'the system input signal "
                                    f"fluctuates from the range of -{ITW_INPUT_RANGE:g} to "
                                    f"{ITW_INPUT_RANGE:g}'."),
-                        measured=(f"applied input over the last 20 % in [{_fmt(lo)}, "
-                                  f"{_fmt(hi)}] V (printed matrices, gravity on)"),
+                        measured=(("applied input over the last 20 % constant at "
+                                   f"{_fmt(lo)} V (saturated throughout)" if lo == hi else
+                                   f"applied input over the last 20 % between {_fmt(lo)} "
+                                   f"and {_fmt(hi)} V")
+                                  + " (printed matrices, gravity on)"),
                         verdict=_verdict(lo >= -ITW_INPUT_RANGE and hi <= ITW_INPUT_RANGE),
                         reason="range of sat(u + σ2) in the settled part of the printed run",
                         data={"min": lo, "max": hi}))

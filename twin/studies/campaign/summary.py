@@ -179,7 +179,8 @@ def render_summary(result: CampaignResult) -> str:
         f"- controllers: {', '.join(spec.controllers)}; gains `{spec.gains.name}` "
         f"(designed for the nominal plant)",
         "- disturbances: " + ", ".join(f"{lab} ({cls})" for lab, cls, _ in spec.disturbances),
-        f"- plants: {len(error_labels)} parameter-error sets ({', '.join(error_labels[:6])}"
+        f"- plants: {len(error_labels)} parameter-error "
+        f"set{'' if len(error_labels) == 1 else 's'} ({', '.join(error_labels[:6])}"
         f"{', …' if len(error_labels) > 6 else ''}); perturbed: "
         + ", ".join(PERTURBABLE[p] for p in spec.errors.parameters),
         f"- engines: {', '.join(spec.engines)}; seeds: {', '.join(map(str, spec.seeds))}; "
