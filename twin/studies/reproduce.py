@@ -447,7 +447,7 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                                    f"fluctuates from the range of -{ITW_INPUT_RANGE:g} to "
                                    f"{ITW_INPUT_RANGE:g}'."),
                         measured=(("applied input over the last 20 % constant at "
-                                   f"{_fmt(lo)} V (saturated throughout)" if lo == hi else
+                                   f"{_fmt(lo)} V, saturated throughout" if lo == hi else
                                    f"applied input over the last 20 % between {_fmt(lo)} "
                                    f"and {_fmt(hi)} V")
                                   + " (printed matrices, gravity on)"),
