@@ -14,7 +14,7 @@ receives sat(u + σ2) (saturation in :func:`twin.plant.model.saturate`).
 
 The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
 from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
-the loop out of long saturated transients in which ∫e winds up; see the synthesis notes).
+the loop out of long saturated transients in which ∫e winds up; errata E22).
 ∫e integrates e = y - r.
 
 Like the observer, the sample function is written once in a restricted style and built
