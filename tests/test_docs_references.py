@@ -39,7 +39,7 @@ FORBIDDEN = (
     (re.compile(r"shared\W{0,3}paper|\.\./shared"), "the paper's working notes outside the repo"),
     (re.compile(r"ERRATA"), "the outside errata notes (cite errata E<n> / docs/errata.md#e<n>)"),
     (re.compile(r"§\s*\d"), "a numbered section of an outside report"),
-    (re.compile(r"synthesis report", re.IGNORECASE), "the outside synthesis report"),
+    (re.compile(r"synthesis (?:report|notes)", re.IGNORECASE), "the outside synthesis notes"),
     (re.compile(r"\bprototype", re.IGNORECASE), "the outside prototype"),
     (re.compile(r"\bissues?\s+#?\d+", re.IGNORECASE), "a tracker issue"),
     (re.compile(r"closing notes?", re.IGNORECASE), "an issue's closing notes"),
