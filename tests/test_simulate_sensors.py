@@ -79,7 +79,7 @@ def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
 
 @pytest.mark.slow
 def test_default_dobc_still_tracks_with_a_plain_drive():
-    # issue 12's acceptance: 4096-count encoders, 10 mA current noise, one period of latency
+    # the sensor model's acceptance: 4096-count encoders, 10 mA current noise, one period of latency
     # (the SensorParams defaults); the paper-ah scenario, 60 s, Python loop
     sc = load_scenario("paper-ah")
     traj = simulate(sc, sensors=SensorParams(enabled=True))

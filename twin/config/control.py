@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 Layer: config.
 """
@@ -44,12 +44,12 @@ class ObserverParams:
         key="observer",
         description="printed: the observer's model input is u, as in (9); saturation-aware: "
                     "the model input is sat(u + σ̂2) - σ̂2, i.e. the observer predicts the "
-                    "input the plant actually receives (departure, ERRATA 14).")] = \
+                    "input the plant actually receives (departure, errata E14).")] = \
         "saturation-aware"
     aleph_sign: Annotated[AlephSign, spec(
         description="printed: the term is -ℵ̂Ψ(ε̂) as in (9), so ℵ̂ estimates -ℵ*; consistent: "
                     "+ℵ̂Ψ(ε̂), the sign under which ℵ̃ = ℵ̂ - ℵ* of (13) is an error "
-                    "(ERRATA 13).")] = "printed"
+                    "(errata E13).")] = "printed"
     adaptation_rate: Annotated[float, nonnegative("", "ζ of the adaptive law (17).")] = 0.1
     adaptation_weight: Annotated[Literal["identity", "gains"], spec(
         description="P2 of (17): identity, or gains to use the P2 stored with synthesized "

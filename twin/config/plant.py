@@ -3,7 +3,7 @@
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
 Access; readings of its misprints follow the project's ``docs/errata.md`` (cited as
-"ERRATA n").
+"errata E<n>").
 
 A frozen dataclass validated in ``__post_init__``; variants via :func:`dataclasses.replace` or
 :meth:`PlantParams.for_variant`. SI units throughout. Layer: config.
@@ -49,16 +49,16 @@ _F = 2.3e-2  # Table 1 link inertia [kg·m²], the default of link_inertia and o
 class PlantParams:
     """Single-joint flexible manipulator with a surface-mounted PMSM, eq. (1)-(3), Table 1.
 
-    Defaults are Table 1 (ERRATA 4 for the units printed wrongly there). Three variants:
+    Defaults are Table 1 (errata E4 for the units printed wrongly there). Three variants:
 
     ``paper``
         The numeric A, B, C printed in Sec. V, used exactly as printed (not a mechanical
-        system; ERRATA 5). Only ``link_mass``, ``link_com``, ``gravity_accel`` (for the
+        system; errata E5). Only ``link_mass``, ``link_com``, ``gravity_accel`` (for the
         gravity amplitude Mgl) and ``voltage_limit`` are read.
     ``table1``
         A, B, C derived from eq. (3) with these values. Table 1's link (M = 19.39 kg at
         l = 1.56 m) is inconsistent with F = 0.023 kg m^2 and too heavy for the motor
-        (ERRATA 6); this variant keeps it as printed.
+        (errata E6); this variant keeps it as printed.
     ``consistent`` (default)
         Eq. (3) with Table 1's motor, spring, friction and link inertia F, but the link is a
         uniform slender rod of mass 0.1 kg whose inertia about the joint is F: length
@@ -85,11 +85,17 @@ class PlantParams:
                                              toml="optional")] = 2.26e-2
     pole_pairs: Annotated[int, spec(description="Number of pole pairs l_p.", ge=1,
                                     toml="optional")] = 6
-    flux_linkage: Annotated[float, positive("Wb", "Rotor flux linkage ψ.",
-                                            toml="optional")] = 8.1e-2
-    resistance: Annotated[float, positive("Ω", "Stator resistance R_s.", toml="optional")] = 0.6
-    inductance: Annotated[float, positive("H", "Stator inductance L_s.",
-                                          toml="optional")] = 2.5e-4
+    flux_linkage: Annotated[float, positive(
+        "Wb", "Rotor flux linkage ψ. Torque = l_p·ψ·i_q as in eq. (1), without the 3/2 factor "
+        "of the amplitude-invariant dq transform of most datasheets: a datasheet's ψ is used as "
+        "it is, its R_s and L_s divided by 1.5 (docs/conventions.md).",
+        toml="optional")] = 8.1e-2
+    resistance: Annotated[float, positive(
+        "Ω", "Stator resistance R_s, in the paper's convention (a datasheet's value / 1.5).",
+        toml="optional")] = 0.6
+    inductance: Annotated[float, positive(
+        "H", "Stator inductance L_s, in the paper's convention (a datasheet's value / 1.5).",
+        toml="optional")] = 2.5e-4
     link_mass: Annotated[float, nonnegative("kg", "Link and load mass M.",
                                             toml="optional")] = CONSISTENT_LINK_MASS
     link_com: Annotated[float, nonnegative(

@@ -3,7 +3,7 @@
 Every scenario field is declared once, on its dataclass, as ``Annotated[type, spec(...)]``:
 the type (``Literal`` for choices), the default, the rule (``gt``/``ge``/finite), the unit,
 the description and the TOML switch (``toml="required"`` or ``"optional"``: whether a
-scenario table must give the key; issue 15 will flip most to optional). The classes are
+scenario table must give the key). The classes are
 pydantic v2 dataclasses (:func:`schema_dataclass`: frozen, slots, keyword-only, strict), so
 :func:`dataclasses.replace`, :func:`dataclasses.fields` and pickling work as for the stdlib
 ones; cross-field rules stay in ``__post_init__``.
@@ -445,7 +445,7 @@ def reference_page() -> str:
                    "`consistent`; `table1` and `paper` use M = 19.39 kg, l = 1.56 m).",
                    table_rows(PlantParams))
     out += section("[disturbance]: kind = ah, itw, wn", "The exogenous models of Sec. V as "
-                   "printed (ERRATA 9 for itw); these keys may override the preset.",
+                   "printed (errata E9 for itw); these keys may override the preset.",
                    [kind_row, *table_rows(ExogenousParams, only=lambda s: s.preset,
                                           toml="optional", default="the preset's")])
     out += section("[disturbance]: kind = exogenous", "A general exogenous model (5): "
