@@ -1,11 +1,11 @@
-"""Exploration (issue 14): the DOBC tracking a planned reference, with and without anti-windup.
+"""Exploration: the DOBC tracking a planned reference, with and without anti-windup.
 
-Not a test and not part of the package: a prototype of the control law with a planned
+Not a test and not part of the package: an exploratory copy of the control law with a planned
 reference, written here (a copy of the sampled DOBC of ``twin.controller`` with three
 changes) to measure what the planned reference and anti-windup buy before the package's
 controller is changed. Uses only the public API.
 
-The prototype law, at control sample k (t_k = k·T) with the plan's state x_ref,k, reference
+The exploratory law, at control sample k (t_k = k·T) with the plan's state x_ref,k, reference
 r_k = x_ref,k[0] and feedforward voltage v_ff,k (:func:`twin.control.planning.plan_reference`):
 
     u_k = v_ff,k + K_P (x_k - x_ref,k) + K_I z_k - σ̂2,k              (eq. (10) about the plan)
@@ -23,7 +23,7 @@ saturation-aware input of the shipped scenarios). Anti-windup variants on z:
 - ``conditional-shared``: ``conditional``, but the observer is fed the conditioned z (the
   naive implementation), to measure what the separate pure integral buys.
 
-The same prototype about the shipped ramp (x_ref = [r, 0, r, 0, 0], no feedforward) is the
+The same law about the shipped ramp (x_ref = [r, 0, r, 0, 0], no feedforward) is the
 shipped law; its ``none`` row must equal the shipped run (an oracle of the copy).
 
 Run: ``python scripts/explore_planned_reference.py [--cases ah itw wn] [--dt 0.05]``;
@@ -123,7 +123,7 @@ class PlannedDobc(Controller):
         s = min(lim, max(-lim, c))
         self.excess = s - c
         self.last_c = c
-        self.w_prev = s - sigma  # saturation-aware observer input (ERRATA 14)
+        self.w_prev = s - sigma  # saturation-aware observer input (errata E14)
         self.chi[:5] = x
         self.chi[5] = self.z if self.anti_windup == "conditional-shared" else self.z_obs
         self.e_prev, self.h_prev, self.r_prev = e, h, r
@@ -162,7 +162,7 @@ class RampPlan:
     """The shipped ramp as a plan: x_ref = [r, 0, r, 0, 0], no feedforward.
 
     With it :class:`PlannedDobc` is the shipped error-coordinates law u = K (χ̄ - [r, 0, r,
-    0, 0, 0]) - σ̂2 (an oracle of the prototype, and the base of the anti-windup variants).
+    0, 0, 0]) - σ̂2 (an oracle of the copy, and the base of the anti-windup variants).
     """
 
     states: np.ndarray
@@ -210,7 +210,7 @@ def main():
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS))
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--references", nargs="+", default=["ramp", "planned"],
-                    help="prototype runs about the shipped ramp and/or the planned reference")
+                    help="exploratory runs about the shipped ramp and/or the planned reference")
     args = ap.parse_args()
     print("| case | controller | settling [s] | ratio | peak u [V] (at t [s]; after 2 s) | "
           "peak ∫e [rad·s] | "

@@ -1,4 +1,4 @@
-"""The minimum-time bound of each shipped scenario, with and without gravity (issue 14).
+"""The minimum-time bound of each shipped scenario, with and without gravity.
 
 Run: ``python scripts/min_time_table.py [--dt 0.01 0.02] [--cases ah itw wn]``. Prints a
 Markdown table: bound [s], solves, median and largest solve time [s], SCP iterations, the

@@ -5,7 +5,7 @@ code, scenarios, model and tests (twin/, scripts/, tests/, models/, pyproject.to
 
 Rules checked here:
 
-- no pointer outside the repository: the paper's working notes (``shared/paper``, an
+- no pointer outside the repository: the paper's working notes (the steering repo's paper folder, an
   ``ERRATA.md``, "ERRATA n"), numbered sections of outside reports ("§ n"), "the prototype",
   tracker issues ("issue n"), the project's internal notes (FACTS, STYLE.md, ...) or absolute
   paths of a development machine;
@@ -309,7 +309,7 @@ def test_checker_flags_what_it_should(tmp_path):
     assert "e999" not in errata_anchors()
     assert _resolve("twin.errors.TwinError") is None
     assert _resolve("twin.errors.NoSuchThing") is not None
-    lines = ["see shared/paper/ERRATA.md", "ERRATA 5", "REPORT §5", "the prototype's gains",
+    lines = ["see " + "shared" + "/paper/ERRATA.md", "ERRATA 5", "REPORT §5", "the prototype's gains",
              "(issue 7)", "see FACTS", "/work/wt/x"]
     for line in lines:
         assert any(pat.search(line) for pat, _ in FORBIDDEN), line

@@ -25,9 +25,9 @@ Y_D = 25.0
 #: Coarse planning step of the fast tests (the bound changes by hundredths of a second
 #: between 10 ms and 50 ms, see test_default_bound_without_gravity). [s]
 DT = 0.05
-#: Minimum time of the default move without gravity measured independently (FACTS: 15.3 s
-#: at 10 ms and 20 ms ZOH, another cvxpy formulation). [s]
-FACTS_BOUND = 15.3
+#: Minimum time of the default move without gravity measured independently (15.3 s at
+#: 10 ms and 20 ms ZOH, another cvxpy formulation). [s]
+INDEPENDENT_BOUND = 15.3
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +93,7 @@ def test_default_bound_without_gravity(plant, bound_flat):
     assert b.iterations == 0
     # the 50 ms grid is a sub-grid of 10 ms: it cannot be faster; it may be slower by a
     # step or two of 50 ms (the bound at 10 ms and 20 ms is 15.31-15.32 s)
-    assert FACTS_BOUND - 0.05 <= b.time <= FACTS_BOUND + 2 * DT
+    assert INDEPENDENT_BOUND - 0.05 <= b.time <= INDEPENDENT_BOUND + 2 * DT
     assert b.states.shape == (b.n_steps + 1, 5)
     assert b.voltage.shape == (b.n_steps,)
     assert np.max(np.abs(b.voltage)) <= 1.0 + 1e-7  # solver feasibility tolerance
@@ -112,7 +112,7 @@ def test_bound_halves_grid_consistently(plant, bound_flat):
     fine = min_time(plant, X0, Y_D, v_max=1.0, x2_max=30.0, dt=DT / 2, gravity=False,
                     verify=False)
     assert fine.time <= bound_flat.time + 1e-12
-    assert fine.time >= FACTS_BOUND - 0.05
+    assert fine.time >= INDEPENDENT_BOUND - 0.05
 
 
 def test_default_bound_with_gravity_converges_and_verifies(plant, bound_flat, bound_gravity):

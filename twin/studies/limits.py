@@ -1,4 +1,4 @@
-"""Physical limits of a scenario: its minimum-time bound with and without gravity (issue 14).
+"""Physical limits of a scenario: its minimum-time bound with and without gravity.
 
 Serves ``twin limits``: :func:`limits` computes :func:`twin.control.planning.min_time` for
 the scenario's plant, initial state, target and limits (|v| <= the plant's voltage limit,
