@@ -17,7 +17,8 @@ def test_limits_prints_and_writes_the_bound_without_gravity(tmp_path, capsys):
     assert data["scenario"] == "paper-ah"
     assert data["with_gravity"] is None
     assert data["min_time_bound_gravity"] is False
-    # the independently measured 15.3 s (10 ms, 20 ms grids; another formulation) plus two 50 ms steps at most
+    # the independently measured 15.3 s (10 ms, 20 ms grids; another formulation)
+    # plus two 50 ms steps at most
     assert 15.25 <= data["min_time_bound"] <= 15.5
     assert data["without_gravity"]["verification_error"] < 1e-6  # exact ZOH, see test_planning
     assert f"{data['min_time_bound']:.2f} s" in out

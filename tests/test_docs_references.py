@@ -309,8 +309,8 @@ def test_checker_flags_what_it_should(tmp_path):
     assert "e999" not in errata_anchors()
     assert _resolve("twin.errors.TwinError") is None
     assert _resolve("twin.errors.NoSuchThing") is not None
-    lines = ["see " + "shared" + "/paper/ERRATA.md", "ERRATA 5", "REPORT §5", "the prototype's gains",
-             "(issue 7)", "see FACTS", "/work/wt/x"]
+    lines = ["see " + "shared" + "/paper/ERRATA.md", "ERRATA 5", "REPORT §5",
+             "the prototype's gains", "(issue 7)", "see FACTS", "/work/wt/x"]
     for line in lines:
         assert any(pat.search(line) for pat, _ in FORBIDDEN), line
     assert OLD_PATHS_NOTE.search("The import paths before this layout (`twin.params`)")

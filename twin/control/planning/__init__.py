@@ -33,7 +33,7 @@ open:
    control grid; :func:`check_reference` verifies it against its own constraints at every
    control sample.
 
-Scaling (in physical units these LMIs/QPs solve inaccurately with Clarabel, measured): the solver sees
+Scaling (in physical units these problems solve inaccurately with Clarabel): the solver sees
 z = x / s and w = v / v_max with s = [position, speed, position, speed, current] scales,
 so every variable is O(1). Only the status ``optimal`` is accepted; ``infeasible`` decides
 the bisection; any other status raises :class:`twin.errors.PlanningError`.
