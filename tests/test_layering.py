@@ -1,4 +1,4 @@
-"""Layering (STYLE.md, issue 11): imports point down the stack, no cycles, heavy deps at the edges.
+"""Layering: imports point down the stack, no cycles, heavy deps at the edges.
 
 Every module under ``twin/`` is found on disk (new files included), its imports are read with
 ``ast`` (module-level and function-level), and each is mapped to its layer by :data:`RANKS`.
@@ -40,21 +40,23 @@ DEPRECATED = {
 }
 DEPRECATED_RANK = 99
 
-HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "dask")
+HEAVY = ("mujoco", "cvxpy", "rerun", "matplotlib", "numba", "pandas", "pyarrow", "dask")
 #: The only modules that may import each heavy dependency at module level.
 HEAVY_EDGES = {
     "mujoco": {"twin.plant.engines.mujoco", "twin.plant.engines.native"},
     "cvxpy": {"twin.control.synthesis.lmi", "twin.control.synthesis.solve",
               "twin.control.synthesis.verification", "twin.control.synthesis.analysis",
-              "twin.control.synthesis.problem"},
+              "twin.control.synthesis.problem", "twin.control.planning.problem"},
     "rerun": set(),  # twin.io.recording imports it inside functions only
     "matplotlib": {"twin.io.figures"},
     "numba": {"twin.sim.kernels"},
     "pandas": set(),
+    "pyarrow": set(),  # twin.io.logs imports it inside functions only (Parquet logs)
     "dask": set(),
 }
 #: Modules a light layer may hold that load a heavy dependency (the edges above, by package).
-EDGE_MODULES = {m for edges in HEAVY_EDGES.values() for m in edges} | {"twin.control.synthesis"}
+EDGE_MODULES = ({m for edges in HEAVY_EDGES.values() for m in edges}
+                | {"twin.control.synthesis", "twin.control.planning"})
 
 
 def _module_name(path: Path) -> str:

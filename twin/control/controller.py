@@ -1,7 +1,7 @@
 """Composite anti-disturbance controller (10), sampled, with its observer and integrator.
 
-Source: Zhou, Lin, Yi, IEEE Access (shared ``paper/paper.md``), eq. (6), (9), (10), (17);
-readings per ``paper/ERRATA.md`` items 10-15.
+Source: Zhou, Lin, Yi, IEEE Access, eq. (6), (9), (10), (17);
+readings per ``docs/errata.md``, errata E10-E15.
 
 At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid), the observer
 (:mod:`twin.control.observer`) and the adaptive weight, and outputs
@@ -14,7 +14,7 @@ receives sat(u + σ2) (saturation in :func:`twin.plant.model.saturate`).
 
 The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
 from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
-the loop out of long saturated transients in which ∫e winds up; see the synthesis notes).
+the loop out of long saturated transients in which ∫e winds up; errata E22).
 ∫e integrates e = y - r.
 
 Like the observer, the sample function is written once in a restricted style and built
@@ -229,7 +229,7 @@ def build_dobc_sample(jit=None):
         w = u
         if co.aware > 0.0:
             # Departs from (9) as printed: the model input is the input the plant receives,
-            # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (ERRATA 14).
+            # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (errata E14).
             s = u + sigma_hat
             if s > co.limit:
                 s = co.limit

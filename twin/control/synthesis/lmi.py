@@ -1,7 +1,7 @@
 """The LMIs: (16) per saturation vertex, the set conditions (29), (30), E in L(G), ρ0 in E.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 Built as cvxpy expressions. The matrix of (16) itself lives in :mod:`.lmi16` (numpy or cvxpy),
 re-exported here.
@@ -48,7 +48,7 @@ def set_condition_constraints(d: ProblemData, Q1, P2, V2, conditions) -> list:
     - (29): [[Q1, Q1 D*ᵀ], [D* Q1, y_b²/π]] ⪰ 0, i.e. |D* χ̄| <= y_b on E;
     - (30): the same with N = [0, 1, 0, 0, 0, 0] and x_2d;
     - E in L(G): [[1/π, V2, G2], [V2ᵀ, Q1, 0], [G2ᵀ, 0, P2]] ⪰ 0 with G2 = g·M2, i.e.
-      π (G1 Q1 G1ᵀ + G2 P2⁻¹ G2ᵀ) <= 1 (ERRATA 16: needed by (11), never imposed);
+      π (G1 Q1 G1ᵀ + G2 P2⁻¹ G2ᵀ) <= 1 (errata E16: needed by (11), never imposed);
     - ρ0 in E: [[π - e0ᵀP2e0, χ0ᵀ], [χ0, Q1]] ⪰ 0.
     """
     out = []

@@ -1,7 +1,7 @@
 """The matrix of LMI (16) at one saturation vertex, as numpy numbers or cvxpy expressions.
 
-Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``
-items 10-20 ("ERRATA n").
+Source: Zhou, Lin, Yi, IEEE Access, Sec. III-V; readings per the project's ``docs/errata.md``,
+errata E10-E20.
 
 numpy only at import: cvxpy is imported when a cvxpy expression is asked for, so that the
 re-verification of gains on load (:mod:`twin.control.integrity`) never loads it.
@@ -49,7 +49,7 @@ def lmi16_matrix(d: ProblemData, Q1, P2, V1, V2, V3, xi: float, xim: float, lib=
     if xim != 0.0:
         Phi12 = Phi12 + (xim * V3B @ (V2 - V1)).T
     rows = [
-        # Departs from (16) as printed: row 1, column 4 is C*, not V3 C* (ERRATA 19)
+        # Departs from (16) as printed: row 1, column 4 is C*, not V3 C* (errata E19)
         [Phi11, Phi12, cbar, C, Z((6, 1)), Z((6, n))],
         [Phi12.T, Phi22, Z((n, 1)), Z((n, 1)), V3C, P2],
         [cbar.T, Z((1, n)), -(w1**2) * np.eye(1), Z((1, 1)), Z((1, 1)), Z((1, n))],

@@ -19,7 +19,7 @@ from twin.config import (
     load_scenario,
 )
 from twin.config.limits import DEFAULT_LIMITS, Limits, read_config_text
-from twin.config.loading import _disturbance_from, _Table
+from twin.config.loading import _Table, read_disturbance
 from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError
 from twin.studies.campaign.expansion import expand
@@ -187,7 +187,7 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     for dlabel in dt.data:
         sub = _Table(dt.optional(dlabel), f"disturbances.{dlabel}", label)
         kind = sub.data.get("kind")
-        params = _disturbance_from(sub)
+        params = read_disturbance(sub)
         disturbances.append((dlabel, kind, dataclasses.replace(params, name=dlabel)))
     dt.finish()
     if not disturbances:
