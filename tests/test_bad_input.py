@@ -1,4 +1,4 @@
-"""Bad input and damaged state become one line and exit 2 (or 3), never exit 1 (issue 16, 6-7).
+"""Bad input and damaged state become one line and exit 2 (or 3), never exit 1.
 
 Each case below was an "internal error (a bug)" with a traceback-like message before.
 """

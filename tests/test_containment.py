@@ -1,4 +1,4 @@
-"""Output containment and early folder checks (issue 16, items 2 and 10).
+"""Output containment and early folder checks.
 
 Run names become one path component of the default folder; every write stays inside the
 chosen folder (resolved); ``--rrd`` may not name another output of the run; the output folder

@@ -1,4 +1,4 @@
-"""Gains integrity (issue 16, item 4): every gains file is re-verified on load, numpy only.
+"""Gains integrity: every gains file is re-verified on load, numpy only.
 
 A tampered copy of the shipped AH gains is refused with exit 3 and one line naming the check;
 with ``--unverified`` it runs and every output that shows the label says "unverified"; the

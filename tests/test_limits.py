@@ -1,4 +1,4 @@
-"""Resource caps (issue 16, item 5): refused before allocating, one line, exit 2, overridable.
+"""Resource caps: refused before allocating, one line, exit 2, overridable.
 """
 
 from __future__ import annotations

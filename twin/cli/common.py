@@ -87,7 +87,7 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_limit_options(p: argparse.ArgumentParser, *, campaign: bool = False) -> None:
-    """The resource caps of :class:`twin.config.limits.Limits` as flags (issue 16, item 5)."""
+    """The resource caps of :class:`twin.config.limits.Limits` as flags."""
     from twin.config.limits import DEFAULT_LIMITS
 
     d = DEFAULT_LIMITS
@@ -160,7 +160,7 @@ def scenario_from_args(args: argparse.Namespace):
                             simulation=dataclasses.replace(s.simulation, **sim_changes))
     from twin.sim.limits import check_run
 
-    check_run(s, limits)  # before any work allocates the run (issue 16, item 5)
+    check_run(s, limits)  # before any work allocates the run
     return s
 
 

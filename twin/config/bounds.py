@@ -1,4 +1,4 @@
-"""Magnitude bounds across a scenario's tables (issue 16, item 6): no overflow from valid input.
+"""Magnitude bounds across a scenario's tables: no overflow from valid input.
 
 Each value here is finite by its own table's validation, but 1e308 rad or V overflows the
 loop's float arithmetic (the error e², the integral ∫e, σ2²) into inf, which then surfaced

@@ -1,4 +1,4 @@
-"""Resource caps checked before anything is allocated (issue 16, item 5).
+"""Resource caps checked before anything is allocated.
 
 Valid-looking input can ask for more memory or time than a machine has: ``--duration 1e9``
 (a 1e13-step physics grid, 72.8 TiB), noise with ``bandwidth_hz = 1e8`` on a 0.3 s run

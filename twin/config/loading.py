@@ -58,7 +58,7 @@ def _read_toml(source: str | Path,
     """Return the parsed TOML of a scenario name or file path, and a label for messages."""
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
-        # a regular file of at most max_bytes, UTF-8 (issue 16: no FIFO, /dev/zero, 48 MB)
+        # a regular file of at most max_bytes, UTF-8 (no FIFO, /dev/zero or a 48 MB file)
         text = read_config_text(path, label="config file", max_bytes=max_bytes)
         label = str(path)
     else:

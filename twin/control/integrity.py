@@ -1,4 +1,4 @@
-"""Gains integrity: every gains file is re-verified on load, with numpy only (issue 16, item 4).
+"""Gains integrity: every gains file is re-verified on load, with numpy only.
 
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE

@@ -1,4 +1,4 @@
-"""Resource caps of one run, checked before the run allocates anything (issue 16, item 5).
+"""Resource caps of one run, checked before the run allocates anything.
 
 :func:`check_run` compares the physics steps and the noise samples a scenario will need with
 the caps of :class:`twin.config.limits.Limits` (defaults, flags and reasons there). The CLI

@@ -71,7 +71,7 @@ def _no_log_file() -> None:
     """Switch off MuJoCo's log file (``MUJOCO_LOG.TXT`` in the working directory).
 
     MuJoCo's default log handler appends every warning to that file wherever the process
-    runs (issue 16, item 10). `twin` raises each warning as a :class:`PhysicsError` whose
+    runs. `twin` raises each warning as a :class:`PhysicsError` whose
     message names it, and the console copy stays on, so the file adds nothing: file logging
     is disabled once, process-wide, when this module is imported (``mjLogConfig.logto_file``,
     see MuJoCo's ``mju_setLogConfig``). MuJoCo builds without ``MjLogConfig`` keep the file.

@@ -54,7 +54,7 @@ def _read(source: str | Path,
           max_bytes: int = DEFAULT_LIMITS.config_bytes) -> tuple[dict[str, Any], str, Path | None]:
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
-        # a regular file of at most max_bytes, UTF-8 (issue 16: no FIFO, /dev/zero, 48 MB)
+        # a regular file of at most max_bytes, UTF-8 (no FIFO, /dev/zero or a 48 MB file)
         text = read_config_text(path, label="campaign config", max_bytes=max_bytes)
         label, base_dir = str(path), path.parent
     else:
@@ -215,7 +215,7 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
         seeds=seeds, errors=errors, seed=seed, sample=sample, success_band=success_band,
         min_success_rate=tuple(min_success), batch_size=batch_size, source=label,
     )
-    # the size is counted before the expansion allocates (issue 16: random = 1000000)
+    # the size is counted before the expansion allocates (random = 1000000 must not allocate)
     n_sets = int(errors.nominal) + len(errors.parameters) * len(errors.levels) + errors.random
     n_runs = n_sets * len(disturbances) * len(controllers) * len(engines) * len(seeds)
     if n_runs > limits.campaign_runs:
