@@ -21,6 +21,7 @@ PROMISED = ("bare mj_step (C loop)", "bare mj_step (Python loop)",
             "synthesis time", "Rerun save overhead")
 
 
+@pytest.mark.slow  # 15-40 s: keeps the default suite near 5 min; CI runs it (pytest -m slow)
 def test_bench_quick_writes_bench_json_with_the_promised_rows(tmp_path, capsys):
     assert main(["bench", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "bench.json").read_text())

@@ -55,6 +55,7 @@ def test_mujoco_engine_refuses_the_paper_plant_with_one_line(capsys):
     assert "docs/errata.md#e5" in err[0]
 
 
+@pytest.mark.slow  # 15-40 s: keeps the default suite near 5 min; CI runs it (pytest -m slow)
 def test_crosscheck_writes_its_files_and_passes(tmp_path, gains_file):
     out = tmp_path / "cc"
     assert main(["crosscheck", "--gains", gains_file, "--open-duration", "0.2",

@@ -75,6 +75,7 @@ def test_report_numbers_equal_a_direct_simulation():
         assert reported[key] == pytest.approx(direct[key], rel=1e-12)
 
 
+@pytest.mark.slow  # 15-40 s: keeps the default suite near 5 min; CI runs it (pytest -m slow)
 def test_cli_writes_report_verdicts_and_readme_section(tmp_path):
     readme = tmp_path / "README.md"
     stale = f"# x\n\n{README_START}\nSTALE-SECTION\n{README_END}\n\ntail\n"
@@ -96,6 +97,7 @@ def test_cli_writes_report_verdicts_and_readme_section(tmp_path):
     assert readme_section(verdicts) in text
 
 
+@pytest.mark.slow  # 15-40 s: keeps the default suite near 5 min; CI runs it (pytest -m slow)
 def test_readme_markers_are_required(tmp_path, capsys):
     readme = tmp_path / "README.md"
     readme.write_text("no markers\n", encoding="utf-8")
