@@ -28,6 +28,10 @@ RANKS = {
     "twin.io": 4,
     "twin.sim": 5,
     "twin.studies": 6,
+    # the interfaces to outside tools: they build on sim and studies, the CLI builds on them
+    "twin.linear": 6,  # python-control systems (extra twin[control])
+    "twin.gym": 6,  # Gymnasium environments (extra twin[gym])
+    "twin.fmu": 6,  # FMI 2.0 co-simulation export (extra twin[fmi])
     "twin.cli": 7,
 }
 #: Old import paths kept for one release (each warns); above everything, imported by nothing.

@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 
 __all__ = [
     "FIGURES",
+    "bode_figure",
     "campaign_box_figure",
     "disturbance_figure",
     "figure_set",
@@ -240,5 +241,31 @@ def success_grid_figure(sets, grid, *, title: str) -> Figure:
     ax.set_xticks(np.arange(len(sets)), sets, rotation=45, ha="right")
     ax.set_yticks(np.arange(len(controllers)), controllers)
     fig.colorbar(im, ax=ax, label="success rate [%]")
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def bode_figure(curves: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]], *,
+                title: str, nyquist: float | None = None) -> Figure:
+    """Bode plot: ``curves[label] = (omega [rad/s], |G| [-], phase [deg])``, shapes (n,).
+
+    ``nyquist`` [rad/s] marks the Nyquist frequency π/T of a sampled system.
+    """
+    fig = Figure(figsize=(9, 7), layout="constrained")
+    ax_mag, ax_ph = fig.subplots(2, 1, sharex=True)
+    for label, (w, mag, phase) in curves.items():
+        ax_mag.loglog(w, mag, lw=1.0, label=label)
+        ax_ph.semilogx(w, phase, lw=1.0, label=label)
+    ax_mag.axhline(1.0, color="k", lw=0.6, ls=":")
+    ax_ph.axhline(-180.0, color="k", lw=0.6, ls=":")
+    if nyquist is not None:
+        for ax in (ax_mag, ax_ph):
+            ax.axvline(nyquist, color="r", lw=0.6, ls="--", label="Nyquist π/T")
+    ax_mag.set_ylabel("|G(jω)| [-]")
+    ax_ph.set_ylabel("phase [deg]")
+    ax_ph.set_xlabel("ω [rad/s]")
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_mag.legend(loc="best", fontsize=8)
     fig.suptitle(title, fontsize=9)
     return fig
