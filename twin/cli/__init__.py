@@ -24,7 +24,8 @@ code  meaning
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
-:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`), each with
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`,
+:mod:`.export_fmu`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -40,6 +41,7 @@ from twin.cli import (
     bench,
     campaign,
     crosscheck,
+    export_fmu,
     limits,
     linearize,
     reproduce,
@@ -60,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
     for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits,
-                    linearize):
+                    linearize, export_fmu):
         command.register(sub)
     return parser
 

@@ -1,0 +1,83 @@
+"""twin.fmu: the FMI 2.0 co-simulation FMU, simulated by FMPy, against twin simulate."""
+
+from __future__ import annotations
+
+import dataclasses
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythonfmu", reason="pythonfmu (extra twin[fmi]) missing")
+fmpy = pytest.importorskip("fmpy", reason="fmpy (extra twin[fmi]) missing")
+
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from twin.cli import main  # noqa: E402
+from twin.config import load_scenario  # noqa: E402
+from twin.control.integrity import load_checked_gains  # noqa: E402
+from twin.fmu import build_fmu  # noqa: E402
+from twin.sim.simulate import simulate  # noqa: E402
+
+STATE = ["q", "q_dot", "q_m", "q_m_dot", "i_q"]
+DURATION = 0.3  # [s]: 3000 physics steps with the DOBC, a few seconds through FMPy
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=DURATION))
+    g = load_checked_gains(s.controller.gains, disturbance=s.disturbance.name, plant=s.plant)
+    path = build_fmu(s, g, tmp_path_factory.mktemp("fmu") / "twin.fmu")
+    return s, g, path
+
+
+def test_the_fmu_passes_fmpy_model_description_validation(exported):
+    _, _, path = exported
+    assert validate_fmu(str(path)) == []
+    md = fmpy.read_model_description(str(path), validate=True)
+    assert md.fmiVersion == "2.0"
+    assert md.coSimulation is not None
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["u_in"].causality == "input"
+    assert by_name["u_in"].unit == "V"
+    assert by_name["spring_stiffness"].causality == "parameter"
+    assert by_name["spring_stiffness"].unit == "N.m/rad"
+    assert {by_name[n].causality for n in STATE} == {"output"}
+    assert {u.name for u in md.unitDefinitions} >= {"rad", "rad/s", "A", "V"}
+    with zipfile.ZipFile(path) as z:
+        assert "binaries/linux64/TwinFlexJoint.so" in z.namelist()
+
+
+def test_the_fmu_with_its_dobc_matches_twin_simulate(exported):
+    s, g, path = exported
+    res = fmpy.simulate_fmu(str(path), stop_time=DURATION, step_size=1e-3,
+                            output_interval=1e-3, output=STATE)
+    traj = simulate(s, gains=g, fast=False)
+    X = np.column_stack([res[n] for n in STATE])
+    np.testing.assert_allclose(res["time"], traj.t, rtol=0, atol=1e-12)
+    # 0: the slave runs the loop contract of twin.sim.loop with the same engine and
+    # controller objects on the same σ2 samples; measured 0.0
+    np.testing.assert_array_equal(X, traj.x)
+    assert np.ptp(traj.x[:, 0]) > 0.1  # the link moved
+
+
+def test_the_fmu_parameters_change_the_plant(exported):
+    """Negative control: a stiffer spring (an FMI parameter) must change the response."""
+    s, _, path = exported
+    nominal = fmpy.simulate_fmu(str(path), stop_time=0.1, step_size=1e-3, output=["q_dot"])
+    stiff = fmpy.simulate_fmu(str(path), stop_time=0.1, step_size=1e-3, output=["q_dot"],
+                              start_values={"spring_stiffness": 2 * s.plant.spring_stiffness})
+    assert np.abs(stiff["q_dot"] - nominal["q_dot"]).max() > 1e-3
+
+
+def test_cli_export_fmu_writes_the_fmu_and_refuses_a_bad_name(tmp_path, capsys):
+    out = tmp_path / "twin.fmu"
+    assert main(["export-fmu", "--duration", "0.1", "--out", str(out), "--no-dobc"]) == 0
+    md = fmpy.read_model_description(str(out))
+    dobc = next(v for v in md.modelVariables if v.name == "dobc_enabled")
+    assert dobc.start == "false"
+    assert main(["export-fmu", "--out", str(tmp_path / "twin.zip")]) == 2
+    err = capsys.readouterr().err
+    assert "--out must name a .fmu file" in err
+    assert not (tmp_path / "twin.zip").exists()
