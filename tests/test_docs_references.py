@@ -52,9 +52,11 @@ CITATION = re.compile(r"errata\s+E(\d+)(?:\s*[-–]\s*E?(\d+))?", re.IGNORECASE)
 LINK_CITATION = re.compile(r"errata\.md#e\d+(?:(?:, | to | and )#e\d+)*")
 ANCHOR = re.compile(r'<a id="([\w-]+)"></a>')
 
-#: A repository path; the look-behind keeps "twin-runs/..." and "a/twin/b" out.
+#: A repository path; the look-behind keeps "twin-runs/..." and "a/twin/b" out, the
+#: look-ahead the Gymnasium environment ids ("twin/FlexJoint-v0"), which are not paths.
 REPO_PATH = re.compile(
-    r"(?<![\w./-])((?:twin|docs|scripts|tests|models|examples|\.ci)/[\w./*{},<>-]*)"
+    r"(?<![\w./-])((?:twin(?!/FlexJoint)|docs|scripts|tests|models|examples|\.ci)"
+    r"/[\w./*{},<>-]*)"
     r"(?:::(\w+))?")
 MD_CODE = re.compile(r"`([^`\n]+)`")
 MD_LINK = re.compile(r"\]\(([^)\s]+)\)")

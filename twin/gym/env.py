@@ -14,7 +14,7 @@ episode reproduces ``twin simulate`` sample for sample (tests/test_gym.py).
 
 Observation (``observe``)
     ``"measured"`` (default): what the drive measures at the start of the step,
-    [q, q̇, q_m, q̇_m, i_q] [rad, rad/s, rad, rad/s, A] through the sensor model
+    [q, q̇, q_m, q̇_m, i_q], in rad, rad/s, rad, rad/s, A through the sensor model
     (:mod:`twin.plant.sensors`; with sensors off it is the exact state). ``"state"``: the
     true state. ``info`` always carries the true ``state``, ``t`` [s], ``reference`` [rad]
     and ``sigma2`` [V].
