@@ -365,12 +365,16 @@ class FlexJointEnv(gym.Env):
         c_steps, limit, x2d, dt = self._c_steps, self._limit, self._x2d, self._dt
         co = self._co
         v_sum, done_steps, hit = 0.0, 0, False
-        for tick in range(self.ticks_per_step):
+        ticks, per_tick = self.ticks_per_step, c_steps
+        if self._dobc is None and self._sensor is None:
+            # nothing samples between the ticks: one call for the whole step (same result)
+            ticks, per_tick = 1, self.ticks_per_step * c_steps
+        for tick in range(ticks):
             if tick > 0:
                 self._observe()  # the sensors and the DOBC sample every control tick
             # residual mode: the action on top of the DOBC's u of (10)
             u = a if self._dobc is None else self._dobc.sample(self._y) + a
-            n = min(c_steps, self._n_steps - self._k)
+            n = min(per_tick, self._n_steps - self._k)
             if n <= 0:
                 break
             total, made, hit = self._advance(self._x, u, self._sig, self._k, n, limit, x2d,
