@@ -11,7 +11,9 @@ Usage::
     python scripts/screenshot_docs.py OUT_DIR            # writes OUT_DIR/home.png, reproduction.png
     python scripts/screenshot_docs.py OUT_DIR --site site --window-size 1280x900
 
-Needs the extra ``twin[docs]`` and a Chromium (Debian: ``apt-get install chromium``).
+Needs the extra ``twin[docs]`` and a Chromium (Debian: ``apt-get install chromium``); the
+report's verdict marks (✅ ❌ ➖) need a colour-emoji font (``fonts-noto-color-emoji``), or they
+show as empty boxes. The shots in ``docs/images/site-*.png`` were taken with both.
 
 Exit codes: 0 written; 2 bad arguments; 3 a tool is missing (mkdocs, chromium); 4 the build
 or the browser failed or timed out (nothing is written under the final names).
