@@ -7,6 +7,7 @@ Every error a user can provoke derives from :class:`TwinError`. Messages follow 
 from __future__ import annotations
 
 __all__ = [
+    "CalibrationError",
     "ConfigError",
     "ParameterError",
     "PhysicsError",
@@ -114,3 +115,22 @@ class RecordingError(TwinError, RuntimeError):
     """
 
     exit_code = 6
+
+
+class CalibrationError(TwinError):
+    """A calibration did not converge: no start reached a fit (iterations exhausted, or a
+    poor local minimum).
+
+    Parameters
+    ----------
+    message
+        One-line description with the reason.
+    status
+        ``"not converged"``.
+    """
+
+    exit_code = 3
+
+    def __init__(self, message: str, *, status: str = ""):
+        super().__init__(message)
+        self.status = status
