@@ -62,6 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "for x0, y_d, x_2d and the ramp rate [ah]")
     p.add_argument("--plant", choices=("paper", "table1", "consistent"),
                    help="plant variant [the scenario's: consistent]")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="design for the [plant] of this scenario TOML (e.g. the plant.toml of "
+                        "twin calibrate) instead of the preset's plant")
     p.add_argument("--no-gravity", action="store_true",
                    help="gravity off (affects only the certification analysis)")
     p.add_argument("--mode", choices=("blmi", "paper-v3", "v3"), default="blmi",
@@ -131,6 +134,11 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     from twin.io.files import path_component
 
     scenario = load_scenario(f"paper-{args.disturbance}")
+    if args.config is not None:
+        if args.plant is not None:
+            raise ConfigError("--plant and --config must not be given together (the file "
+                              f"names its plant); got --plant {args.plant}")
+        scenario = dataclasses.replace(scenario, plant=load_scenario(args.config).plant)
     variant = args.plant if args.plant is not None else scenario.plant.variant
     plant = (scenario.plant if variant == scenario.plant.variant
              else PlantParams.for_variant(variant))

@@ -60,11 +60,14 @@ def ramp_voltage(duration: float, dt: float, *, final: float) -> np.ndarray:
 
 def simulate_log(plant: PlantParams, v: np.ndarray, dt: float, *, sensors: SensorParams,
                  seed: int = 0, friction: tuple[float, float] = (0.0, 0.0),
-                 x0=(0.0, 0.0, 0.0, 0.0, 0.0), name: str = "simulated") -> Log:
+                 friction_smoothing: float = 0.002, x0=(0.0, 0.0, 0.0, 0.0, 0.0),
+                 name: str = "simulated") -> Log:
     """The measured log of ``plant`` driven open loop by ``v`` (held over each ``dt``).
 
     Without friction the reference engine runs (the oracle); with ``friction`` = (F_c,link,
-    F_c,rotor) [N·m] the calibration's predictor (its smoothed Coulomb model). The sensors
+    F_c,rotor) [N·m] the calibration's predictor with a sharper smoothing ω_ε =
+    ``friction_smoothing`` [rad/s] than the fit's, so the fit's friction model is an
+    approximation of the truth, as it is of a real joint. The sensors
     sample every step (control period = dt); their noise comes from ``seed``.
     """
     n = v.size
@@ -77,7 +80,8 @@ def simulate_log(plant: PlantParams, v: np.ndarray, dt: float, *, sensors: Senso
             engine.step(float(v[k]))
     else:
         m: ModelParams = from_plant(plant)._replace(Fc_link=friction[0], Fc_rotor=friction[1])
-        Y = predict_batch([m], pole_pairs=plant.pole_pairs, dt=dt, v=v, x0=np.asarray(x0))[0]
+        Y = predict_batch([m], pole_pairs=plant.pole_pairs, dt=dt, v=v, x0=np.asarray(x0),
+                          friction_smoothing=friction_smoothing)[0]
         X = np.zeros((n, 5))
         X[:, 0], X[:, 2], X[:, 4] = Y[:, 0], Y[:, 1], Y[:, 2]  # the sensors read these only
     t = np.arange(n) * dt

@@ -181,7 +181,8 @@ def numba_available() -> bool:
 
 
 def predict_batch(sets: list[ModelParams], *, pole_pairs: int, dt: float, v: np.ndarray,
-                  x0: np.ndarray, latency: int = 0, compiled: bool | None = None) -> np.ndarray:
+                  x0: np.ndarray, latency: int = 0, compiled: bool | None = None,
+                  friction_smoothing: float = FRICTION_SMOOTHING) -> np.ndarray:
     """Outputs [q, q_m, i_q] of each parameter set on the voltage ``v``, shape (B, n, 3).
 
     Parameters
@@ -200,6 +201,8 @@ def predict_batch(sets: list[ModelParams], *, pole_pairs: int, dt: float, v: np.
         Measurement latency in samples.
     compiled
         Use the numba kernel (default: when numba is installed).
+    friction_smoothing
+        ω_ε of the Coulomb friction. [rad/s]
 
     Returns
     -------
@@ -217,6 +220,6 @@ def predict_batch(sets: list[ModelParams], *, pole_pairs: int, dt: float, v: np.
     x0 = np.broadcast_to(np.asarray(x0, dtype=float), (len(sets), 5)).copy()
     v = np.ascontiguousarray(v, dtype=float)
     out = np.full((len(sets), v.size, 3), np.nan)  # a diverged set keeps NaN from there on
-    _kernel(compiled)(Phi, GB, GL, GR, consts, x0, v, 0.5 * dt, FRICTION_SMOOTHING,
+    _kernel(compiled)(Phi, GB, GL, GR, consts, x0, v, 0.5 * dt, float(friction_smoothing),
                       int(latency), out)
     return out
