@@ -37,10 +37,10 @@ def identification_voltage(duration: float, dt: float, *, seed: int = 0,
                            prbs_amplitude: float = 0.3, hold: float = 0.02,
                            limit: float = 1.0) -> np.ndarray:
     """The excitation of the module docstring on the grid k·dt, k < duration/dt. [V]"""
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     t = np.arange(n) * dt
     rng = np.random.default_rng([seed, 13])
-    hold_n = max(1, int(round(hold / dt)))
+    hold_n = max(1, round(hold / dt))
     p = np.empty(n)
     k, level = 0, 1.0
     while k < n:
@@ -54,7 +54,7 @@ def identification_voltage(duration: float, dt: float, *, seed: int = 0,
 
 def ramp_voltage(duration: float, dt: float, *, final: float) -> np.ndarray:
     """A slow ramp 0 -> ``final`` over the log (it never deflects the spring measurably). [V]"""
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     return final * np.arange(n) / max(n - 1, 1)
 
 

@@ -26,6 +26,11 @@ Robust start (documented initialisation)
        ``seed`` (each free parameter ×e^U, U ~ uniform(-0.4, 0.4)); the best converged fit
        wins. None converged: :class:`twin.errors.CalibrationError` (exit 3) with the reason.
 
+BLAS runs on one thread during a calibration (threadpoolctl, when installed: ``twin[calibrate]``):
+the matrices are tall and thin (N × p, p ~ 10), where OpenBLAS's threads cost more than they
+give; measured on a loaded 2-core machine, a 3 s log took 17 s with its default threads and
+6.4 s with one.
+
 Initial states: x(0) from the first sample of each log (q, q_m, i_q; the velocities from
 ``q_dot``, ``q_m_dot`` if logged, else 0): an identification log should start at rest.
 Layer: studies (6).
@@ -33,6 +38,7 @@ Layer: studies (6).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -330,14 +336,35 @@ def _horizons(duration: float) -> list[float]:
     return h
 
 
-def calibrate(logs: Sequence[LogData], start_plant: PlantParams, *,
+def _one_blas_thread():
+    """``threadpoolctl.threadpool_limits(1, "blas")`` if threadpoolctl is installed."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def calibrate(logs: Sequence[LogData], start_plant: PlantParams, **kwargs) -> CalibrationResult:
+    """Fit the plant to the logs (module docstring); see :func:`_calibrate` for the arguments.
+
+    Raises
+    ------
+    CalibrationError
+        No start converged (exit 3); the message says why.
+    """
+    with _one_blas_thread():
+        return _calibrate(logs, start_plant, **kwargs)
+
+
+def _calibrate(logs: Sequence[LogData], start_plant: PlantParams, *,
               free: Sequence[str] | None = None, friction: Sequence[str] = (),
               offsets: bool = True, seed: int = 0, restarts: int = 2,
               max_iterations: int = 100, rse_max: float = RSE_MAX,
               progress: Callable[[str], None] | None = None,
               compiled: bool | None = None, start: ModelParams | None = None
               ) -> CalibrationResult:
-    """Fit the plant to the logs (module docstring).
+    """The body of :func:`calibrate`.
 
     Parameters
     ----------
@@ -454,7 +481,7 @@ def calibrate(logs: Sequence[LogData], start_plant: PlantParams, *,
         stages=tuple(best["stages"]), nrmse=best["nrmse"],
         singular_values=unc.singular_values, condition=unc.condition,
         latency={d.name: d.latency for d in logs}, logs=tuple(d.name for d in logs),
-        notes=tuple(notes + [f"channels fitted: {', '.join(ch_names)}"]),
+        notes=(*notes, f"channels fitted: {', '.join(ch_names)}"),
         wall_time=time.perf_counter() - t0, uncertainty=unc)
 
 
@@ -478,7 +505,7 @@ def _fit_from(logs, scaling, s, pole_pairs, channels, offsets, max_iterations, d
     h_index = 0
     while h_index < len(horizons):
         h = horizons[h_index]
-        sub = [d.head(min(d.v.size, int(round(h / d.dt)))) for d in logs]
+        sub = [d.head(min(d.v.size, round(h / d.dt))) for d in logs]
         tag = f"calibrate [{label}] stage {len(stages) + 1} ({h:g} s)"
         prob = _Problem(sub, scaling, pole_pairs, channels, sigma.copy(), offsets, progress,
                         tag, compiled)

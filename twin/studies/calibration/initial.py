@@ -14,13 +14,13 @@ solved one after the other (k_t from the first feeds the second, K from the seco
 each by ordinary least squares over the free parameters with the fixed ones moved to the left.
 f_m = :data:`MECHANICAL_CUTOFF` keeps the mechanics (resonance near 1.6 Hz) and drops the
 encoder steps, whose differences would otherwise be noise in the regressors and bias every
-estimate towards zero (measured with 4096-count encoders: -35 % on k_t at 200 Hz, -41 % on F at 20 Hz, within
-1.5 % at 10 Hz). The q-axis
-equation is solved at f_m for R_s and k_t, then once more at f_e = :data:`ELECTRICAL_CUTOFF`,
-which keeps the current transients, for L_s alone with R_s and k_t known (the encoder noise is
-then on the left-hand side, where it biases nothing). An estimate that comes out non-positive, non-finite or outside the bounds keeps the
-start value (reported in ``notes``). Without i_q only the link equation is used (k_t and K at
-their start values). The output-error fit (:mod:`.fit`) starts from here.
+estimate towards zero (measured with 4096-count encoders: -35 % on k_t at 200 Hz, -41 % on F
+at 20 Hz, all within 1.5 % at 10 Hz). The q-axis equation is solved at f_m for R_s and k_t,
+then once more at f_e = :data:`ELECTRICAL_CUTOFF`, which keeps the current transients, for
+L_s alone with R_s and k_t known (the encoder noise is then on the left-hand side, where it
+biases nothing). An estimate that comes out non-positive, non-finite or outside the bounds
+keeps the start value (reported in ``notes``). Without i_q only the link equation is used
+(k_t and K at their start values). The output-error fit (:mod:`.fit`) starts from here.
 Layer: studies (6).
 """
 

@@ -4,9 +4,14 @@ At the optimum z* of the weighted residual r(z) (N rows, p parameters, Jacobian 
 
 - the residual variance s² = r·r / (N - p) and the white-noise covariance
   Σ_w = s² (JᵀJ)⁻¹ (pseudo-inverse over the singular values above round-off);
-- a covariance robust to residuals that are not white (model error, quantisation that
-  follows the signal): the sandwich (JᵀJ)⁻¹ S (JᵀJ)⁻¹ with S = Σ_b g_b g_bᵀ over
-  :data:`N_BLOCKS` contiguous time blocks per log, g_b = J_bᵀ r_b (batch means);
+- a covariance robust to residuals that are not white (model error, and above all the
+  encoder's quantisation error, a deterministic function of the position that stays put while
+  the link turns slowly): the sandwich (JᵀJ)⁻¹ S (JᵀJ)⁻¹ with S = Σ_b g_b g_bᵀ over
+  contiguous time blocks, g_b = J_bᵀ r_b (batch means); computed for
+  :data:`BLOCK_COUNTS` blocks per log and the largest variance kept, so that correlations
+  as long as a fifth of a log are covered (measured on 3 s logs with 4096-count encoders: the
+  white-noise errors of the mechanical parameters are 3-5 times too small, and 20 blocks
+  alone still left H 3.9 of them off);
 - the reported standard error of each z_j is the larger of the two (never optimistic when
   the residuals are coloured); θ's is |dθ/dz| times it (delta method; for the log-scaled
   parameters that is θ·SE(ln θ), a relative error);
@@ -31,7 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LOADING_MIN", "N_BLOCKS", "RANK_TOL", "RSE_MAX", "Uncertainty", "uncertainty"]
+__all__ = ["BLOCK_COUNTS", "LOADING_MIN", "N_BLOCKS", "RANK_TOL", "RSE_MAX", "Uncertainty",
+           "uncertainty"]
 
 #: Largest relative standard error (1 %) of a parameter or combination called identified. A
 #: calibrated twin is meant to be within a few % of its joint; 3 standard errors then stay
@@ -42,8 +48,10 @@ RSE_MAX = 0.01
 RANK_TOL = 1e-7
 #: Loading from which a parameter takes part in an unidentified combination.
 LOADING_MIN = 0.2
-#: Time blocks per log of the robust covariance.
-N_BLOCKS = 20
+#: Time blocks per log of the robust covariance: the finest; :data:`BLOCK_COUNTS` are tried.
+N_BLOCKS = 40
+#: Block counts per log tried by the robust covariance (each divides :data:`N_BLOCKS`).
+BLOCK_COUNTS = (5, 10, 20, 40)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -111,7 +119,8 @@ def uncertainty(J: np.ndarray, r: np.ndarray, blocks: np.ndarray, *, n_physical:
     r : ndarray, shape (N,)
         Weighted residuals at the optimum.
     blocks : ndarray, shape (N,)
-        Time-block index of each row (for the robust covariance).
+        Time-block index of each row, :data:`N_BLOCKS` per log numbered log by log (block
+        b of log l is l·N_BLOCKS + b); coarser blocks merge neighbours.
     names
         Names of the physical parameters.
     relative_scale
@@ -125,11 +134,15 @@ def uncertainty(J: np.ndarray, r: np.ndarray, blocks: np.ndarray, *, n_physical:
     _, s, Vt = np.linalg.svd(J, full_matrices=False)
     Hinv = _pinv_sym(s, Vt)
     cov_w = s2 * Hinv
-    g = np.zeros((int(blocks.max()) + 1, p))
+    n_logs = int(blocks.max()) // N_BLOCKS + 1
+    g = np.zeros((n_logs * N_BLOCKS, p))
     np.add.at(g, blocks, J * r[:, None])
-    cov_r = Hinv @ (g.T @ g) @ Hinv
     se_w = np.sqrt(np.clip(np.diag(cov_w), 0.0, None))
-    se_r = np.sqrt(np.clip(np.diag(cov_r), 0.0, None))
+    se_r = np.zeros(p)
+    for count in BLOCK_COUNTS:
+        gc = g.reshape(n_logs, count, N_BLOCKS // count, p).sum(axis=2).reshape(-1, p)
+        cov_r = Hinv @ (gc.T @ gc) @ Hinv
+        se_r = np.maximum(se_r, np.sqrt(np.clip(np.diag(cov_r), 0.0, None)))
     se = np.maximum(se_w, se_r)
     d = np.where(se_w > 0, se_w, 1.0)
     corr = cov_w / np.outer(d, d)
