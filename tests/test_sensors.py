@@ -215,12 +215,12 @@ def test_sensor_model_wrapper_matches_the_function_and_refuses_missing_noise():
 
 @pytest.mark.parametrize(("field", "value", "message"), [
     ("enabled", "yes", "sensors.enabled must be true or false; got 'yes'"),
-    ("link_counts", -1, "sensors.link_counts must be an integer >= 0; got -1"),
+    ("link_counts", -1, "sensors.link_counts must be an integer >= 0; got -1 counts/rev"),
     ("rotor_counts", 4096.0, "sensors.rotor_counts must be an integer >= 0; got 4096.0"),
     ("quantisation", "nearest", "sensors.quantisation must be one of floor, round"),
-    ("current_noise_std", -0.1, r"sensors.current_noise_std must be >= 0; got -0.1 \[A\]"),
-    ("current_offset", math.nan, r"sensors.current_offset must be finite; got nan \[A\]"),
-    ("velocity_cutoff_hz", 0.0, r"sensors.velocity_cutoff_hz must be positive; got 0.0 \[Hz\]"),
+    ("current_noise_std", -0.1, r"sensors.current_noise_std must be >= 0; got -0.1 A$"),
+    ("current_offset", math.nan, r"sensors.current_offset must be finite; got nan A$"),
+    ("velocity_cutoff_hz", 0.0, r"sensors.velocity_cutoff_hz must be positive; got 0.0 Hz$"),
     ("latency_periods", 1.5, "sensors.latency_periods must be an integer >= 0; got 1.5"),
 ])
 def test_invalid_sensor_parameters_are_refused_with_one_line(field, value, message):

@@ -104,3 +104,69 @@ def test_sensors_work_on_the_mujoco_engine_too(run02):
     # the engines agree to ~3e-4 rad (twin crosscheck); a count is 1.5e-3 rad, so the measured
     # link angles of the two runs differ by at most one count
     assert np.abs(traj.measured[:, 0] - ref.measured[:, 0]).max() <= delta * (1 + 1e-9)
+
+
+# ----------------------------------------------------------------------------------------
+# the [sensors] table of the scenario TOML
+# ----------------------------------------------------------------------------------------
+def _toml(tmp_path, text: str):
+    p = tmp_path / "s.toml"
+    p.write_text('extends = "paper-ah"\n' + text, encoding="utf-8")
+    return p
+
+
+def test_scenarios_without_the_table_have_sensors_off():
+    from twin.config import available_scenarios
+
+    for name in available_scenarios():
+        assert load_scenario(name).sensors == SensorParams(), name
+        assert not load_scenario(name).sensors.enabled, name
+
+
+def test_the_sensors_table_is_read_with_its_defaults(tmp_path):
+    sc = load_scenario(_toml(tmp_path, "[sensors]\nenabled = true\nlink_counts = 1024\n"))
+    assert sc.sensors == SensorParams(enabled=True, link_counts=1024)
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[sensors]\nenabled = 1\n", "sensors.enabled must be true or false; got 1"),
+    ("[sensors]\nrotor_count = 10\n", "sensors.rotor_count is not a known field"),
+    ("[sensors]\nlatency_periods = -1\n", "sensors.latency_periods must be an integer >= 0"),
+    ("sensors = 3\n", "sensors must be a table; got 3"),
+])
+def test_a_bad_sensors_table_is_one_line(tmp_path, text, message):
+    from twin.errors import TwinError
+
+    with pytest.raises(TwinError, match=message):
+        load_scenario(_toml(tmp_path, text))
+
+
+def test_the_scenario_table_drives_simulate_and_the_argument_overrides_it(run02):
+    on = SensorParams(enabled=True)
+    from_table = simulate(dataclasses.replace(run02, sensors=on), fast=False)
+    from_argument = simulate(run02, fast=False, sensors=on)
+    assert from_argument.scenario.sensors == on  # the Trajectory records what ran
+    np.testing.assert_array_equal(from_table.measured, from_argument.measured)
+    np.testing.assert_array_equal(from_table.u, from_argument.u)
+    # enabled = false in the table: the run is the exact-state one, bit for bit
+    off = simulate(dataclasses.replace(run02, sensors=SensorParams(enabled=False)), fast=False)
+    base = simulate(run02, fast=False)
+    assert off.measured is None
+    np.testing.assert_array_equal(off.u, base.u)
+
+
+def test_twin_simulate_runs_the_sensors_of_the_config(tmp_path):
+    import json
+
+    from twin.cli import main
+
+    cfg = _toml(tmp_path, "[sensors]\nenabled = true\n")
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(cfg), "--gains", "paper", "--duration", "0.2",
+                 "--quiet", "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sensors"] is True
+    assert json.loads((out / "scenario.json").read_text())["sensors"]["enabled"] is True
+    data = np.load(out / "trajectory.npz")
+    assert data["measured"].shape == data["x"].shape
+    assert not np.array_equal(data["measured"][:, 0], data["x"][:, 0])  # quantised

@@ -35,6 +35,7 @@ from twin.config.disturbance import (
 from twin.config.loading import available_scenarios, load_scenario, scenario_from_mapping
 from twin.config.plant import CONSISTENT_LINK_MASS, PLANT_VARIANTS, PlantParams, uniform_rod_com
 from twin.config.scenario import ENGINES, Scenario, SimulationParams
+from twin.config.sensors import QUANTISATIONS, SensorParams
 from twin.config.synthesis import (
     CBAR_COLUMNS,
     SET_CONDITIONS,
@@ -55,6 +56,7 @@ __all__ = [
     "OBSERVER_VARIANTS",
     "PAPER_PRESETS",
     "PLANT_VARIANTS",
+    "QUANTISATIONS",
     "SET_CONDITIONS",
     "SOLVERS",
     "SOLVER_SCALINGS",
@@ -69,6 +71,7 @@ __all__ = [
     "PlantParams",
     "ReferenceParams",
     "Scenario",
+    "SensorParams",
     "SimulationParams",
     "SineParams",
     "StepParams",

@@ -1,7 +1,8 @@
 """Scenario TOML: shipped scenarios, ``extends``, and one generic reader for every table.
 
 A scenario file names its tables ``plant``, ``disturbance``, ``controller``, ``reference`` and
-``simulation``. The reader is generic over the schema dataclasses (:mod:`twin.config.schema`):
+``simulation``, and optionally ``sensors``. The reader is generic over the schema dataclasses
+(:mod:`twin.config.schema`):
 a table becomes the class of its field, keys are the fields' TOML keys, and each field's
 ``toml`` switch says whether the key must be given. The disturbance table is dispatched on
 ``kind`` (a paper preset ah/itw/wn with optional overrides of M1, M2, aleph, eps0; a general
@@ -159,6 +160,8 @@ def _values(cls: type, t: _Table, *, only: Any = None) -> dict[str, Any]:
         if s.toml == "flatten":
             values[s.name] = _construct(s.annotation, _values(s.annotation, t))
         elif is_schema_class(s.annotation):
+            if s.toml == "optional" and s.key not in t.data:
+                continue  # an optional table ([sensors]): its default applies
             values[s.name] = read_table(s.annotation, t.table(s.key))
         elif s.annotation == DisturbanceParams:
             values[s.name] = read_disturbance(t.table(s.key))

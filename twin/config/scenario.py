@@ -20,6 +20,7 @@ from twin.config.control import ControllerParams, ReferenceParams
 from twin.config.disturbance import DisturbanceParams, paper_exogenous
 from twin.config.plant import PlantParams
 from twin.config.schema import Vector, positive, schema_dataclass, spec
+from twin.config.sensors import SensorParams
 from twin.errors import ParameterError
 
 __all__ = [
@@ -122,6 +123,9 @@ class Scenario:
         dataclasses.field(default_factory=ReferenceParams)
     simulation: Annotated[SimulationParams, spec(description="The [simulation] table.")] = \
         dataclasses.field(default_factory=SimulationParams)
+    sensors: Annotated[SensorParams, spec(
+        description="The [sensors] table (optional; off by default).", toml="optional")] = \
+        dataclasses.field(default_factory=SensorParams)
 
     def __post_init__(self) -> None:
         check_scenario_bounds(self)  # no overflow from a huge y_d or amplitude downstream

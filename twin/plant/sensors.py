@@ -5,7 +5,9 @@ Control for a Class of PMSM Driven-Based Flexible Manipulator Systems With Input
 Angular Velocity Constraint", IEEE Access. The paper's controller reads the exact state
 x = [q, q̇, q_m, q̇_m, i_q]; this module is what a drive measures instead. It is a departure
 from the paper that is **off by default** (:attr:`SensorParams.enabled` is false): with it off
-nothing here runs and the paper's runs stay bit-identical.
+nothing here runs and the paper's runs stay bit-identical. :class:`SensorParams` (the
+``[sensors]`` table of a scenario) is declared in :mod:`twin.config.sensors` and re-exported
+here.
 
 At each control sample t_k = k·T the drive measures (:func:`build_measure`)
 
@@ -56,12 +58,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from twin.errors import ConfigError, ParameterError
+from twin.config.sensors import QUANTISATIONS, SensorParams
+from twin.errors import ParameterError
 
 __all__ = [
     "NOISE_STREAM",
@@ -80,8 +82,6 @@ __all__ = [
     "velocity_lag",
 ]
 
-#: Encoder read-outs: ``floor`` (an edge counter; the default) or ``round`` (half up).
-QUANTISATIONS = ("floor", "round")
 _MODE_IDEAL, _MODE_FLOOR, _MODE_ROUND = 0, 1, 2
 
 
@@ -103,61 +103,6 @@ def _number(name: str, value: Any, unit: str, *, positive: bool = False,
     if nonnegative and value < 0.0:
         raise ParameterError(f"{name} must be >= 0; got {value} [{unit}]")
     return value
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class SensorParams:
-    """What the drive measures (module docstring); off unless ``enabled``.
-
-    The defaults other than ``enabled`` are a plain industrial drive: 4096-count encoders
-    (12 bit), 10 mA current noise, one period of latency, a 100 Hz velocity filter.
-
-    Attributes
-    ----------
-    enabled
-        Whether the controller sees the measured signals (false: the exact state, as printed).
-    link_counts, rotor_counts
-        Encoder resolution N on the link and the rotor; 0 = an ideal position sensor.
-        [counts/rev]
-    quantisation
-        ``"floor"`` (edge counter) or ``"round"`` (round half up).
-    current_noise_std
-        Standard deviation of the Gaussian noise on the measured i_q. [A]
-    current_offset
-        Constant offset of the measured i_q. [A]
-    velocity_cutoff_hz
-        Cut-off f_c of the first-order low-pass on the finite-difference velocities. [Hz]
-    latency_periods
-        Measurement latency L in control periods (0 = the sample of the same instant).
-    """
-
-    enabled: bool = False
-    link_counts: int = 4096
-    rotor_counts: int = 4096
-    quantisation: str = "floor"
-    current_noise_std: float = 0.01
-    current_offset: float = 0.0
-    velocity_cutoff_hz: float = 100.0
-    latency_periods: int = 1
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ParameterError(f"sensors.enabled must be true or false; got {self.enabled!r}")
-        _integer("sensors.link_counts", self.link_counts, 0)
-        _integer("sensors.rotor_counts", self.rotor_counts, 0)
-        if self.quantisation not in QUANTISATIONS:
-            raise ConfigError(f"sensors.quantisation must be one of {', '.join(QUANTISATIONS)}; "
-                              f"got {self.quantisation!r}")
-        for name, kw in (("current_noise_std", {"nonnegative": True}), ("current_offset", {}),
-                         ("velocity_cutoff_hz", {"positive": True})):
-            unit = "Hz" if name.endswith("_hz") else "A"
-            object.__setattr__(self, name, _number(f"sensors.{name}", getattr(self, name),
-                                                   unit, **kw))
-        _integer("sensors.latency_periods", self.latency_periods, 0)
-
-    def resolution(self, counts: int) -> float:
-        """Encoder step Δ = 2π/N [rad] (0 for an ideal sensor, N = 0)."""
-        return 2.0 * math.pi / counts if counts else 0.0
 
 
 class MeasureCoefficients(NamedTuple):

@@ -12,6 +12,8 @@ in :mod:`twin.sim.loop`. No I/O.
 
 from __future__ import annotations
 
+import dataclasses
+
 from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
@@ -61,10 +63,11 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
     sensors
-        The sensor model (:mod:`twin.plant.sensors`). When ``enabled``, the controller samples
-        the measured signals instead of the true state and the Trajectory records them in
-        ``measured``; the run takes the Python loop (the compiled path does not model sensors
-        yet). Default: none (the exact state, as printed).
+        The sensor model (:mod:`twin.plant.sensors`); default: the scenario's ``[sensors]``
+        table (``scenario.sensors``, off unless the scenario enables it). Given, it replaces
+        the scenario's (and the Trajectory's scenario records it). When ``enabled``, the
+        controller samples the measured signals instead of the true state and the Trajectory
+        records them in ``measured``.
 
     Returns
     -------
@@ -78,9 +81,12 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     ConfigError
         ``fast=True`` but the compiled path cannot run this case (the message says why).
     """
+    if sensors is not None and sensors != scenario.sensors:
+        scenario = dataclasses.replace(scenario, sensors=sensors)
+    sensors = scenario.sensors
     sim = scenario.simulation
     sensor = None
-    if sensors is not None and sensors.enabled:
+    if sensors.enabled:
         if fast:
             raise ConfigError("the compiled path (--fast) must be able to run this case; the "
                               "sensor model runs only in the Python loop so far; got "
