@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from twin.config import load_scenario
-from twin.errors import ConfigError
 from twin.io.logs import read_log, write_trajectory_log
 from twin.plant.sensors import SensorParams, draw_current_noise, noise_generator
 from twin.sim.simulate import simulate
@@ -33,7 +32,7 @@ def test_sensors_off_leave_the_run_bit_identical(run02):
 
 def test_with_sensors_on_the_controller_sees_the_measurement(run02):
     p = SensorParams(enabled=True, latency_periods=0, current_offset=0.004)
-    traj = simulate(run02, sensors=p)
+    traj = simulate(run02, sensors=p, fast=False)
     sim = run02.simulation
     assert traj.extras["path"] == "python"
     assert traj.measured.shape == traj.x.shape
@@ -60,13 +59,6 @@ def test_sensor_noise_follows_the_seed(run02):
     assert not np.array_equal(simulate(other, sensors=p).measured[:, 4], a.measured[:, 4])
 
 
-def test_compiled_path_refuses_sensors_with_one_line(run02):
-    with pytest.raises(ConfigError, match=r"^the compiled path \(--fast\) must be able to run "
-                                          r"this case; the sensor model runs only in the Python "
-                                          r"loop so far; got sensors.enabled = true$"):
-        simulate(run02, fast=True, sensors=SensorParams(enabled=True))
-
-
 def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
     traj = simulate(run02, sensors=SensorParams(enabled=True))
     back = read_log(write_trajectory_log(tmp_path / "run.csv", traj))
@@ -79,10 +71,12 @@ def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
 
 @pytest.mark.slow
 def test_default_dobc_still_tracks_with_a_plain_drive():
-    # the sensor model's acceptance: 4096-count encoders, 10 mA current noise, one period of latency
-    # (the SensorParams defaults); the paper-ah scenario, 60 s, Python loop
+    # the sensor model's acceptance: 4096-count encoders, 10 mA current noise, one period of
+    # latency (the SensorParams defaults); the paper-ah scenario, 60 s (compiled when numba is
+    # installed: bit-identical to the Python loop, tests/test_fast_sensors.py)
     sc = load_scenario("paper-ah")
     traj = simulate(sc, sensors=SensorParams(enabled=True))
+    assert traj.measured is not None
     y_d = sc.reference.y_d
     tail = traj.t >= traj.t[-1] - 10.0  # last 10 s; the ramp 2 -> 25 rad at 1 rad/s ends at 23 s
     assert np.abs(traj.x[tail, 0] - y_d).max() <= 0.01 * y_d

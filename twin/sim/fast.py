@@ -23,7 +23,8 @@ operations in the same order, and numba calls the same libm for sin, tanh, atan 
 trajectories agree bit for bit (the tests require <= 1e-12 relative and measure 0).
 
 What runs compiled: the DOBC (the default controller) on the ``reference`` engine or on the
-``mujoco`` engine's reduced q-axis model (every integrator and current sample). Baseline
+``mujoco`` engine's reduced q-axis model (every integrator and current sample), with or
+without the sensor model of the scenario's ``[sensors]`` table (:func:`_pack` packs it). Baseline
 controllers, the ``dcmotor`` engine, the dq electrical model and caller-built engines without
 room in ``userdata`` run on the Python path, with the reason in
 ``trajectory.extras["path_reason"]``.
@@ -36,6 +37,7 @@ them would export those internals between modules.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import itertools
 import math
@@ -270,7 +272,21 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                             n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0)
 
 
-def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
+@dataclass(frozen=True, slots=True, eq=False)
+class SensorArrays:
+    """What a compiled run with sensors on owns besides its buffer (see
+    :func:`twin.sim.kernels.pack_sensors`): the sensor block, the current noise (one per
+    control sample) [A] and the measured records (rec_cap × 5)."""
+
+    block: np.ndarray
+    noise: np.ndarray
+    measured: np.ndarray
+
+
+def _pack(buf: np.ndarray, s: PreparedScenario) -> SensorArrays | None:
+    """Pack the loop header and the DOBC; with sensors on also the sensors (their arrays
+    are returned: the caller keeps them alive while the run uses their addresses)."""
+    from twin.plant.sensors import draw_current_noise, measure_coefficients, noise_generator
     from twin.sim import kernels
 
     sim = s.scenario.simulation
@@ -278,16 +294,32 @@ def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
                         control_steps=sim.control_steps, record_steps=sim.record_steps,
                         limit=float(s.plant.voltage_limit), bound=sim.divergence_limit,
                         rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0)
+    p = s.scenario.sensors
+    if not p.enabled:
+        return None
+    mco = measure_coefficients(p, sim.control_period)
+    # the same numbers as the Python loop's SensorModel (twin.sim.simulate)
+    noise = draw_current_noise(p, sim.n_steps // sim.control_steps + 1,
+                               noise_generator(sim.seed))
+    arrays = SensorArrays(block=np.zeros(kernels.sensor_block_size(mco.latency)),
+                          noise=np.ascontiguousarray(noise, dtype=float),
+                          measured=np.zeros((s.rec_cap, 5)))
+    kernels.pack_sensors(buf, coefficients=mco, block=arrays.block, noise=arrays.noise,
+                         measured=arrays.measured)
+    return arrays
 
 
 def _trajectory(s: PreparedScenario, rows: np.ndarray, engine: str, wall: float, extras: dict,
-                start: int = 0) -> Trajectory | dict[str, np.ndarray]:
-    """Rows ``start:`` as a Trajectory (``start`` = 0) or as a chunk dict (``start`` > 0)."""
+                start: int = 0, sensors: SensorArrays | None = None) -> Trajectory:
+    """Rows ``start:`` as a Trajectory (with the measured records when sensors were on)."""
     n = s.n
     cols = columns_from_array(rows[start:, :12 + n + n * n], s.dist.eps,
                               s.scenario.simulation.record_steps, s.scenario, n, start)
+    measured = None if sensors is None else \
+        sensors.measured[start:rows.shape[0]].copy()
     return Trajectory(**cols, scenario=s.scenario, gains=s.gains, engine=engine,
-                      controller=s.label, wall_time=wall, extras=dict(extras))
+                      controller=s.label, wall_time=wall, extras=dict(extras),
+                      measured=measured)
 
 
 def _chunks(s: PreparedScenario, rows: np.ndarray, count: int, sent: int, chunk_size: int,
@@ -342,7 +374,7 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
     kernel = _reference_kernel()
     extras["jit_s"] = _JIT_SECONDS["reference"]
     bufs = np.zeros((1, kernels.buffer_size(s.n)))
-    _pack(bufs[0], s)
+    sensors = _pack(bufs[0], s)
     kernels.pack_reference(bufs[0], reference_step_coefficients(plant, dt))
     sigs = np.ascontiguousarray(s.dist.sigma, dtype=float).reshape(1, -1)
     recs = np.zeros((1, s.rec_cap, kernels.row_length(s.n)))
@@ -362,7 +394,7 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
     wall = time.perf_counter() - start
     count = int(bufs[0, kernels.H_REC_COUNT])
     if bufs[0, kernels.H_STATUS] == kernels.STATUS_DIVERGED:
-        partial = _trajectory(s, recs[0, :count], "reference", wall, extras)
+        partial = _trajectory(s, recs[0, :count], "reference", wall, extras, sensors=sensors)
         raise divergence_error(int(bufs[0, kernels.H_K]), dt, s.scenario.simulation
                                .divergence_limit, bufs[0, kernels.H_X:kernels.H_X + 5].tolist(),
                                partial)
@@ -370,7 +402,7 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
         _chunks(s, recs[0], count, sent, chunk_size, on_chunk, final=True)
     if progress is not None:
         progress(1.0)
-    return _trajectory(s, recs[0, :count], "reference", wall, extras)
+    return _trajectory(s, recs[0, :count], "reference", wall, extras, sensors=sensors)
 
 
 def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, extras) -> Trajectory:
@@ -391,7 +423,7 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
         out = np.zeros(kernels.OUT_SIZE)
         ud = engine.data.userdata
         ud[:] = 0.0
-        _pack_mujoco(ud, s, engine, sig, rec, out)
+        sensors = _pack_mujoco(ud, s, engine, sig, rec, out)
         total = s.n_steps + 1  # the last step only serves the tick at k = n_steps
         seg = _segment(total, progress is not None or on_chunk is not None)
         sent = 0
@@ -419,7 +451,7 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
         status = out[kernels.OUT_STATUS]
         count = int(out[kernels.OUT_REC_COUNT])
         if status == kernels.STATUS_DIVERGED:
-            partial = _trajectory(s, rec[:count], "mujoco", wall, extras)
+            partial = _trajectory(s, rec[:count], "mujoco", wall, extras, sensors=sensors)
             raise divergence_error(int(out[kernels.OUT_K]), sim.dt, sim.divergence_limit,
                                    out[kernels.OUT_X:kernels.OUT_X + 5].tolist(), partial)
         _check_finished(status, out, sim.dt)
@@ -427,23 +459,24 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
             _chunks(s, rec, count, sent, chunk_size, on_chunk, final=True)
         if progress is not None:
             progress(1.0)
-        return _trajectory(s, rec[:count], "mujoco", wall, extras)
+        return _trajectory(s, rec[:count], "mujoco", wall, extras, sensors=sensors)
     finally:
         if own:
             engine.close()
 
 
 def _pack_mujoco(ud: np.ndarray, s: PreparedScenario, engine, sig: np.ndarray, rec: np.ndarray,
-                 out: np.ndarray) -> None:
+                 out: np.ndarray) -> SensorArrays | None:
     from twin.sim import kernels
 
-    _pack(ud, s)
+    sensors = _pack(ud, s)
     m = engine.model
     kernels.pack_mujoco(ud, pmsm_state=engine.pmsm_state, pmsm=engine.pmsm,
                         readout=engine.readout, actuator=engine.actuator_index, nq=m.nq,
                         nv=m.nv, nu=m.nu, calls_per_step=4 if engine.integrator == "rk4" else 1,
                         sig_addr=sig.ctypes.data, rec_addr=rec.ctypes.data,
                         out_addr=out.ctypes.data)
+    return sensors
 
 
 def _check_finished(status: float, out: np.ndarray, dt: float) -> None:
@@ -477,12 +510,16 @@ class ReferenceBatch:
         σ2 on each scenario's physics grid. [V]
     recs : (N, rec_cap_max, row_length_max)
         Record rows, filled by :meth:`run`.
+    sensors
+        Per scenario, its :class:`SensorArrays` (sensors on) or None; their addresses are in
+        ``bufs``, so :meth:`run` resets and reuses them (one run at a time per batch).
     """
 
     setups: list
     bufs: np.ndarray
     sigs: np.ndarray
     recs: np.ndarray
+    sensors: list = dataclasses.field(default_factory=list)
 
     @property
     def scenario_steps(self) -> int:
@@ -495,6 +532,10 @@ class ReferenceBatch:
 
         kernel = _reference_kernel()
         bufs = self.bufs.copy()
+        for a in self.sensors:
+            if a is not None:  # the sensors start from zero state, as packed
+                a.block[kernels.SB_STATE:] = 0.0
+                a.measured[:] = 0.0
         total = max(s.n_steps for s in self.setups) + 1
         seg = _segment(total, progress is not None)
         n = len(self.setups)
@@ -532,12 +573,13 @@ def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatc
     bufs = np.zeros((len(setups), kernels.buffer_size(n_max)))
     sigs = np.zeros((len(setups), max(s.n_steps for s in setups) + 1))
     recs = np.zeros((len(setups), max(s.rec_cap for s in setups), kernels.row_length(n_max)))
+    sensors = []
     for i, s in enumerate(setups):
-        _pack(bufs[i], s)
+        sensors.append(_pack(bufs[i], s))
         kernels.pack_reference(bufs[i], reference_step_coefficients(s.plant,
                                                                     s.scenario.simulation.dt))
         sigs[i, :s.n_steps + 1] = s.dist.sigma
-    return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, recs=recs)
+    return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, recs=recs, sensors=sensors)
 
 
 def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> list:
@@ -549,7 +591,8 @@ def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> 
     for i, s in enumerate(batch.setups):
         count = int(bufs[i, kernels.H_REC_COUNT])
         rows = batch.recs[i, :count, :kernels.row_length(s.n)]
-        traj = _trajectory(s, rows.copy(), "reference", wall, extras)
+        traj = _trajectory(s, rows.copy(), "reference", wall, extras,
+                           sensors=batch.sensors[i] if batch.sensors else None)
         if bufs[i, kernels.H_STATUS] == kernels.STATUS_DIVERGED:
             sim = s.scenario.simulation
             out.append(divergence_error(int(bufs[i, kernels.H_K]), sim.dt, sim.divergence_limit,
@@ -572,7 +615,7 @@ def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) 
             engines[key] = mujoco_engine(s.plant, s.scenario.simulation.dt, n_max)
         per_sim.append(engines[key])
     nb = native.NativeBatch([e.model for e in per_sim], threads)
-    sigs, recs, outs = [], [], []
+    sigs, recs, outs, sensors = [], [], [], []
     for i, (s, e) in enumerate(zip(setups, per_sim, strict=True)):
         e.reset(s.scenario.simulation.x0)
         nb.load(i, e)
@@ -581,7 +624,7 @@ def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) 
         outs.append(np.zeros(kernels.OUT_SIZE))
         ud = nb.userdata[i]
         ud[:] = 0.0
-        _pack_mujoco(ud, s, e, sigs[i], recs[i], outs[i])
+        sensors.append(_pack_mujoco(ud, s, e, sigs[i], recs[i], outs[i]))
     nb.start()
     first = per_sim[0]
     cb = _control_callback(native.native_layout(first.model, first.data))
@@ -611,7 +654,7 @@ def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) 
         o = outs[i]
         sim = s.scenario.simulation
         count = int(o[kernels.OUT_REC_COUNT])
-        traj = _trajectory(s, recs[i][:count], "mujoco", wall, extras)
+        traj = _trajectory(s, recs[i][:count], "mujoco", wall, extras, sensors=sensors[i])
         if o[kernels.OUT_STATUS] == kernels.STATUS_DIVERGED:
             results.append(divergence_error(int(o[kernels.OUT_K]), sim.dt, sim.divergence_limit,
                                             o[kernels.OUT_X:kernels.OUT_X + 5].tolist(), traj))

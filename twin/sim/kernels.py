@@ -4,8 +4,9 @@ Nothing here restates the model: the kernels are built from the restricted-style
 that the Python oracles run — :func:`twin.control.controller.build_dobc_sample` (observer (9),
 adaptive law (17), controller (10)), :func:`twin.plant.engines.reference.build_reference_step`,
 :func:`twin.plant.engines.mujoco.build_pmsm_step` and
-:func:`twin.plant.engines.mujoco.build_state_readout`
-— compiled with :func:`jit`. What this module adds is the loop contract of
+:func:`twin.plant.engines.mujoco.build_state_readout`,
+:func:`twin.plant.sensors.build_measure` (the sensors, when ``H_SENSORS`` is set) — compiled
+with :func:`jit`. What this module adds is the loop contract of
 :func:`twin.sim.loop.run_loop` (sample every ``control_steps``, v_k = sat(u + σ2[k]) held over
 the step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
 
@@ -65,6 +66,7 @@ from twin.control.controller import (
     build_dobc_sample,
 )
 from twin.plant.engines.reference import ReferenceStepCoefficients, build_reference_step
+from twin.plant.sensors import S_K, S_LINE, SLOT, MeasureCoefficients, build_measure, state_size
 
 __all__ = [
     "MAGIC",
@@ -75,8 +77,10 @@ __all__ = [
     "pack_common",
     "pack_mujoco",
     "pack_reference",
+    "pack_sensors",
     "reference_kernel",
     "row_length",
+    "sensor_block_size",
 ]
 
 # ----------------------------------------------------------------------------------------
@@ -228,7 +232,13 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
-H_DOBC = 84  # start of the DOBC state and coefficients
+# sensors (twin.plant.sensors; all 0 with sensors off): arrays owned by the caller
+H_SENSORS = 84  # 1: the controller samples the measurement, 0: the exact state
+H_SENS_ADDR = 85  # address of the sensor block (SB_*: coefficients, y, measure state)
+H_NOISE_ADDR = 86  # address of the current noise, one per control sample [A]
+H_NOISE_N = 87  # its length
+H_MEAS_ADDR = 88  # address of the measured records (rec_cap × 5)
+H_DOBC = 89  # start of the DOBC state and coefficients
 HEADER = H_DOBC
 
 STATUS_RUNNING = 0.0
@@ -246,6 +256,12 @@ OUT_SIZE = 9
 
 # record row: t, x (5), ∫e, u, v, σ2, σ̂2, r, then ε̂ (n) and ℵ̂ (n × n, row-major)
 ROW_BASE = 12
+
+# sensor block (address H_SENS_ADDR): MeasureCoefficients (10), the last measurement y (5),
+# then the state of twin.plant.sensors.measure
+SB_CO = 0
+SB_Y = 10
+SB_STATE = 15
 
 
 def row_length(n: int) -> int:
@@ -326,6 +342,35 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
         buf[slot] = float(addr)
 
 
+def sensor_block_size(latency: int) -> int:
+    """Length of the sensor block (``SB_*``) for a latency of ``latency`` control periods."""
+    return SB_STATE + state_size(latency)
+
+
+def pack_sensors(buf: np.ndarray, *, coefficients: MeasureCoefficients, block: np.ndarray,
+                 noise: np.ndarray, measured: np.ndarray) -> None:
+    """Turn the sensors on in ``buf``: the block, noise and measured-record array addresses.
+
+    ``block`` (:func:`sensor_block_size`) is filled here (coefficients, zero state);
+    ``noise`` holds one value per control sample [A]; ``measured`` (rec_cap × 5) receives
+    the measurement the controller saw at each record. The caller keeps all three alive.
+    """
+    if block.size != sensor_block_size(coefficients.latency):
+        raise ValueError(f"sensor block must have {sensor_block_size(coefficients.latency)} "
+                         f"entries; got {block.size}")
+    block[:] = 0.0
+    block[SB_CO:SB_CO + 10] = [float(v) for v in coefficients]
+    buf[H_SENSORS] = 1.0
+    buf[H_NOISE_N] = noise.size
+    for slot, a in ((H_SENS_ADDR, block), (H_NOISE_ADDR, noise), (H_MEAS_ADDR, measured)):
+        if a.dtype != np.float64 or not a.flags.c_contiguous:
+            raise ValueError("sensor arrays must be C-contiguous float64")
+        addr = a.ctypes.data
+        if not 0 < addr < 2**53:  # held exactly by a double
+            raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
+        buf[slot] = float(addr)
+
+
 # ----------------------------------------------------------------------------------------
 # compiled pieces (restricted style; compiled only)
 # ----------------------------------------------------------------------------------------
@@ -383,6 +428,37 @@ def build_views(jit_fn):
     return jit_fn(dobc_views)
 
 
+def build_sense(jit_fn):
+    """``sense(k, x, buf) -> y``: the sensors' sample at step k (:mod:`twin.plant.sensors`).
+
+    The same :func:`twin.plant.sensors.build_measure` source as the Python loop's
+    :class:`twin.plant.sensors.SensorModel`, on the arrays whose addresses the header holds;
+    ``y`` (5) is the block's last-measurement slot, also what a record writes.
+    """
+    measure = build_measure(jit_fn)
+
+    def sense(k, x, buf):
+        sb0 = numba.carray(_address_f64(int(buf[H_SENS_ADDR])), (SB_STATE,))
+        latency = int(sb0[SB_CO + 9])
+        sb = numba.carray(_address_f64(int(buf[H_SENS_ADDR])),
+                          (SB_STATE + S_LINE + SLOT * (latency + 1),))
+        noise = numba.carray(_address_f64(int(buf[H_NOISE_ADDR])), (int(buf[H_NOISE_N]),))
+        c = SB_CO
+        mco = MeasureCoefficients(sb[c], sb[c + 1], int(sb[c + 2]), sb[c + 3], sb[c + 4],
+                                  int(sb[c + 5]), sb[c + 6], sb[c + 7], sb[c + 8], latency)
+        state = sb[SB_STATE:]
+        m = measure(x, k * buf[H_DT], state, noise[int(state[S_K])], mco)
+        y = sb[SB_Y:SB_Y + 5]
+        y[0] = m[0]
+        y[1] = m[1]
+        y[2] = m[2]
+        y[3] = m[3]
+        y[4] = m[4]
+        return y
+
+    return jit_fn(sense)
+
+
 def build_tick(jit_fn):
     """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
 
@@ -393,10 +469,16 @@ def build_tick(jit_fn):
     Returns v [V]; the caller steps the engine with it unless the status changed.
     """
     sample = build_dobc_sample(jit_fn)
+    sense = build_sense(jit_fn)
 
     def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec):
         if buf[H_C_COUNT] == 0.0:
-            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+            if buf[H_SENSORS] == 0.0:
+                buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+            else:
+                # Departs from (9), (10) and (17) as printed (they read the exact state):
+                # with sensors on the controller sees only what the drive measures
+                buf[H_U] = sample(sense(k, x, buf), mem, chi, eps_hat, aleph_hat, work, co)
             buf[H_C_COUNT] = buf[H_C_STEPS]
         buf[H_C_COUNT] -= 1.0
         u = buf[H_U]
@@ -431,6 +513,12 @@ def build_tick(jit_fn):
             for i in range(n):
                 for j in range(n):
                     row[ROW_BASE + n + i * n + j] = aleph_hat[i, j]
+            if buf[H_SENSORS] != 0.0:  # the measurement the controller saw last
+                count = int(buf[H_REC_COUNT])
+                y = numba.carray(_address_f64(int(buf[H_SENS_ADDR]) + 8 * SB_Y), (5,))
+                meas = numba.carray(_address_f64(int(buf[H_MEAS_ADDR]) + 40 * count), (5,))
+                for i in range(5):
+                    meas[i] = y[i]
             buf[H_REC_COUNT] += 1.0
             buf[H_R_COUNT] = buf[H_R_STEPS]
         buf[H_R_COUNT] -= 1.0

@@ -18,7 +18,6 @@ from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
-from twin.errors import ConfigError
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
@@ -85,16 +84,6 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         scenario = dataclasses.replace(scenario, sensors=sensors)
     sensors = scenario.sensors
     sim = scenario.simulation
-    sensor = None
-    if sensors.enabled:
-        if fast:
-            raise ConfigError("the compiled path (--fast) must be able to run this case; the "
-                              "sensor model runs only in the Python loop so far; got "
-                              "sensors.enabled = true")
-        n_samples = sim.n_steps // sim.control_steps + 1
-        sensor = SensorModel(sensors, sim.control_period,
-                             draw_current_noise(sensors, n_samples, noise_generator(sim.seed)))
-        fast = False
     plant = make_plant(scenario.plant)
     if gains is None and controller is None:
         gains = load_checked_gains(scenario.controller.gains,
@@ -108,6 +97,11 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
                             chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+    sensor = None  # the compiled path packs its own (twin.sim.fast)
+    if sensors.enabled:
+        n_samples = sim.n_steps // sim.control_steps + 1
+        sensor = SensorModel(sensors, sim.control_period,
+                             draw_current_noise(sensors, n_samples, noise_generator(sim.seed)))
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
@@ -123,8 +117,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     finally:
         if own_engine:
             engine.close()
-    reason = choice.reason if sensor is None else "sensors are on (Python loop only so far)"
-    traj.extras.update(path="python", path_reason=reason)
+    traj.extras.update(path="python", path_reason=choice.reason)
     return traj
 
 
