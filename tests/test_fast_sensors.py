@@ -90,3 +90,24 @@ def test_divergence_with_sensors_keeps_the_measured_part():
     a, b = fast_error.value.trajectory, python_error.value.trajectory
     assert a.t.size > 0  # the part recorded before (|q̇| passes 3.2 rad/s within ms)
     _assert_identical(a, b)
+
+
+@pytest.mark.parametrize("name", ["pid", "adrc", "k-only", "lqr"])
+def test_every_baseline_sees_only_the_measurement(name):
+    from twin.control.baselines import make_controller
+    from twin.control.gains import resolve_gains
+
+    s = _scenario(duration=0.2, latency_periods=0)
+    gains = resolve_gains("default", "ah")
+    on = simulate(s, controller=make_controller(name, s, gains), gains=gains)
+    assert on.measured is not None
+    off_scenario = dataclasses.replace(s, sensors=SensorParams())
+    off = simulate(off_scenario, controller=make_controller(name, off_scenario, gains),
+                   gains=gains)
+    assert off.measured is None
+    # the command differs once the measurement does (quantised q, noisy i_q)
+    assert not np.array_equal(on.u, off.u)
+    if name in ("k-only", "lqr"):  # DobcControllers: the compiled path is bit-identical
+        ref = simulate(s, controller=make_controller(name, s, gains), gains=gains, fast=False)
+        fast = simulate(s, controller=make_controller(name, s, gains), gains=gains, fast=True)
+        _assert_identical(fast, ref)
