@@ -38,6 +38,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
     out = Path(args.out) if args.out else default_out("simulate", scenario)
+    log_out = _check_log_out(args.log_out, out)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
     # The recording process starts first: it imports Rerun while this one imports the
@@ -68,11 +69,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                     write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
                                                              error=str(e)),
                               plots=not args.no_plots)
+                    if log_out is not None:
+                        _write_log(log_out, e.trajectory)
                     print(f"partial results of the diverged run written to {out}",
                           file=sys.stderr)
             else:
                 summary = run_summary(traj, diverged=False)
                 write_run(out, traj, summary, plots=not args.no_plots)
+                if log_out is not None:
+                    _write_log(log_out, traj)
     except RecordingError as e:
         if failure is None:
             raise
@@ -83,7 +88,42 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(_format_summary(summary))
     print(f"results written to {out}")
+    if log_out is not None:
+        print(f"log written to {log_out}")
     return EXIT_OK
+
+
+def _check_log_out(value: str | None, out: Path) -> Path | None:
+    """``--log-out`` must end in .csv or .parquet (Parquet: pyarrow installed), not name a
+    folder or another output of the run; checked before the run (exit 2)."""
+    if value is None:
+        return None
+    path = Path(value)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise ConfigError(f"--log-out must end in .csv or .parquet; got {value!r}")
+    if path.is_dir():
+        raise ConfigError(f"--log-out must name a file, not a folder; got {value!r}")
+    if suffix == ".parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise ConfigError("--log-out .parquet must have pyarrow installed (pip install "
+                              f"'twin[parquet]'); got {value!r} without it")
+    taken = {p.resolve(): p.name for p in run_files(out)}
+    if path.resolve() in taken:
+        raise ConfigError(f"--log-out must not name another output of the run; got {value!r}, "
+                          f"which is the run's {taken[path.resolve()]}")
+    return path
+
+
+def _write_log(path: Path, traj) -> None:
+    """The run as a twin log (docs/log-format.md): measured signals when sensors were on."""
+    from twin.io.logs import write_trajectory_log
+
+    if path.parent != Path():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    write_trajectory_log(path, traj)
 
 
 def _format_summary(s: dict[str, Any]) -> str:
@@ -166,6 +206,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_scenario_options(p)
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--log-out", metavar="FILE",
+                   help="also write the run as a log, FILE.csv or FILE.parquet plus "
+                        "FILE.<ext>.json (docs/log-format.md): the measured signals when "
+                        "[sensors] is on, the true state otherwise; read back by twin replay")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
                    help="compiled loop (numba) instead of the Python one [default: compiled "
