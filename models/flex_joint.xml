@@ -16,6 +16,9 @@
   fixed), so the mass matrix is diag(F, J). Geoms are visual only: they collide with nothing and
   the <inertial> elements, not the geoms, carry mass and inertia.
 
+  - Friction the analytic model lacks (PlantParams link_coulomb_friction,
+    rotor_coulomb_friction, rotor_friction; 0 by default): joint frictionloss (Coulomb) on both
+    hinges and damping on the rotor hinge, written in by twin like every other parameter.
   - Link: explicit inertial, mass M at distance l along the rod, inertia F - M l^2 about its COM
     (uniform rod: F = M (2l)^2 / 3). Viscous friction H is the hinge damping.
   - Rotor: inertia J about its axis; its COM is on the axis, so gravity exerts no torque on it.

@@ -20,11 +20,14 @@ from twin.errors import ParameterError
 __all__ = [
     "CONSISTENT_LINK_MASS",
     "PLANT_VARIANTS",
+    "UNMODELLED_FRICTION",
     "PlantParams",
     "uniform_rod_com",
 ]
 
 PlantVariant = Literal["paper", "table1", "consistent"]
+#: Fields of the friction only the MuJoCo engines model (not in eq. (3)).
+UNMODELLED_FRICTION = ("link_coulomb_friction", "rotor_coulomb_friction", "rotor_friction")
 PLANT_VARIANTS: tuple[str, ...] = get_args(PlantVariant)
 
 
@@ -111,6 +114,19 @@ class PlantParams:
     voltage_limit: Annotated[float, positive(
         "V", "Saturation limit of the q-axis voltage; the paper's sat() clips to ±1.",
         toml="optional")] = 1.0
+    # Friction the analytic model (3) lacks: MuJoCo engines only (joint frictionloss and
+    # damping); 0 by default, so every plant is the printed one
+    link_coulomb_friction: Annotated[float, nonnegative(
+        "N·m", "Coulomb (dry) friction on the link hinge, MuJoCo's frictionloss; not in eq. "
+               "(3): only the mujoco and dcmotor engines model it (the reference engine "
+               "refuses a non-zero value).", toml="optional")] = 0.0
+    rotor_coulomb_friction: Annotated[float, nonnegative(
+        "N·m", "Coulomb (dry) friction on the rotor hinge, MuJoCo's frictionloss; mujoco and "
+               "dcmotor engines only.", toml="optional")] = 0.0
+    rotor_friction: Annotated[float, nonnegative(
+        "N·m·s/rad", "Viscous friction on the rotor hinge, MuJoCo's damping (eq. (3) has none "
+                     "on the rotor); mujoco and dcmotor engines only.",
+        toml="optional")] = 0.0
 
     def __post_init__(self) -> None:
         ratio = self.reduction_ratio
@@ -135,6 +151,12 @@ class PlantParams:
                 f"l_p·ψ·u_max/R_s for the consistent plant; got {self.gravity_torque:.4g} >= "
                 f"{self.stall_torque:.4g} N·m"
             )
+
+    @property
+    def unmodelled_friction(self) -> dict[str, float]:
+        """The friction coefficients eq. (3) lacks that are non-zero, by field name."""
+        return {name: getattr(self, name) for name in UNMODELLED_FRICTION
+                if getattr(self, name) != 0.0}
 
     @property
     def torque_constant(self) -> float:

@@ -306,14 +306,21 @@ def build_spec(plant: Plant, dt: float, *, integrator: str = "euler",
     length = 2.0 * p.link_com if p.link_com > 0.0 else 0.5
     _element(spec, "geom", LINK_GEOM).fromto = [0.0, 0.0, 0.0, 0.0, 0.0, -length]
     _element(spec, "site", LINK_TIP_SITE).pos = [0.0, 0.0, -length]
-    _element(spec, "joint", LINK_JOINT).damping = [p.link_friction, 0.0, 0.0]  # H q̇, eq. (3)
+    link_joint = _element(spec, "joint", LINK_JOINT)
+    link_joint.damping = [p.link_friction, 0.0, 0.0]  # H q̇, eq. (3)
+    # Departs from eq. (3) when the plant asks for it (default 0, as printed): Coulomb
+    # friction as MuJoCo's frictionloss (a soft dry-friction constraint) and rotor damping,
+    # physics the analytic model lacks (a "true" plant for twin experiment)
+    link_joint.frictionloss = p.link_coulomb_friction
 
     rotor = _element(spec, "body", ROTOR_BODY)
     J = p.rotor_inertia
     side = _ROTOR_TRANSVERSE_FRACTION * J
     rotor.inertia = [side, J, side]  # hinge axis is y
     rotor.explicitinertial = True
-    _element(spec, "joint", ROTOR_JOINT).damping = [0.0, 0.0, 0.0]
+    rotor_joint = _element(spec, "joint", ROTOR_JOINT)
+    rotor_joint.damping = [p.rotor_friction, 0.0, 0.0]  # 0 in eq. (3)
+    rotor_joint.frictionloss = p.rotor_coulomb_friction
 
     spring = _element(spec, "tendon", SPRING_TENDON)
     spring.stiffness = [p.spring_stiffness, 0.0, 0.0]  # K (q - q_m), eq. (3)

@@ -23,6 +23,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+from twin.errors import ConfigError
 from twin.plant.engines import Engine
 from twin.plant.model import Plant, step_matrices
 
@@ -58,7 +59,18 @@ class ReferenceStepCoefficients(NamedTuple):
 
 
 def reference_step_coefficients(plant: Plant, dt: float) -> ReferenceStepCoefficients:
-    """The step constants of ``plant`` at physics step ``dt`` [s], as nested lists."""
+    """The step constants of ``plant`` at physics step ``dt`` [s], as nested lists.
+
+    Raises
+    ------
+    ConfigError
+        The plant has friction eq. (3) lacks (``PlantParams.unmodelled_friction``): this
+        engine would silently drop it.
+    """
+    for name, value in plant.params.unmodelled_friction.items():
+        raise ConfigError(f"plant.{name} must be 0 on the reference engine (eq. (3) has no "
+                          f"such friction; the mujoco and dcmotor engines model it); got "
+                          f"{value:g}")
     m = step_matrices(plant, float(dt))
     return ReferenceStepCoefficients(Phi=m.Phi.tolist(), Gamma_B=m.Gamma_B.tolist(),
                                      Gamma_C=m.Gamma_C.tolist(),
