@@ -232,13 +232,14 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
+# 84, 85: reserved (the sampled reference table's address and rows)
 # sensors (twin.plant.sensors; all 0 with sensors off): arrays owned by the caller
-H_SENSORS = 84  # 1: the controller samples the measurement, 0: the exact state
-H_SENS_ADDR = 85  # address of the sensor block (SB_*: coefficients, y, measure state)
-H_NOISE_ADDR = 86  # address of the current noise, one per control sample [A]
-H_NOISE_N = 87  # its length
-H_MEAS_ADDR = 88  # address of the measured records (rec_cap × 5)
-H_DOBC = 89  # start of the DOBC state and coefficients
+H_SENSORS = 86  # 1: the controller samples the measurement, 0: the exact state
+H_SENS_ADDR = 87  # address of the sensor block (SB_*: coefficients, y, measure state)
+H_NOISE_ADDR = 88  # address of the current noise, one per control sample [A]
+H_NOISE_N = 89  # its length
+H_MEAS_ADDR = 90  # address of the measured records (rec_cap × 5)
+H_DOBC = 91  # start of the DOBC state and coefficients
 HEADER = H_DOBC
 
 STATUS_RUNNING = 0.0

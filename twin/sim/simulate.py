@@ -18,6 +18,8 @@ from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
+from twin.errors import ConfigError
+from twin.plant.disturbance import DisturbanceTrace
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
@@ -31,7 +33,8 @@ __all__ = ["simulate"]
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
              controller: Controller | None = None, progress: ProgressFn | None = None,
              on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
-             fast: bool | None = None, sensors: SensorParams | None = None) -> Trajectory:
+             fast: bool | None = None, sensors: SensorParams | None = None,
+             disturbance: DisturbanceTrace | None = None) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -67,6 +70,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         the scenario's (and the Trajectory's scenario records it). When ``enabled``, the
         controller samples the measured signals instead of the true state and the Trajectory
         records them in ``measured``.
+    disturbance
+        σ2 already realised on the physics grid k·dt, k = 0..n_steps (e.g. an excitation
+        signal, :mod:`twin.studies.experiment`), instead of the scenario's ``[disturbance]``;
+        it is added to u before the saturation like any σ2.
 
     Returns
     -------
@@ -90,7 +97,13 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
-    dist = realize_disturbance(scenario)
+    if disturbance is None:
+        dist = realize_disturbance(scenario)
+    else:
+        dist = disturbance
+        if dist.sigma.shape != (sim.n_steps + 1,):
+            raise ConfigError(f"disturbance must be sampled at the {sim.n_steps + 1} physics "
+                              f"steps k·dt, k = 0..n_steps; got shape {dist.sigma.shape}")
     if choice.compiled:
         if controller is not None:
             controller.reset()
