@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from twin.config import load_scenario
-from twin.errors import ConfigError
 from twin.io.logs import read_log, write_trajectory_log
 from twin.plant.sensors import SensorParams, draw_current_noise, noise_generator
 from twin.sim.simulate import simulate
@@ -33,7 +32,7 @@ def test_sensors_off_leave_the_run_bit_identical(run02):
 
 def test_with_sensors_on_the_controller_sees_the_measurement(run02):
     p = SensorParams(enabled=True, latency_periods=0, current_offset=0.004)
-    traj = simulate(run02, sensors=p)
+    traj = simulate(run02, sensors=p, fast=False)
     sim = run02.simulation
     assert traj.extras["path"] == "python"
     assert traj.measured.shape == traj.x.shape
@@ -60,13 +59,6 @@ def test_sensor_noise_follows_the_seed(run02):
     assert not np.array_equal(simulate(other, sensors=p).measured[:, 4], a.measured[:, 4])
 
 
-def test_compiled_path_refuses_sensors_with_one_line(run02):
-    with pytest.raises(ConfigError, match=r"^the compiled path \(--fast\) must be able to run "
-                                          r"this case; the sensor model runs only in the Python "
-                                          r"loop so far; got sensors.enabled = true$"):
-        simulate(run02, fast=True, sensors=SensorParams(enabled=True))
-
-
 def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
     traj = simulate(run02, sensors=SensorParams(enabled=True))
     back = read_log(write_trajectory_log(tmp_path / "run.csv", traj))
@@ -79,10 +71,12 @@ def test_a_run_with_sensors_logs_the_measured_signals(tmp_path, run02):
 
 @pytest.mark.slow
 def test_default_dobc_still_tracks_with_a_plain_drive():
-    # the sensor model's acceptance: 4096-count encoders, 10 mA current noise, one period of latency
-    # (the SensorParams defaults); the paper-ah scenario, 60 s, Python loop
+    # the sensor model's acceptance: 4096-count encoders, 10 mA current noise, one period of
+    # latency (the SensorParams defaults); the paper-ah scenario, 60 s (compiled when numba is
+    # installed: bit-identical to the Python loop, tests/test_fast_sensors.py)
     sc = load_scenario("paper-ah")
     traj = simulate(sc, sensors=SensorParams(enabled=True))
+    assert traj.measured is not None
     y_d = sc.reference.y_d
     tail = traj.t >= traj.t[-1] - 10.0  # last 10 s; the ramp 2 -> 25 rad at 1 rad/s ends at 23 s
     assert np.abs(traj.x[tail, 0] - y_d).max() <= 0.01 * y_d
@@ -104,3 +98,69 @@ def test_sensors_work_on_the_mujoco_engine_too(run02):
     # the engines agree to ~3e-4 rad (twin crosscheck); a count is 1.5e-3 rad, so the measured
     # link angles of the two runs differ by at most one count
     assert np.abs(traj.measured[:, 0] - ref.measured[:, 0]).max() <= delta * (1 + 1e-9)
+
+
+# ----------------------------------------------------------------------------------------
+# the [sensors] table of the scenario TOML
+# ----------------------------------------------------------------------------------------
+def _toml(tmp_path, text: str):
+    p = tmp_path / "s.toml"
+    p.write_text('extends = "paper-ah"\n' + text, encoding="utf-8")
+    return p
+
+
+def test_scenarios_without_the_table_have_sensors_off():
+    from twin.config import available_scenarios
+
+    for name in available_scenarios():
+        assert load_scenario(name).sensors == SensorParams(), name
+        assert not load_scenario(name).sensors.enabled, name
+
+
+def test_the_sensors_table_is_read_with_its_defaults(tmp_path):
+    sc = load_scenario(_toml(tmp_path, "[sensors]\nenabled = true\nlink_counts = 1024\n"))
+    assert sc.sensors == SensorParams(enabled=True, link_counts=1024)
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[sensors]\nenabled = 1\n", "sensors.enabled must be true or false; got 1"),
+    ("[sensors]\nrotor_count = 10\n", "sensors.rotor_count is not a known field"),
+    ("[sensors]\nlatency_periods = -1\n", "sensors.latency_periods must be an integer >= 0"),
+    ("sensors = 3\n", "sensors must be a table; got 3"),
+])
+def test_a_bad_sensors_table_is_one_line(tmp_path, text, message):
+    from twin.errors import TwinError
+
+    with pytest.raises(TwinError, match=message):
+        load_scenario(_toml(tmp_path, text))
+
+
+def test_the_scenario_table_drives_simulate_and_the_argument_overrides_it(run02):
+    on = SensorParams(enabled=True)
+    from_table = simulate(dataclasses.replace(run02, sensors=on), fast=False)
+    from_argument = simulate(run02, fast=False, sensors=on)
+    assert from_argument.scenario.sensors == on  # the Trajectory records what ran
+    np.testing.assert_array_equal(from_table.measured, from_argument.measured)
+    np.testing.assert_array_equal(from_table.u, from_argument.u)
+    # enabled = false in the table: the run is the exact-state one, bit for bit
+    off = simulate(dataclasses.replace(run02, sensors=SensorParams(enabled=False)), fast=False)
+    base = simulate(run02, fast=False)
+    assert off.measured is None
+    np.testing.assert_array_equal(off.u, base.u)
+
+
+def test_twin_simulate_runs_the_sensors_of_the_config(tmp_path):
+    import json
+
+    from twin.cli import main
+
+    cfg = _toml(tmp_path, "[sensors]\nenabled = true\n")
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(cfg), "--gains", "paper", "--duration", "0.2",
+                 "--quiet", "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sensors"] is True
+    assert json.loads((out / "scenario.json").read_text())["sensors"]["enabled"] is True
+    data = np.load(out / "trajectory.npz")
+    assert data["measured"].shape == data["x"].shape
+    assert not np.array_equal(data["measured"][:, 0], data["x"][:, 0])  # quantised

@@ -12,11 +12,14 @@ in :mod:`twin.sim.loop`. No I/O.
 
 from __future__ import annotations
 
+import dataclasses
+
 from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError
+from twin.plant.disturbance import DisturbanceTrace
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
@@ -30,7 +33,8 @@ __all__ = ["simulate"]
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
              controller: Controller | None = None, progress: ProgressFn | None = None,
              on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
-             fast: bool | None = None, sensors: SensorParams | None = None) -> Trajectory:
+             fast: bool | None = None, sensors: SensorParams | None = None,
+             disturbance: DisturbanceTrace | None = None) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -61,10 +65,15 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         ``trajectory.extras["path"]`` says which ran, ``["path_reason"]`` why.
 
     sensors
-        The sensor model (:mod:`twin.plant.sensors`). When ``enabled``, the controller samples
-        the measured signals instead of the true state and the Trajectory records them in
-        ``measured``; the run takes the Python loop (the compiled path does not model sensors
-        yet). Default: none (the exact state, as printed).
+        The sensor model (:mod:`twin.plant.sensors`); default: the scenario's ``[sensors]``
+        table (``scenario.sensors``, off unless the scenario enables it). Given, it replaces
+        the scenario's (and the Trajectory's scenario records it). When ``enabled``, the
+        controller samples the measured signals instead of the true state and the Trajectory
+        records them in ``measured``.
+    disturbance
+        σ2 already realised on the physics grid k·dt, k = 0..n_steps (e.g. an excitation
+        signal, :mod:`twin.studies.experiment`), instead of the scenario's ``[disturbance]``;
+        it is added to u before the saturation like any σ2.
 
     Returns
     -------
@@ -78,30 +87,34 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     ConfigError
         ``fast=True`` but the compiled path cannot run this case (the message says why).
     """
+    if sensors is not None and sensors != scenario.sensors:
+        scenario = dataclasses.replace(scenario, sensors=sensors)
+    sensors = scenario.sensors
     sim = scenario.simulation
-    sensor = None
-    if sensors is not None and sensors.enabled:
-        if fast:
-            raise ConfigError("the compiled path (--fast) must be able to run this case; the "
-                              "sensor model runs only in the Python loop so far; got "
-                              "sensors.enabled = true")
-        n_samples = sim.n_steps // sim.control_steps + 1
-        sensor = SensorModel(sensors, sim.control_period,
-                             draw_current_noise(sensors, n_samples, noise_generator(sim.seed)))
-        fast = False
     plant = make_plant(scenario.plant)
     if gains is None and controller is None:
         gains = load_checked_gains(scenario.controller.gains,
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
-    dist = realize_disturbance(scenario)
+    if disturbance is None:
+        dist = realize_disturbance(scenario)
+    else:
+        dist = disturbance
+        if dist.sigma.shape != (sim.n_steps + 1,):
+            raise ConfigError(f"disturbance must be sampled at the {sim.n_steps + 1} physics "
+                              f"steps k·dt, k = 0..n_steps; got shape {dist.sigma.shape}")
     if choice.compiled:
         if controller is not None:
             controller.reset()
         return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
                             chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+    sensor = None  # the compiled path packs its own (twin.sim.fast)
+    if sensors.enabled:
+        n_samples = sim.n_steps // sim.control_steps + 1
+        sensor = SensorModel(sensors, sim.control_period,
+                             draw_current_noise(sensors, n_samples, noise_generator(sim.seed)))
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
@@ -117,8 +130,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     finally:
         if own_engine:
             engine.close()
-    reason = choice.reason if sensor is None else "sensors are on (Python loop only so far)"
-    traj.extras.update(path="python", path_reason=reason)
+    traj.extras.update(path="python", path_reason=choice.reason)
     return traj
 
 
