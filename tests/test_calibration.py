@@ -29,6 +29,7 @@ from twin.studies.calibration.excitation import (
     ramp_voltage,
     simulate_log,
 )
+from twin.studies.calibration.fit import estimate_latency
 from twin.studies.calibration.initial import equation_error_start
 from twin.studies.calibration.parameters import PHYSICAL, ModelParams, from_plant, to_plant
 from twin.studies.calibration.predictor import numba_available, predict_batch
@@ -103,6 +104,18 @@ def test_predictor_friction_opposes_the_motion():
     assert 0.0 < rubbed[-1, 1] < 0.95 * free[-1, 1]  # a friction torque slows the rotor down
     # ... and the motor draws more current against it (rest: k_t i = F_c)
     assert rubbed[-1, 2] > free[-1, 2]
+
+
+@pytest.mark.parametrize("latency", [0, 1, 3])
+def test_latency_is_estimated_from_voltage_and_current(latency):
+    import dataclasses
+
+    sensors = dataclasses.replace(SENSORS, latency_periods=latency)
+    log = simulate_log(NOMINAL, identification_voltage(0.5, DT, seed=9), DT, sensors=sensors,
+                       seed=9)
+    assert estimate_latency(log.v, log.i_q) == latency
+    undeclared = dataclasses.replace(log, source={})
+    assert log_data(undeclared, "x.csv").latency == latency
 
 
 # ----------------------------------------------------------------------------------------
@@ -320,3 +333,56 @@ def test_acceptance_20s_log_perturbed_plant():
         assert abs(err) < 0.02 * getattr(tm, n), n
         assert abs(err) < 3.0 * res.std_errors[n], n
     assert validate(res, [held]).nrmse["held.csv"]["q"] <= 0.01
+
+
+def _experiment_log(plant: PlantParams, *, amplitude: float, sweep_rate: float, seed: int,
+                    duration: float = 20.0):
+    """A `twin experiment` log (MuJoCo, k-only bench, multisine + sweep) of ``plant``."""
+    import dataclasses
+
+    from twin.io.logs import log_from_trajectory
+    from twin.studies.experiment import Excitation, run_experiment
+
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, plant=plant, sensors=SensorParams(enabled=True),
+                            simulation=dataclasses.replace(s.simulation, seed=seed))
+    res = run_experiment(s, excitation=Excitation(amplitude=amplitude, sweep_rate=sweep_rate),
+                         duration=duration)
+    return log_from_trajectory(res.trajectory)
+
+
+@pytest.mark.slow
+@pytest.mark.mujoco
+def test_acceptance_on_twin_experiment_logs():
+    plant, tm = perturbed_truth(11)
+    fit = log_data(_experiment_log(plant, amplitude=0.3, sweep_rate=0.5, seed=1), "fit.csv")
+    held = log_data(_experiment_log(plant, amplitude=0.2, sweep_rate=0.3, seed=2), "held.csv")
+    assert fit.latency == 1  # estimated from v and i_q (the log does not declare it)
+    res = calibrate([fit], NOMINAL, seed=0)
+    for n in res.free:
+        assert res.identified[n], res.reasons[n]
+        err = res.values[n] - getattr(tm, n)
+        # MuJoCo integrates the mechanics with its own (Euler) scheme, not the exact ZOH of
+        # the fit: measured errors below 0.05 %, far inside the issue's 2 %
+        assert abs(err) < 0.02 * getattr(tm, n), n
+        assert abs(err) < 3.0 * res.std_errors[n], n
+    assert validate(res, [held]).nrmse["held.csv"]["q"] <= 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.mujoco
+def test_acceptance_mujoco_coulomb_friction_is_recovered():
+    import dataclasses
+
+    plant = dataclasses.replace(NOMINAL, link_coulomb_friction=0.02, rotor_coulomb_friction=0.03)
+    fit = log_data(_experiment_log(plant, amplitude=0.3, sweep_rate=0.5, seed=1), "fit.csv")
+    held = log_data(_experiment_log(plant, amplitude=0.2, sweep_rate=0.3, seed=2), "held.csv")
+    plain = calibrate([fit], NOMINAL)
+    rubbing = calibrate([fit], NOMINAL, friction=("link", "rotor"))
+    q_plain = validate(plain, [held]).nrmse["held.csv"]["q"]
+    q_rub = validate(rubbing, [held]).nrmse["held.csv"]["q"]
+    assert q_rub < q_plain / 2  # the fit with friction is better on held-out data
+    # MuJoCo's frictionloss is a constraint (true sticking), the fit's a tanh with
+    # ω_ε = 0.01 rad/s: 15 % on the torques
+    assert rubbing.values["Fc_link"] == pytest.approx(0.02, rel=0.15)
+    assert rubbing.values["Fc_rotor"] == pytest.approx(0.03, rel=0.15)

@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="held-out log to validate on (repeatable)")
     p.add_argument("--latency", type=int, metavar="N",
                    help="measurement latency [samples] (default: the log's declared "
-                        "sensors.latency_periods, else 0)")
+                        "sensors.latency_periods, else estimated from v and i_q, else 0)")
     p.add_argument("--resample", type=float_arg, metavar="DT",
                    help="resample every log to this period first [s]")
     p.add_argument("--no-offsets", action="store_true",

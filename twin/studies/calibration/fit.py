@@ -69,6 +69,7 @@ __all__ = [
     "CalibrationResult",
     "LogData",
     "calibrate",
+    "estimate_latency",
     "log_data",
     "nrmse",
 ]
@@ -125,11 +126,36 @@ class LogData:
                        x0=self.x0, latency=self.latency)
 
 
+#: Largest latency :func:`estimate_latency` considers. [samples]
+MAX_LATENCY = 5
+
+
+def estimate_latency(v: np.ndarray, i_q: np.ndarray) -> int:
+    """The measurement latency of a log from its voltage and current [samples].
+
+    A voltage step at sample k moves the true current from sample k + 1 on (the ZOH step), so
+    the measured one from k + 1 + L: L is the lag l - 1 of the largest |correlation| between
+    the voltage increments Δv_k and the current increments Δi_k+l, l = 1..MAX_LATENCY + 1.
+    The current's increments are dominated by its response to Δv within the electrical time
+    constant (a few samples at 10 kHz), so the peak is sharp.
+    """
+    dv, di = np.diff(v), np.diff(i_q)
+    n = dv.size
+    best, lag = -1.0, 1
+    for lg in range(1, MAX_LATENCY + 2):
+        if lg >= n:
+            break
+        c = abs(float(dv[: n - lg] @ di[lg:]))
+        if c > best:
+            best, lag = c, lg
+    return lag - 1
+
+
 def log_data(log: Log, name: str, *, latency: int | None = None) -> LogData:
     """Check a :class:`Log` for calibration and prepare it.
 
     ``latency`` [samples] default: the log's ``source["sensors"]["latency_periods"]`` if the
-    producer declared it, else 0.
+    producer declared it, else :func:`estimate_latency` when i_q is logged, else 0.
     """
     d = np.diff(log.t)
     dt = float(np.median(d))
@@ -140,7 +166,12 @@ def log_data(log: Log, name: str, *, latency: int | None = None) -> LogData:
                           f"{d.max():.6g} s (resample it: --resample DT)")
     if latency is None:
         sensors = log.source.get("sensors") if isinstance(log.source, dict) else None
-        latency = sensors.get("latency_periods", 0) if isinstance(sensors, dict) else 0
+        if isinstance(sensors, dict) and "latency_periods" in sensors:
+            latency = sensors["latency_periods"]
+        elif log.i_q is not None:
+            latency = estimate_latency(log.v, log.i_q)
+        else:
+            latency = 0
     if isinstance(latency, bool) or not isinstance(latency, int) or latency < 0:
         raise ConfigError(f"{name}: latency must be an integer >= 0 [samples]; got {latency!r}")
     i = log.i_q if log.i_q is not None else np.full(len(log), np.nan)
