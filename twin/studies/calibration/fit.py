@@ -224,10 +224,18 @@ class CalibrationResult:
         Per stage: horizon, cost, iterations, status.
     nrmse
         Per log and channel, on the fitted data.
+    singular_values, condition
+        Of the scaled Jacobian of the physical parameters (:mod:`.uncertainty`).
+    latency
+        Per log, the measurement latency used. [samples]
+    logs
+        Names of the fitted logs.
     notes
         The initialisation's and the restarts' notes.
     wall_time
         Seconds. [s]
+    uncertainty
+        The full :class:`.uncertainty.Uncertainty` (z coordinates).
     """
 
     start: ModelParams
@@ -309,17 +317,18 @@ class _Problem:
     def jac(self, z: np.ndarray) -> np.ndarray:
         zp, zo = self.split(z)
         base = self._residual(self.base(z), 0, zo)
-        sets = []
-        for j in range(self.n_phys):
-            zj = zp.copy()
-            zj[j] += FD_STEP
-            sets.append(self.scaling.to_params(zj))
-        preds = self._predict(sets) if sets else None
-        cols = [(self._residual(preds, j, zo) - base) / FD_STEP for j in range(self.n_phys)]
+        J = np.empty((base.size, self.n_phys + self.n_off))
+        if self.n_phys:
+            sets = []
+            for j in range(self.n_phys):
+                zj = zp.copy()
+                zj[j] += FD_STEP
+                sets.append(self.scaling.to_params(zj))
+            preds = self._predict(sets)
+            for j in range(self.n_phys):
+                J[:, j] = (self._residual(preds, j, zo) - base) / FD_STEP
         for k, c in enumerate(self.channels[: self.n_off]):
-            cols.append(self._offset_column(c) * -1.0)
-            del k
-        J = np.column_stack(cols) if cols else np.zeros((base.size, 0))
+            J[:, self.n_phys + k] = -self._offset_column(c)  # r = (y - ŷ)/σ - z_o: exact
         J[~np.isfinite(J)] = 0.0
         self.iterations += 1
         if self.progress is not None:

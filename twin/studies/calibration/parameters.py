@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -45,7 +45,9 @@ __all__ = [
     "PARAMETERS",
     "PHYSICAL",
     "ModelParams",
+    "Scaling",
     "from_plant",
+    "make_scaling",
     "to_plant",
 ]
 
@@ -176,9 +178,3 @@ class Scaling:
 def make_scaling(start: ModelParams, free: Sequence[str], stall_torque: float) -> Scaling:
     """The :class:`Scaling` of ``free`` around ``start``; τ_ref = 1 % of the stall torque."""
     return Scaling(start=start, free=tuple(free), friction_ref=0.01 * stall_torque)
-
-
-def describe(values: Mapping[str, float]) -> str:
-    """``K 1.15 N·m/rad, F 0.023 kg·m², ...`` for messages."""
-    units = {**PHYSICAL, **FRICTION}
-    return ", ".join(f"{k} {v:.6g} {units[k][0]}" for k, v in values.items())
