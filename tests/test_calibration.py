@@ -273,14 +273,18 @@ def test_cli_calibrate_writes_the_promised_files(tmp_path, truth, capsys):
     fit = write_log(tmp_path / "bench.csv", make_log(plant, 1, duration=2.0))
     held = write_log(tmp_path / "held.csv", make_log(plant, 2, duration=2.0))
     out = tmp_path / "cal"
+    start = tmp_path / "start.toml"  # a start plant from a scenario file, K 10 % low
+    start.write_text('extends = "paper-ah"\n[plant]\nvariant = "consistent"\n'
+                     'spring_stiffness = 1.035\n')
     assert main(["calibrate", str(fit), "--validate", str(held), "--out", str(out),
-                 "--free", "K,F,J,psi,mgl,R_s,H,L_s"]) == 0
+                 "--config", str(start), "--free", "K,F,J,psi,mgl,R_s,H,L_s"]) == 0
     err = capsys.readouterr().err
     assert "iteration 1: cost" in err  # progress per iteration on stderr
     rec = json.loads((out / "calibration.json").read_text())
     assert rec["logs"] == ["bench.csv"]
     assert rec["latency_samples"] == {"bench.csv": 1}
     assert set(rec["parameters"]) == set(PHYSICAL)
+    assert rec["parameters"]["K"]["start"] == 1.035
     assert rec["validation"]["nrmse"]["held.csv"]["q"] < 0.01
     assert rec["parameters"]["K"]["value"] == pytest.approx(tm.K, rel=0.02)
     for name in ("report.md", "fit-bench.png", "validate-held.png", "plant.toml"):
