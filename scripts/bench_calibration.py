@@ -5,8 +5,9 @@ driven open loop by the documented identification voltage
 (:func:`twin.studies.calibration.excitation.identification_voltage`) at 10 kHz on the reference
 engine, measured with 4096-count encoders, 10 mA current noise and one sample of latency. The
 fit starts from the nominal plant with the eight physical parameters free. Prints a markdown
-table (log seconds, logs, samples, iterations, wall time, worst relative error) and writes it
-to the file given as the first argument, if any.
+table (log seconds, logs, samples, iterations, wall and CPU time, worst relative error) and
+writes it to the file given as the first argument, if any. The CPU time is this process's
+(the fit is single-threaded), the better measure on a shared machine.
 
     python scripts/bench_calibration.py [OUT.md] [--lengths 5,10,20] [--logs 1,2]
 """
@@ -49,17 +50,17 @@ def main() -> None:
         logs[seed] = log_data(full, f"log{seed}")
     # compile the predictor outside the timings
     calibrate([logs[1].head(2000)], nominal, free=("K",), restarts=0)
-    rows = ["| log [s] | logs | samples | iterations | wall [s] | worst error [%] |",
-            "|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| log [s] | logs | samples | iterations | wall [s] | CPU [s] | worst error [%] |",
+            "|---:|---:|---:|---:|---:|---:|---:|"]
     for n_logs in counts:
         for length in lengths:
             data = [logs[s].head(round(length / DT)) for s in range(1, n_logs + 1)]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = calibrate(data, nominal)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             worst = max(abs(res.values[n] / getattr(tm, n) - 1) for n in res.free)
             rows.append(f"| {length:g} | {n_logs} | {sum(d.v.size for d in data)} | "
-                        f"{res.iterations} | {wall:.1f} | {100 * worst:.3f} |")
+                        f"{res.iterations} | {wall:.1f} | {cpu:.1f} | {100 * worst:.3f} |")
             print(rows[-1], flush=True)
     text = "\n".join(rows) + "\n"
     print(text)

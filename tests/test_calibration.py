@@ -320,6 +320,10 @@ def test_cli_calibrate_exit_codes(tmp_path, truth, capsys):
     assert len(err) == 1
     assert "calibration must converge" in err[0]
     assert not (tmp_path / "b" / "calibration.json").exists()
+    # synthesize takes the plant of --config; naming another variant as well is refused
+    assert main(["synthesize", "--config", str(tmp_path / "x.toml"), "--plant", "paper",
+                 "--out", str(tmp_path / "g.json")]) == 2
+    assert "--plant and --config must not be given together" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------------------------------
