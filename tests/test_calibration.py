@@ -204,6 +204,19 @@ def test_same_logs_and_seed_give_the_same_numbers(logs, fitted):
     assert other.values != fitted.values
 
 
+def test_without_current_the_scale_combination_is_named():
+    import dataclasses
+
+    log = dataclasses.replace(make_log(NOMINAL, 3, duration=2.0), i_q=None)
+    res = calibrate([log_data(log, "noi.csv", latency=1)], NOMINAL)  # all eight free
+    assert not any(res.identified[n] for n in ("K", "F", "H", "J", "R_s", "mgl"))
+    # the lost scale: the mechanics up, R_s down, by the same factor (module parameters)
+    scale = [c for c in res.combinations if "J^" in c and "R_s^" in c]
+    assert len(scale) == 1
+    assert "R_s^-" in scale[0] or "J^-" in scale[0]  # opposite signs
+    assert res.identified["psi"]  # the back-EMF is seen in q_m alone
+
+
 def test_two_logs_fit_together_and_shrink_the_errors(logs, truth, fitted):
     _, tm = truth
     both = calibrate(logs, NOMINAL)

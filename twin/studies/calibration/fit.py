@@ -531,7 +531,10 @@ def _fit_from(logs, scaling, s, pole_pairs, channels, offsets, max_iterations, d
     z_phys = np.array(scaling.to_z(s))
     lo, hi = scaling.bounds()
     z_phys = np.clip(z_phys, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
-    spread = np.array([np.nanstd(np.concatenate([d.y[:, c] for d in logs])) for c in range(3)])
+    spread = np.ones(3)
+    for c in channels:
+        spread[c] = float(np.std(np.concatenate([d.y[:, c] for d in logs
+                                                 if np.isfinite(d.y[0, c])])))
     sigma = np.where(np.isfinite(spread) & (spread > 0), 0.01 * spread, 1.0)
     n_off = len(channels) if offsets else 0
     z = np.concatenate([z_phys, np.zeros(n_off)])

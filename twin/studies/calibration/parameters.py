@@ -14,8 +14,9 @@ Identifiable combinations (from v to q, q_m, i_q)
     With i_q logged, all eight of K, F, H, J, R_s, L_s, ψ, M g l are identifiable: the q-axis
     equation pins k_t in absolute units (v is known), the rotor equation then pins J and K, the
     link equation F, H and M g l. Without i_q the current is latent and one scale is lost:
-    multiplying K, F, H, J, M g l and L_s, R_s by one factor c and keeping k_t leaves q and
-    q_m unchanged, so only ratios are seen (fix one of them, e.g. J, to the datasheet value).
+    multiplying K, F, H, J, M g l by one factor c and dividing L_s, R_s by it (the current
+    then scales by c, its torque with the mechanics) leaves q and q_m unchanged, so only
+    ratios are seen (fix one of them, e.g. J, to the datasheet value).
     M and l are never separated (only M g l acts), nor ψ from l_p (only l_p ψ acts). An input
     that never deflects the spring (slow, gravity off) leaves K unseen; a log without current
     transients leaves L_s unseen. :mod:`twin.studies.calibration.uncertainty` checks this on
