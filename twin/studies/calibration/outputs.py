@@ -110,8 +110,10 @@ def plant_toml(result: CalibrationResult, *, base: str = "paper-ah") -> str:
         lines.append(f"{f.name} = {_toml(value)}{note}")
     fr = [n for n in result.free if n in FRICTION]
     if fr:
-        lines.append("# Coulomb friction fitted but not part of the plant table: "
-                     + ", ".join(f"{n} = {result.values[n]:.6g} N·m" for n in fr))
+        keys = {"Fc_link": "link_coulomb_friction", "Fc_rotor": "rotor_coulomb_friction"}
+        lines.append("# Coulomb friction fitted (smoothed tanh model), left out of the table "
+                     "because the reference engine refuses it; for the MuJoCo engine:")
+        lines += [f"# {keys[n]} = {result.values[n]!r}" for n in fr]
     return "\n".join(lines) + "\n"
 
 

@@ -96,7 +96,9 @@ def from_plant(p: PlantParams) -> ModelParams:
                           "got 'paper' (printed matrices, no K, F, H, J to fit)")
     return ModelParams(K=p.spring_stiffness, F=p.link_inertia, H=p.link_friction,
                        J=p.rotor_inertia, R_s=p.resistance, L_s=p.inductance,
-                       psi=p.flux_linkage, mgl=p.gravity_torque)
+                       psi=p.flux_linkage, mgl=p.gravity_torque,
+                       Fc_link=float(getattr(p, "link_coulomb_friction", 0.0)),
+                       Fc_rotor=float(getattr(p, "rotor_coulomb_friction", 0.0)))
 
 
 def to_plant(m: ModelParams, start: PlantParams) -> PlantParams:
@@ -106,9 +108,16 @@ def to_plant(m: ModelParams, start: PlantParams) -> PlantParams:
     rod of inertia F and gravity torque M g l, i.e. l = (3/4) F g / (M g l) and
     M = (M g l)/(g l) (M l² = 3F/4 satisfies the parallel-axis bound M l² <= F and gives back
     the consistent plant's 0.1 kg at 0.415 m). With gravity off the start's M and l stay.
+    The MuJoCo-only frictions of the start (``link_coulomb_friction``,
+    ``rotor_coulomb_friction``, ``rotor_friction``) are set to 0: the fitted model has no such
+    terms (a fitted Coulomb friction is the smoothed model's, reported beside the plant by
+    :mod:`.outputs`), and the reference engine refuses them.
     """
     changes = dict(spring_stiffness=m.K, link_inertia=m.F, link_friction=m.H,
                    rotor_inertia=m.J, resistance=m.R_s, inductance=m.L_s, flux_linkage=m.psi)
+    for name in ("link_coulomb_friction", "rotor_coulomb_friction", "rotor_friction"):
+        if hasattr(start, name):
+            changes[name] = 0.0
     if start.gravity and m.mgl > 0.0:
         g = start.gravity_accel
         com = 0.75 * m.F * g / m.mgl
