@@ -25,6 +25,7 @@ from twin.plant.sensors import SensorParams
 from twin.studies.calibration import calibrate, log_data
 from twin.studies.calibration.excitation import identification_voltage, simulate_log
 from twin.studies.calibration.parameters import PHYSICAL, from_plant, to_plant
+from twin.studies.calibration.predictor import predict_batch
 
 DT = 1e-4
 
@@ -48,8 +49,9 @@ def main() -> None:
         v = identification_voltage(max(lengths), DT, seed=seed)
         full = simulate_log(truth, v, DT, sensors=sensors, seed=seed)
         logs[seed] = log_data(full, f"log{seed}")
-    # compile the predictor outside the timings
-    calibrate([logs[1].head(2000)], nominal, free=("K",), restarts=0)
+    # compile (or load) the predictor outside the timings
+    d = logs[1]
+    predict_batch([m], pole_pairs=nominal.pole_pairs, dt=DT, v=d.v[:100], x0=d.x0)
     rows = ["| log [s] | logs | samples | iterations | wall [s] | CPU [s] | worst error [%] |",
             "|---:|---:|---:|---:|---:|---:|---:|"]
     for n_logs in counts:
