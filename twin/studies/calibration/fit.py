@@ -467,7 +467,7 @@ def _calibrate(logs: Sequence[LogData], start_plant: PlantParams, *,
             values[n] = values[n] * math.exp(uj) if n in PHYSICAL else tau_ref * math.exp(uj)
         starts.append((f"random {k + 1} (seed {seed})", ModelParams(**values)))
 
-    duration = min(d.t[-1] - d.t[0] + d.dt for d in logs)
+    duration = max(d.t[-1] - d.t[0] + d.dt for d in logs)  # the last stage: every log whole
     best = None
     failures = []
     for label, s in starts:
