@@ -15,7 +15,8 @@ code  meaning
       --rrd naming another output of the run; a resource cap exceeded (--max-steps,
       --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, solver panic, failed
-      verification, or a gains file failing the re-check on load (without --unverified)
+      verification, or a gains file failing the re-check on load (without --unverified);
+      a calibration that did not converge from any start
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
 6     recording failed: the Rerun recording process failed, died or did not finish
@@ -25,7 +26,7 @@ code  meaning
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
 :mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`,
-:mod:`.export_fmu`), each with
+:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -39,8 +40,10 @@ from collections.abc import Sequence
 
 from twin.cli import (
     bench,
+    calibrate,
     campaign,
     crosscheck,
+    experiment,
     export_fmu,
     limits,
     linearize,
@@ -62,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
     for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits,
-                    linearize, export_fmu):
+                    linearize, export_fmu, experiment, calibrate):
         command.register(sub)
     return parser
 
