@@ -634,7 +634,9 @@ def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) 
 
 def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gains] | None = None,
                    threads: int = 1, errors: str = "raise",
-                   progress: Callable[[float], None] | None = None) -> list:
+                   progress: Callable[[float], None] | None = None,
+                   controllers: Sequence[Any] | None = None,
+                   disturbances: Sequence[Any] | None = None) -> list:
     """Run many scenarios on the compiled path; results identical to single runs.
 
     Scenarios may differ in anything (plant parameters, disturbance, seed, initial state,
@@ -655,6 +657,13 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
         ``"return"``: put the SimulationError (with its partial ``.trajectory``) in its place.
     progress
         Called with the completed fraction of each group.
+    controllers
+        None, or one :class:`twin.control.controller.DobcController` (or None: the DOBC of the
+        scenario's gains) per scenario — e.g. a controller designed for a nominal plant run
+        on a perturbed one, as :func:`twin.sim.simulate.simulate` takes it.
+    disturbances
+        None, or one realised σ2 (:func:`twin.sim.trajectory.realize_disturbance` of the
+        scenario, or None) per scenario, e.g. one realisation shared by many runs.
 
     Returns
     -------
@@ -673,6 +682,14 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
         if len(gains_list) != len(scenarios):
             raise ConfigError(f"gains must be one Gains or one per scenario; got "
                               f"{len(gains_list)} for {len(scenarios)} scenarios")
+    controllers = _per_scenario("controllers", controllers, len(scenarios))
+    disturbances = _per_scenario("disturbances", disturbances, len(scenarios))
+    from twin.control.controller import DobcController
+
+    for c in controllers:
+        if c is not None and type(c) is not DobcController:
+            raise ConfigError(f"simulate_batch must be given DobcControllers (the DOBC, k-only, "
+                              f"lqr); got {getattr(c, 'name', type(c).__name__)!r}")
     for s in scenarios:
         if s.simulation.engine not in COMPILED_ENGINES:
             raise ConfigError(f"simulate_batch must be given engines among "
@@ -682,7 +699,9 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
     for engine in COMPILED_ENGINES:
         idx = [i for i, s in enumerate(scenarios) if s.simulation.engine == engine]
         for group in _groups(idx, scenarios):
-            setups = [prepare_scenario(scenarios[i], gains=gains_list[i]) for i in group]
+            setups = [prepare_scenario(scenarios[i], gains=gains_list[i],
+                                       controller=controllers[i],
+                                       disturbance=disturbances[i]) for i in group]
             if engine == "reference":
                 batch = prepare_reference_batch(setups)
                 bufs, wall = batch.run(threads, progress)
@@ -696,6 +715,16 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
             if isinstance(r, SimulationError):
                 raise r
     return results
+
+
+def _per_scenario(name: str, values: Sequence[Any] | None, n: int) -> list:
+    if values is None:
+        return [None] * n
+    values = list(values)
+    if len(values) != n:
+        raise ConfigError(f"{name} must be None or one per scenario; got {len(values)} for "
+                          f"{n} scenarios")
+    return values
 
 
 def _groups(idx: list[int], scenarios: Sequence[Scenario]) -> list[list[int]]:

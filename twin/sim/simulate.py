@@ -30,7 +30,8 @@ __all__ = ["simulate"]
 def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine | None = None,
              controller: Controller | None = None, progress: ProgressFn | None = None,
              on_chunk: ChunkFn | None = None, chunk_size: int = 2000,
-             fast: bool | None = None, sensors: SensorParams | None = None) -> Trajectory:
+             fast: bool | None = None, sensors: SensorParams | None = None,
+             disturbance=None) -> Trajectory:
     """Run one closed-loop scenario.
 
     Parameters
@@ -66,6 +67,13 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         ``measured``; the run takes the Python loop (the compiled path does not model sensors
         yet). Default: none (the exact state, as printed).
 
+    disturbance
+        σ2 already realised for this scenario (a
+        :class:`twin.plant.disturbance.DisturbanceTrace` from
+        :func:`twin.sim.trajectory.realize_disturbance` of a scenario with the same
+        disturbance, seed, duration and dt, e.g. shared by the runs of a campaign); default:
+        realised here. It is read, never modified.
+
     Returns
     -------
     Trajectory
@@ -95,7 +103,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
-    dist = realize_disturbance(scenario)
+    dist = realize_disturbance(scenario) if disturbance is None else disturbance
     if choice.compiled:
         if controller is not None:
             controller.reset()

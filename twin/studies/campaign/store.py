@@ -18,7 +18,7 @@ from typing import Any
 
 from twin.errors import ConfigError, TwinError
 from twin.io import write_json, write_text
-from twin.studies.campaign.executors import LocalExecutor, execute_run
+from twin.studies.campaign.executors import LocalExecutor, execute_task, tasks
 from twin.studies.campaign.expansion import expand
 from twin.studies.campaign.spec import (
     CAMPAIGN_FORMAT,
@@ -195,20 +195,23 @@ def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
     buffer: list[dict[str, Any]] = []
     if progress is not None:
         progress(finished / total)
-    rows_iter = executor.imap_unordered(execute_run, pending)
+    # Runs sharing a σ2 realisation go to one task (realised once, compiled together).
+    work = tasks(pending, workers=getattr(executor, "workers", 1))
+    rows_iter = executor.imap_unordered(execute_task, work)
     written = 0
     try:
-        for row in rows_iter:
-            buffer.append(row)
-            finished += 1
-            if progress is not None:
-                progress(finished / total)
-            if len(buffer) >= spec.batch_size:
-                path = _write_part(parts, buffer)
-                written += len(buffer)
-                buffer = []
-                if on_batch is not None:
-                    on_batch(path)
+        for task_rows in rows_iter:
+            for row in task_rows:
+                buffer.append(row)
+                finished += 1
+                if progress is not None:
+                    progress(finished / total)
+                if len(buffer) >= spec.batch_size:
+                    path = _write_part(parts, buffer)
+                    written += len(buffer)
+                    buffer = []
+                    if on_batch is not None:
+                        on_batch(path)
     finally:
         with contextlib.suppress(AttributeError):
             rows_iter.close()  # stop the executor (cancel what has not started)

@@ -1,0 +1,61 @@
+"""Campaign tasks: runs sharing a σ2 realisation, compiled together, give per-run rows."""
+
+from __future__ import annotations
+
+import pytest
+from test_campaign import deterministic, gains_file, write_config  # noqa: F401 (fixture)
+
+from twin.studies.campaign import execute_run, expand, load_campaign
+from twin.studies.campaign.executors import _realisation_key, execute_task, tasks
+
+# Five controllers x two disturbances x two seeds x (nominal + one perturbed plant): the DOBC
+# family runs batched on the compiled path, PID and ADRC one by one; 0.5 s runs (5000
+# steps) exercise every part of a row and keep the default suite short.
+CONTROLLERS = '["dobc", "k-only", "lqr", "pid", "adrc"]'
+ERRORS = """
+[parameter_errors]
+parameters = ["spring_stiffness", "flux_linkage"]
+nominal = true
+random = 1
+magnitude = 0.2
+"""
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, gains_file):  # noqa: F811 (the fixture imported above)
+    tmp = tmp_path_factory.mktemp("tasks")
+    return expand(load_campaign(write_config(tmp, gains_file, controllers=CONTROLLERS,
+                                             duration=0.5, tables=ERRORS)))
+
+
+def test_every_run_is_in_exactly_one_task_with_one_realisation(runs):
+    assert len(runs) == 5 * 2 * 2 * 2
+    for size, workers in ((8, 1), (3, 2), (1, 1), (100, 4)):
+        work = tasks(runs, size=size, workers=workers)
+        flat = [r.run_id for t in work for r in t]
+        assert sorted(flat) == sorted(r.run_id for r in runs)
+        assert all(1 <= len(t) <= size for t in work)
+        for t in work:
+            assert len({(_realisation_key(r), r.engine) for r in t}) == 1
+    # the pool gets at least two tasks per worker when there are enough runs
+    assert len(tasks(runs, size=100, workers=4)) >= 8
+    # runs with different realisations never share a task (4 realisations: 2 dist x 2 seeds)
+    assert len(tasks(runs, size=100, workers=1)) == 4
+
+
+def test_task_rows_are_identical_to_single_runs(runs):
+    """Compiled together with one shared σ2 or one by one: the same rows, bit for bit."""
+    work = tasks(runs, size=8, workers=1)
+    batched = [row for t in work for row in execute_task(t)]
+    order = [r for t in work for r in t]
+    single = [execute_run(r) for r in order]
+    assert [r["run_id"] for r in batched] == [r.run_id for r in order]
+    assert {r["controller"] for r in batched} == {"dobc", "k-only", "lqr", "pid", "adrc"}
+    assert deterministic(batched) == deterministic(single)
+    # negative control: the comparison sees the metrics (two runs of another realisation
+    # differ in them)
+    assert batched[0]["iae"] is not None
+    other = next(row for run, row in zip(order, single, strict=True)
+                 if run.disturbance != order[0].disturbance
+                 and run.controller == order[0].controller)
+    assert other["iae"] != batched[0]["iae"]
