@@ -31,6 +31,7 @@ def test_bench_quick_writes_bench_json_with_the_promised_rows(tmp_path, capsys):
     for name in PROMISED:
         assert name in rows, name
     assert any(n.startswith("mujoco batch") and "mujoco.batch" in n for n in rows)
+    assert any(n.startswith("campaign, ") for n in rows)
     for row in report["rows"]:
         if row.get("available") and row.get("unit") == "us/step" and "error" not in row:
             assert math.isfinite(row["us_per_step"])
@@ -61,3 +62,15 @@ def test_optional_rows_say_not_available_when_their_module_is_missing(monkeypatc
 def test_bench_rejects_bad_repeats(capsys):
     assert main(["bench", "--quick", "--repeats", "0"]) == 2
     assert "--repeats must be >= 1" in capsys.readouterr().err
+
+
+def test_the_campaign_row_counts_the_campaigns_scenario_steps():
+    """End-to-end campaign throughput against the kernel's: counted on the real expansion."""
+    cfg = bench.BenchConfig.quick()
+    row = bench._campaign_row(cfg, 0.1, lambda _m: None)
+    assert row["runs"] == 12  # 3 controllers x 2 disturbances x 2 plants x 1 seed
+    n_steps = round(cfg.campaign_duration / 1e-4)  # paper-ah: dt = 1e-4 s
+    assert row["scenario_steps"] == 12 * (n_steps + 1)
+    assert row["kernel_seconds"] == pytest.approx(row["scenario_steps"] * 0.1e-6)
+    assert row["overhead_ratio"] == pytest.approx(row["seconds"] / row["kernel_seconds"])
+    assert row["seconds"] > 0.0

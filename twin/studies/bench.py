@@ -31,6 +31,13 @@ pass; the report keeps the medians, the best runs and every sample. Rows:
 ``Rerun save overhead``
     :func:`twin.io.recording.save_trajectory` of the compiled MuJoCo run's trajectory, µs per
     physics step of that run (when ``twin.io.recording`` exists).
+``campaign, N runs (DOBC, k-only, LQR)``
+    :func:`twin.studies.campaign.run_campaign` end to end (expansion, σ2 realisation, the
+    compiled batches, metrics, part files, merge) on this process, for the robustness
+    campaign's mix (three compiled controllers x AH and noise x nominal and perturbed
+    plants), in scenario-steps/s; ``overhead_ratio`` is its wall time over what the
+    reference batch kernel (the ``reference batch N=…, 1 thread`` row) needs for the same
+    scenario-steps. PID and ADRC run in the Python loop and are not in this row.
 ``JIT``
     Compile time of the kernels with an empty numba cache, and load time from the cache,
     each in a fresh interpreter (the cold compile is skipped by ``--quick``); plus what this
@@ -100,12 +107,15 @@ class BenchConfig:
     mujoco_batch_duration: float = 1.0
     threads: int = 2
     cold_jit: bool = True
+    campaign_runs: int = 48
+    campaign_duration: float = 10.0
 
     @classmethod
     def quick(cls) -> BenchConfig:
         """A run of a few seconds (for tests and smoke checks)."""
         return cls(repeats=3, duration=0.2, batch_n=1000, batch_duration=0.02,
-                   mujoco_batch_n=8, mujoco_batch_duration=0.2, cold_jit=False)
+                   mujoco_batch_n=8, mujoco_batch_duration=0.2, cold_jit=False,
+                   campaign_runs=12, campaign_duration=0.2)
 
 
 def _with_sim(s: Scenario, **changes) -> Scenario:
@@ -262,6 +272,8 @@ def run_bench(config: BenchConfig | None = None, *,
                       "ratio_of_medians_to_bare": bare / us,
                       "ratio_to_bare_of_minima": min(bare_samples) / min(vals),
                       "samples": vals})
+    batch_us = statistics.median(samples[f"reference batch N={cfg.batch_n}, 1 thread"])
+    table.append(_campaign_row(cfg, batch_us, say))
     table.append(_synthesis_row(base, say))
     table.append(_rerun_row(single["mujoco"], gains, n, bare, say))
     jit = {"this_process_s": jit_here}
@@ -318,6 +330,55 @@ def _numba_version() -> str | None:
 
 def _not_available(name: str, why: str) -> dict[str, Any]:
     return {"name": name, "available": False, "reason": why}
+
+
+_BENCH_CAMPAIGN = """
+name = "bench"
+scenario = "paper-ah"
+gains = "default-ah"
+controllers = ["dobc", "k-only", "lqr"]
+engines = ["reference"]
+seeds = {seeds}
+seed = 2026
+[simulation]
+duration = {duration}
+[disturbances.ah]
+kind = "ah"
+[disturbances.noise]
+kind = "noise"
+std = 0.2
+bandwidth_hz = 5.0
+[parameter_errors]
+parameters = ["spring_stiffness", "link_inertia", "rotor_inertia", "resistance",
+              "inductance", "flux_linkage"]
+nominal = true
+random = 1
+magnitude = 0.2
+"""
+
+
+def _campaign_row(cfg: BenchConfig, batch_us: float, say) -> dict[str, Any]:
+    from twin.studies.campaign import LocalExecutor, expand, load_campaign, run_campaign
+
+    name = f"campaign, {cfg.campaign_runs} runs (DOBC, k-only, LQR)"
+    per_seed = 3 * 2 * 2  # controllers x disturbances x plants
+    seeds = list(range(max(1, round(cfg.campaign_runs / per_seed))))
+    with tempfile.TemporaryDirectory(prefix="twin-bench-") as tmp:
+        cfg_path = Path(tmp) / "bench.toml"
+        cfg_path.write_text(_BENCH_CAMPAIGN.format(seeds=seeds,
+                                                   duration=cfg.campaign_duration),
+                            encoding="utf-8")
+        spec = load_campaign(cfg_path)
+        steps = sum(r.design.simulation.n_steps + 1 for r in expand(spec))
+        say(f"campaign of {len(seeds) * per_seed} runs")
+        t = time.perf_counter()
+        run_campaign(spec, Path(tmp) / "out", executor=LocalExecutor(1))
+        wall = time.perf_counter() - t
+    kernel_s = steps * batch_us * 1e-6
+    return {"name": name, "available": True, "unit": "us/step", "runs": len(seeds) * per_seed,
+            "scenario_steps": steps, "seconds": wall, "us_per_step": wall / steps * 1e6,
+            "msteps_per_s": steps / wall * 1e-6, "kernel_seconds": kernel_s,
+            "overhead_ratio": wall / kernel_s}
 
 
 def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
@@ -385,6 +446,10 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"{name:54s} failed: {row['error']}")
         elif row["unit"] == "s":
             lines.append(f"{name:54s} {row['seconds']:8.3f} s")
+        elif "overhead_ratio" in row:
+            lines.append(f"{name:54s} {row['us_per_step']:8.3f} {'':8s} "
+                         f"{row['msteps_per_s']:6.2f} {'':6s} ({row['seconds']:.2f} s, "
+                         f"{row['overhead_ratio']:.1f}x the batch kernel's time)")
         elif "ratio_to_compiled_loop" in row:
             lines.append(f"{name:54s} {row['us_per_step']:8.3f} {'':8s} {'':6s} {'':6s} "
                          f"({row['seconds']:.2f} s for {row['samples_saved']} samples, "
