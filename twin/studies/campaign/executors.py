@@ -170,8 +170,9 @@ def execute_task(task: Sequence[RunSpec]) -> list[dict[str, Any]]:
 
     σ2 is realised once for the task (every run in it has the same realisation). The DOBC,
     k-only and LQR runs on a compiled engine run together in one compiled batch
-    (:func:`twin.sim.fast.simulate_batch`, results identical to single runs); the others
-    (PID, ADRC, engines without a compiled path) one by one with :func:`execute_run`. A
+    (:func:`twin.sim.fast.simulate_batch`, results identical to single runs); PID and ADRC on
+    the reference engine in the compiled baseline loop (:mod:`twin.sim.baseline_kernels`,
+    identical to the Python loop); the others one by one with :func:`execute_run`. A
     batched row's ``wall_time_s`` is its share of the batch (the batch wall time divided by
     the number of runs in it).
     """
@@ -204,10 +205,38 @@ def execute_task(task: Sequence[RunSpec]) -> list[dict[str, Any]]:
             _fill_row(row, task[i], result)
             row["wall_time_s"] = share
             rows[i] = row
+    _baselines(task, dist, rows)
     for i, r in enumerate(task):
         if i not in rows:
             rows[i] = execute_run(r, dist if r.rejection is None else None)
     return [rows[i] for i in range(len(task))]
+
+
+def _baselines(task: Sequence[RunSpec], dist, rows: dict[int, dict[str, Any]]) -> None:
+    """The PID and ADRC runs of ``task`` that the compiled baseline loop reproduces."""
+    if dist is None or not any(r.controller in ("pid", "adrc") for r in task):
+        return
+    from twin.sim.baseline_kernels import simulate_baselines, supported
+
+    picked, controllers = [], []
+    for i, r in enumerate(task):
+        if i in rows or r.rejection is not None or r.controller not in ("pid", "adrc"):
+            continue
+        ctl = controller_for(r)
+        if supported(r.simulated, ctl) is None:
+            picked.append(i)
+            controllers.append(ctl)
+    if not picked:
+        return
+    start = time.perf_counter()
+    results = simulate_baselines([task[i].simulated for i in picked], controllers,
+                                 [dist] * len(picked), [task[i].gains for i in picked])
+    share = (time.perf_counter() - start) / len(picked)
+    for i, result in zip(picked, results, strict=True):
+        row = _blank_row(task[i])
+        _fill_row(row, task[i], result)
+        row["wall_time_s"] = share
+        rows[i] = row
 
 
 # ----------------------------------------------------------------------------------------
