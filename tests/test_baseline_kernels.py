@@ -76,3 +76,18 @@ def test_runs_the_compiled_loop_cannot_reproduce_are_named():
     assert "engine mujoco" in supported(mj, PidController.tuned(mj))
     with pytest.raises(ValueError, match="supported runs"):
         simulate_baselines([mj], [PidController.tuned(mj)], [realize_disturbance(mj)])
+
+
+def test_step_coefficients_are_cached_by_value_and_handed_out_fresh():
+    from twin.plant.engines.reference import reference_step_coefficients
+    from twin.plant.model import make_plant
+
+    s = _scenario()
+    a = reference_step_coefficients(make_plant(s.plant), 1e-4)
+    b = reference_step_coefficients(make_plant(s.plant), 1e-4)  # another Plant, same values
+    assert a == b
+    a.Phi[0][0] = 123.0  # a caller's change does not reach the cache or other callers
+    assert reference_step_coefficients(make_plant(s.plant), 1e-4).Phi[0][0] == b.Phi[0][0]
+    stiffer = dataclasses.replace(s.plant, spring_stiffness=1.1 * s.plant.spring_stiffness)
+    assert reference_step_coefficients(make_plant(stiffer), 1e-4).Phi != b.Phi
+    assert reference_step_coefficients(make_plant(s.plant), 2e-4).Phi != b.Phi

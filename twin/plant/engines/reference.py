@@ -23,6 +23,8 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from twin.plant.engines import Engine
 from twin.plant.model import Plant, step_matrices
 
@@ -57,11 +59,27 @@ class ReferenceStepCoefficients(NamedTuple):
     half_dt: float
 
 
+#: Step matrices computed lately, by (A, B, C, dt) bytes: a campaign runs one perturbed plant
+#: with every controller, and the matrix exponential (~10 ms) is a visible share of a run.
+_STEP_CACHE: dict[bytes, tuple[list, list, list]] = {}
+_STEP_CACHE_SIZE = 64
+
+
 def reference_step_coefficients(plant: Plant, dt: float) -> ReferenceStepCoefficients:
-    """The step constants of ``plant`` at physics step ``dt`` [s], as nested lists."""
-    m = step_matrices(plant, float(dt))
-    return ReferenceStepCoefficients(Phi=m.Phi.tolist(), Gamma_B=m.Gamma_B.tolist(),
-                                     Gamma_C=m.Gamma_C.tolist(),
+    """The step constants of ``plant`` at physics step ``dt`` [s], as nested lists (new lists
+    on every call; the same numbers for the same A, B, C and dt)."""
+    key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes()
+                   for a in (plant.A, plant.B, plant.C, np.array([float(dt)])))
+    hit = _STEP_CACHE.get(key)
+    if hit is None:
+        m = step_matrices(plant, float(dt))
+        hit = (m.Phi.tolist(), m.Gamma_B.tolist(), m.Gamma_C.tolist())
+        if len(_STEP_CACHE) >= _STEP_CACHE_SIZE:
+            _STEP_CACHE.pop(next(iter(_STEP_CACHE)))  # the oldest entry
+        _STEP_CACHE[key] = hit
+    phi, gb, gc = hit
+    return ReferenceStepCoefficients(Phi=[list(r) for r in phi], Gamma_B=list(gb),
+                                     Gamma_C=list(gc),
                                      gravity_torque=float(plant.gravity_torque),
                                      half_dt=0.5 * float(dt))
 
