@@ -73,7 +73,8 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     disturbance
         σ2 already realised on the physics grid k·dt, k = 0..n_steps (e.g. an excitation
         signal, :mod:`twin.studies.experiment`), instead of the scenario's ``[disturbance]``;
-        it is added to u before the saturation like any σ2.
+        it is added to u before the saturation like any σ2. A campaign passes one
+        realisation to all the runs that share it; it is read, never modified.
 
     Returns
     -------
