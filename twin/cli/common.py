@@ -217,9 +217,12 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
     from twin.versions import dependency_versions
 
     s = traj.scenario
+    from twin.sim.verdict import run_verdict
+
     out: dict[str, Any] = {}
     if traj.t.size > 1:
         out.update(summarize(traj))
+        out["verdict"] = run_verdict(traj, diverged=diverged).to_dict()
     out.update({
         "diverged": diverged,
         "error": error,

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli.common import (
+    EXIT_CHECK_FAILED,
     EXIT_OK,
     add_scenario_options,
     default_out,
@@ -82,15 +83,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise failure
     if not args.quiet:
         print(_format_summary(summary))
+    verdict = summary.get("verdict")
+    if verdict is not None:
+        from twin.sim.verdict import verdict_lines
+
+        print("\n".join(verdict_lines(verdict)))
     print(f"results written to {out}")
+    if args.check and verdict is not None and not verdict["passed"]:
+        return EXIT_CHECK_FAILED
     return EXIT_OK
 
 
 def _format_summary(s: dict[str, Any]) -> str:
-    def f(v: Any) -> str:
+    from twin.sim.metrics import METRIC_UNITS
+
+    units = {**METRIC_UNITS, "saturated_fraction": "of the run", "settling_time": "s",
+             "real_time_factor": "simulated s per wall s"}
+
+    def f(k: str, v: Any) -> str:
         if v is None:
             return "never"
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
+        text = f"{v:.4g}" if isinstance(v, float) else str(v)
+        return f"{text} {units.get(k, '')}".rstrip()
 
     keys = ("final_abs_error", "tail_max_abs_error", "max_abs_x2", "max_abs_u_applied",
             "saturated_fraction", "settling_time", "iae", "tail_sigma_est_rms_error",
@@ -103,7 +117,7 @@ def _format_summary(s: dict[str, Any]) -> str:
         how += f" (JIT compile or cache load {s['jit_s']:.2f} s)"
     elif s.get("path_reason"):
         how += f" ({s['path_reason']})"
-    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys), how])
+    return "\n".join([head, *(f"  {k:26s} {f(k, s.get(k))}" for k in keys), how])
 
 
 # ----------------------------------------------------------------------------------------
@@ -167,6 +181,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--check", action="store_true",
+                   help="exit 5 when the verdict is FAIL (tail tracking within 1 %% of y_d, "
+                        "|x2| <= x_2d, settled before the tail)")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
                    help="compiled loop (numba) instead of the Python one [default: compiled "
                         "when numba is installed, the controller is the DOBC, the engine is "

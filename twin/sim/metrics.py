@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time", "summarize"]
+__all__ = ["METRIC_UNITS", "SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time",
+           "summarize"]
 
 #: Settling band, fraction of |y_d| (the 2 % criterion).
 SETTLING_BAND = 0.02
@@ -20,6 +21,15 @@ TAIL_FRACTION = 0.2
 #: |applied| >= limit·(1 - SAT_TOL) counts as saturated: the clip returns the limit exactly,
 #: so a relative 1e-9 only absorbs round-off of limits read from text.
 SAT_TOL = 1e-9
+
+#: Unit of each metric of :func:`summarize` ("" for fractions).
+METRIC_UNITS = {
+    "final_abs_error": "rad", "max_abs_x2": "rad/s", "max_abs_u_applied": "V",
+    "saturated_fraction": "", "settling_time": "s", "iae": "rad·s", "ise": "rad²·s",
+    "itae": "rad·s²", "overshoot": "rad", "sigma_est_rms_error": "V",
+    "control_energy": "V²·s", "tail_max_abs_error": "rad", "tail_sigma_rms": "V",
+    "tail_sigma_est_rms_error": "V", "tail_saturated_fraction": "",
+}
 
 
 def saturated_mask(applied: np.ndarray, limit: float) -> np.ndarray:
