@@ -78,7 +78,8 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
     g.add_argument("--engine", help="reference, mujoco, dcmotor")
     g.add_argument("--duration", type=float_arg, help="simulated time [s]")
-    g.add_argument("--dt", type=float_arg, help="physics step [s]")
+    g.add_argument("--dt", type=float_arg,
+                   help="physics step [s] (a --dt above the record period records every step)")
     g.add_argument("--control-period", type=float_arg, help="controller sample period [s]")
     g.add_argument("--record-period", type=float_arg, help="recording period [s]")
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
@@ -153,6 +154,9 @@ def scenario_from_args(args: argparse.Namespace):
         ("engine", args.engine), ("duration", args.duration), ("dt", args.dt),
         ("control_period", args.control_period), ("record_period", args.record_period),
         ("seed", args.seed)) if v is not None}
+    if args.dt is not None and args.record_period is None \
+            and s.simulation.record_period < args.dt:
+        sim_changes["record_period"] = args.dt  # a coarser step records every step
     reference = s.reference
     if args.y_d is not None:
         reference = dataclasses.replace(reference, y_d=args.y_d)

@@ -38,6 +38,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # refused here (exit 3) before any folder, recording or engine exists
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
+    _check_sample_rate(gains, scenario, strict=args.strict)
     out = Path(args.out) if args.out else default_out("simulate", scenario)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
@@ -92,6 +93,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.check and verdict is not None and not verdict["passed"]:
         return EXIT_CHECK_FAILED
     return EXIT_OK
+
+
+def _check_sample_rate(gains, scenario, *, strict: bool) -> None:
+    """Warn on stderr (raise ConfigError with --strict) when the period is too long for a pole."""
+    from twin.control.sampling import sample_rate_findings
+
+    for finding in sample_rate_findings(gains, scenario.plant,
+                                        scenario.simulation.control_period):
+        if strict:
+            raise ConfigError(f"simulation.control_period must suit the fastest poles "
+                              f"(--strict); got {finding.message()}")
+        print(f"twin: warning: {finding.message()}", file=sys.stderr)
 
 
 def _format_summary(s: dict[str, Any]) -> str:
@@ -181,6 +194,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse (exit 2) instead of warning when an observer or controller "
+                        "pole is too fast for the control period")
     p.add_argument("--check", action="store_true",
                    help="exit 5 when the verdict is FAIL (tail tracking within 1 %% of y_d, "
                         "|x2| <= x_2d, settled before the tail)")
