@@ -371,7 +371,9 @@ def test_acceptance_below_the_least_success_rate_exits_5(tmp_path, gains_file, c
     ({"simulation": "engine = 'mujoco'"}, "simulation.engine is not a known field"),
     ({"simulation": "dt = -1.0"}, "simulation.dt must be positive"),
     ({"tables": "[disturbances.sine]\nkind = 'sine'\namplitude = 0.5\nfrequncy_hz = 2.0"},
-     "disturbances.sine.frequency_hz must be given"),
+     # the typo is named, with the key it misspells
+     r"disturbances.sine.frequncy_hz is not a known field .*did you mean "
+     r"disturbances.sine.frequency_hz\?"),
     ({"tables": "[disturbances.gust]\nkind = 'gust'"}, "disturbance.kind must be one of"),
     ({"tables": "[disturbances.ah2]\nkind = 'ah'"}, "campaign runs must differ"),
     ({"tables": "[parameter_errors]\nparameters = ['mass']\nrandom = 2"},

@@ -24,7 +24,7 @@ code  meaning
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
-:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`), each with
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.scenario`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -36,7 +36,16 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from twin.cli import bench, campaign, crosscheck, limits, reproduce, simulate, synthesize
+from twin.cli import (
+    bench,
+    campaign,
+    crosscheck,
+    limits,
+    reproduce,
+    scenario,
+    simulate,
+    synthesize,
+)
 from twin.cli.common import EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Parser
 from twin.cli.reproduce import README_END, README_START
 from twin.errors import TwinError
@@ -50,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
-    for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits):
+    for command in (simulate, scenario, synthesize, crosscheck, reproduce, campaign, bench,
+                    limits):
         command.register(sub)
     return parser
 

@@ -115,12 +115,7 @@ def limits_from_args(args: argparse.Namespace):
 
 def scenario_from_args(args: argparse.Namespace):
     """Load the scenario named by ``--config``/``--scenario`` and apply the override flags."""
-    from twin.config import (
-        PAPER_PRESETS,
-        PlantParams,
-        default_disturbance,
-        load_scenario,
-    )
+    from twin.config import PlantParams, default_disturbance, load_scenario
 
     limits = limits_from_args(args)
     s = load_scenario(args.config if args.config else args.scenario,
@@ -139,12 +134,9 @@ def scenario_from_args(args: argparse.Namespace):
         s = dataclasses.replace(s, plant=PlantParams(**fields))
     controller = s.controller
     if args.disturbance is not None:
-        old = s.disturbance.name
-        new = default_disturbance(args.disturbance)
-        if controller.gains in ("paper", "default") and new.name not in PAPER_PRESETS \
-                and old in PAPER_PRESETS:
-            controller = dataclasses.replace(controller, gains=f"{controller.gains}-{old}")
-        s = dataclasses.replace(s, disturbance=new)
+        # gains "paper"/"default" then pick the case of the new disturbance, exactly as in a
+        # file: a plain signal (step, sine, ...) has none, and resolve_gains says so
+        s = dataclasses.replace(s, disturbance=default_disturbance(args.disturbance))
     if args.gains is not None:
         controller = dataclasses.replace(controller, gains=args.gains)
     if args.observer is not None:

@@ -64,8 +64,9 @@ class ControllerParams:
     gains: Annotated[str, spec(
         description="paper (the gains printed for the scenario's preset), paper-ah, "
                     "paper-itw, paper-wn, default (the shipped synthesized gains for the "
-                    "preset), default-ah …, or a path to a gains JSON file.",
-        min_length=1)] = "default"
+                    "preset), default-ah …, or a path to a gains JSON file (relative to "
+                    "the scenario file's folder).",
+        min_length=1, path=True)] = "default"
     observer: Annotated[ObserverParams, spec(
         description="Observer options (keys of the same table).",
         toml="flatten")] = dataclasses.field(default_factory=ObserverParams)

@@ -12,6 +12,7 @@ a table becomes the class of its field, keys are the fields' TOML keys, and each
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -55,12 +56,19 @@ def available_scenarios() -> tuple[str, ...]:
 
 def _read_toml(source: str | Path,
                max_bytes: int = DEFAULT_LIMITS.config_bytes) -> tuple[dict[str, Any], str]:
-    """Return the parsed TOML of a scenario name or file path, and a label for messages."""
+    """Return the parsed TOML of a scenario name or file path, and a label for messages.
+
+    A file's relative paths (``extends`` and the schema's path fields) are resolved against
+    its folder (:func:`_resolve_paths`).
+    """
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
         # a regular file of at most max_bytes, UTF-8 (no FIFO, /dev/zero or a 48 MB file)
         text = read_config_text(path, label="config file", max_bytes=max_bytes)
         label = str(path)
+        data = _parse(text, label)
+        _resolve_paths(data, path.parent)
+        return data, label
     else:
         name = str(source)
         if name not in available_scenarios():
@@ -70,8 +78,12 @@ def _read_toml(source: str | Path,
             )
         text = resources.files(_SCENARIO_PACKAGE).joinpath(f"{name}.toml").read_text("utf-8")
         label = name
+    return _parse(text, label), label
+
+
+def _parse(text: str, label: str) -> dict[str, Any]:
     try:
-        return tomllib.loads(text), label
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config {label} must be valid TOML; {e}") from e
     except RecursionError as e:  # tomllib recurses per nesting level (> ~3000 overflows)
@@ -79,12 +91,48 @@ def _read_toml(source: str | Path,
                           "hundred levels deep; got deeper nesting") from e
 
 
+def _looks_like_path(value: str) -> bool:
+    """A value with a suffix or a folder separator (``gains.json``, ``runs/g``), not a keyword."""
+    return bool(Path(value).suffix) or "/" in value or "\\" in value
+
+
+def _path_keys(cls: type = Scenario, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    """TOML key paths of the schema's path fields (``("controller", "gains")``)."""
+    out = []
+    for s in field_specs(cls):
+        if s.toml == "flatten":
+            out += _path_keys(s.annotation, prefix)
+        elif is_schema_class(s.annotation):
+            out += _path_keys(s.annotation, (*prefix, s.key))
+        elif s.path:
+            out.append((*prefix, s.key))
+    return out
+
+
+def _resolve_paths(data: dict[str, Any], folder: Path) -> None:
+    """Make the relative paths of a file's mapping absolute against ``folder``, in place."""
+    extends = data.get("extends")
+    if isinstance(extends, str) and _looks_like_path(extends) \
+            and not Path(extends).is_absolute():
+        data["extends"] = str(folder / extends)
+    for keys in _path_keys():
+        table = data
+        for k in keys[:-1]:
+            table = table.get(k) if isinstance(table, Mapping) else None
+        value = table.get(keys[-1]) if isinstance(table, Mapping) else None
+        if isinstance(value, str) and _looks_like_path(value) and not Path(value).is_absolute():
+            table[keys[-1]] = str(folder / value)
+
+
 def load_scenario(source: str | Path = "paper-ah", *,
                   max_bytes: int = DEFAULT_LIMITS.config_bytes) -> Scenario:
     """Load a scenario by shipped name (``paper-ah``) or from a TOML file.
 
-    A file may start from a shipped scenario with ``extends = "paper-itw"`` and override
-    tables or fields; without ``extends`` every required field must be present.
+    A file may start from a shipped scenario with ``extends = "paper-itw"`` (or another
+    file) and override tables or fields; without ``extends`` the keys not given take their
+    defaults (``docs/scenario-schema.md``; only ``name`` and ``[disturbance] kind`` are
+    required). Relative paths in a file (``extends``, ``controller.gains``) are resolved
+    against the file's folder, not the working directory.
 
     Raises
     ------
@@ -115,20 +163,42 @@ def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
 
 
 class _Table:
-    """Reads one TOML table, naming missing and unknown keys in errors."""
+    """Reads one TOML table, naming missing and unknown keys in errors.
+
+    ``known`` holds the keys the table may have (set by the schema reader); an unknown key
+    is reported with the closest of them (:func:`difflib.get_close_matches`), and a missing
+    required key whose misspelling is present is reported as that unknown key.
+    """
 
     def __init__(self, data: Any, path: str, label: str):
         if not isinstance(data, Mapping):
             raise ConfigError(f"{path} must be a table; got {data!r} in {label}")
         self.data, self.path, self.label = dict(data), path, label
         self.used: set[str] = set()
+        self.known: set[str] = set()
 
     def key(self, key: str) -> str:
         """The dotted name of ``key`` in this table (for messages)."""
         return f"{self.path}.{key}".lstrip(".")
 
+    def _closest(self, key: str, among: set[str]) -> str | None:
+        # 0.6: difflib's default ratio; "sping_stiffness" -> "spring_stiffness" is 0.97,
+        # unrelated keys of the schema stay below it
+        close = difflib.get_close_matches(key, sorted(among), n=1, cutoff=0.6)
+        return close[0] if close else None
+
+    def _unknown_error(self, key: str, closest: str | None = None) -> ConfigError:
+        if closest is None:
+            closest = self._closest(key, (self.known | self.used) - {key})
+        hint = f"; did you mean {self.key(closest)}?" if closest else ""
+        return ConfigError(f"{self.key(key)} is not a known field (in {self.label}){hint}")
+
     def required(self, key: str) -> Any:
         if key not in self.data:
+            strangers = set(self.data) - self.known - self.used
+            typo = self._closest(key, strangers)
+            if typo is not None:  # a misspelt required key: name the key that is there
+                raise self._unknown_error(typo, key)
             raise ConfigError(f"{self.key(key)} must be given; it is missing in {self.label}")
         self.used.add(key)
         return self.data[key]
@@ -143,25 +213,40 @@ class _Table:
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
         if unknown:
-            raise ConfigError(f"{self.key(unknown[0])} is not a known field (in {self.label})")
+            raise self._unknown_error(unknown[0])
+
+
+def _toml_keys(cls: type) -> set[str]:
+    """Every TOML key of ``cls``'s table (flattened parameter objects included)."""
+    keys: set[str] = set()
+    for s in field_specs(cls):
+        if s.toml == "flatten":
+            keys |= _toml_keys(s.annotation)
+        elif s.toml != "absent":
+            keys.add(s.key)
+    return keys
 
 
 def _values(cls: type, t: _Table, *, only: Any = None) -> dict[str, Any]:
     """Keyword arguments of ``cls`` read from ``t`` by the fields' TOML switches.
 
     ``only`` limits the keys that may be read (a preset's overrides); every other field is
-    left to its default.
+    left to its default. An optional table that is absent takes its default too.
     """
+    t.known |= _toml_keys(cls) if only is None else set(only) | {"kind"}
     values: dict[str, Any] = {}
     for s in field_specs(cls):
         if s.toml == "absent" or (only is not None and s.name not in only):
             continue
         if s.toml == "flatten":
             values[s.name] = _construct(s.annotation, _values(s.annotation, t))
-        elif is_schema_class(s.annotation):
-            values[s.name] = read_table(s.annotation, t.table(s.key))
-        elif s.annotation == DisturbanceParams:
-            values[s.name] = read_disturbance(t.table(s.key))
+        elif is_schema_class(s.annotation) or s.annotation == DisturbanceParams:
+            if s.key not in t.data and s.toml == "optional":
+                t.used.add(s.key)
+                continue  # the field's default (a whole default table)
+            sub = t.table(s.key)
+            values[s.name] = (read_disturbance(sub) if s.annotation == DisturbanceParams
+                              else read_table(s.annotation, sub))
         elif s.toml == "required" and only is None:
             values[s.name] = t.required(s.key)
         elif s.key in t.data:
@@ -171,7 +256,9 @@ def _values(cls: type, t: _Table, *, only: Any = None) -> dict[str, Any]:
 
 def _construct(cls: type, values: dict[str, Any]) -> Any:
     if cls is PlantParams:  # the preset of the variant, with the given fields over it
-        return PlantParams.for_variant(values.pop("variant"), **values)
+        variant = values.pop("variant", next(f.default for f in field_specs(PlantParams)
+                                               if f.name == "variant"))
+        return PlantParams.for_variant(variant, **values)
     return cls(**values)
 
 

@@ -72,8 +72,8 @@ class PlantParams:
 
     variant: Annotated[PlantVariant, spec(
         description="Which A, B, C: the printed Sec. V matrices (paper), eq. (3) with Table 1 "
-                    "as printed (table1), or eq. (3) with a uniform-rod link (consistent).",
-        toml="required")] = "consistent"
+                    "as printed (table1), or eq. (3) with a uniform-rod link (consistent).")] = \
+        "consistent"
     spring_stiffness: Annotated[float, positive("N·m/rad", "Joint spring elasticity K.",
                                                 toml="optional")] = 1.15
     link_inertia: Annotated[float, positive(

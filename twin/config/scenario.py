@@ -110,11 +110,12 @@ class Scenario:
     """One closed-loop experiment: plant, disturbance, controller, reference, simulation."""
 
     name: Annotated[str, spec(description="Scenario name (output folders use it).",
-                              min_length=1)] = "custom"
+                              min_length=1, toml="required")] = "custom"
     description: Annotated[str, spec(description="Free text.", toml="optional")] = ""
     plant: Annotated[PlantParams, spec(description="The [plant] table.")] = \
         dataclasses.field(default_factory=PlantParams)
-    disturbance: Annotated[DisturbanceParams, spec(description="The [disturbance] table.")] = \
+    disturbance: Annotated[DisturbanceParams, spec(description="The [disturbance] table.",
+                                                   toml="required")] = \
         dataclasses.field(default_factory=lambda: paper_exogenous("ah"))
     controller: Annotated[ControllerParams, spec(description="The [controller] table.")] = \
         dataclasses.field(default_factory=ControllerParams)

@@ -73,8 +73,9 @@ _TOML_SWITCHES = ("required", "optional", "absent", "flatten")
 # ----------------------------------------------------------------------------------------
 # field declarations
 # ----------------------------------------------------------------------------------------
-def spec(*, description: str, unit: str = "", toml: str = "required", key: str | None = None,
-         rule: str | None = None, preset: bool = False, **constraints: Any) -> FieldInfo:
+def spec(*, description: str, unit: str = "", toml: str | None = None, key: str | None = None,
+         rule: str | None = None, preset: bool = False, path: bool = False,
+         **constraints: Any) -> FieldInfo:
     """The declaration of one field (use as ``Annotated[type, spec(...)] = default``).
 
     Parameters
@@ -85,7 +86,8 @@ def spec(*, description: str, unit: str = "", toml: str = "required", key: str |
         SI unit, printed after the value in errors and on the reference page.
     toml
         ``"required"``: a scenario table must give the key; ``"optional"``: the default
-        applies when it is absent; ``"absent"``: not a TOML key; ``"flatten"``: a nested
+        applies when it is absent; None (the default): optional when the field has a
+        default, required when it has none; ``"absent"``: not a TOML key; ``"flatten"``: a nested
         parameter object whose keys sit in the same table (``controller.observer``).
     key
         TOML key when it differs from the field name (``controller.observer``).
@@ -93,12 +95,16 @@ def spec(*, description: str, unit: str = "", toml: str = "required", key: str |
         Replaces the generated rule phrase in errors and on the page (``"an integer >= 0"``).
     preset
         Disturbance fields a paper preset (ah/itw/wn) may override.
+    path
+        The value may be a file path (a value with a suffix or a folder separator): a
+        relative one in a TOML file is resolved against that file's folder.
     constraints
         pydantic constraints (``gt``, ``ge``, ``allow_inf_nan``, ``min_length``).
     """
-    if toml not in _TOML_SWITCHES:
+    if toml is not None and toml not in _TOML_SWITCHES:
         raise ValueError(f"toml must be one of {', '.join(_TOML_SWITCHES)}; got {toml!r}")
-    extra = {"unit": unit, "toml": toml, "key": key, "rule": rule, "preset": preset}
+    extra = {"unit": unit, "toml": toml, "key": key, "rule": rule, "preset": preset,
+             "path": path}
     return Field(description=description,
                  json_schema_extra={k: v for k, v in extra.items() if v not in (None, "", False)},
                  **constraints)
@@ -175,6 +181,7 @@ class FieldSpec:
     preset: bool
     description: str
     constraints: tuple
+    path: bool = False
 
 
 def _extra(info: FieldInfo) -> dict[str, Any]:
@@ -197,7 +204,8 @@ def field_specs(cls: type) -> tuple[FieldSpec, ...]:
             default=default, required=info.is_required(),
             toml=extra.get("toml", "optional" if not info.is_required() else "required"),
             unit=extra.get("unit", ""), rule=extra.get("rule"), preset=extra.get("preset", False),
-            description=info.description or "", constraints=tuple(info.metadata)))
+            description=info.description or "", constraints=tuple(info.metadata),
+            path=extra.get("path", False)))
     return tuple(out)
 
 
@@ -419,9 +427,21 @@ A scenario is a TOML file with the top-level keys below and the tables `[plant]`
 `[disturbance]`, `[controller]`, `[reference]` and `[simulation]`. `extends = "<name>"` starts
 from a shipped scenario (`paper-ah`, `paper-itw`, `paper-wn`) or another file and overrides
 tables or keys. Column *TOML*: `required` keys must be given (unless inherited through
-`extends`), `optional` keys take the default. Units are SI. A bad value is reported on one
-line as `<table>.<key> must <rule>; got <value> [unit]` (exit code 2); an unknown key as
-`<table>.<key> is not a known field`.
+`extends`), `optional` keys take the default. Only `name` and the `[disturbance]` table (its
+`kind`, and a plain signal's magnitudes) are required: a minimal file is
+
+```toml
+name = "mine"
+[disturbance]
+kind = "itw"
+```
+
+and a table left out takes its defaults. Relative paths in a file (`extends`,
+`controller.gains`) are resolved against the file's folder. Units are SI. A bad value is
+reported on one line as `<table>.<key> must <rule>; got <value> [unit]` (exit code 2); an
+unknown key as `<table>.<key> is not a known field (in <file>); did you mean <table>.<key>?`
+with the closest known key. `twin scenario show NAME|FILE.toml` prints a scenario with every
+key resolved (defaults filled in), as TOML that loads back to the same scenario.
 """
 
 
