@@ -69,6 +69,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    if debug:  # accepted anywhere on the line, before or after the subcommand
+        argv = ["--debug", *(a for a in argv if a != "--debug")]
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

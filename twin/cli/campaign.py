@@ -74,11 +74,20 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _shipped_campaigns() -> tuple[str, ...]:
+    """Names of the campaign files shipped in ``twin/studies/campaigns`` (no import of it)."""
+    from importlib import resources
+
+    root = resources.files("twin.studies").joinpath("campaigns")
+    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("campaign", help="many runs: controllers x disturbances x parameter "
                                         "errors x engines, resumable, local or on Dask")
     p.add_argument("--config", required=True, metavar="FILE.toml",
-                   help="campaign TOML, or a shipped name (robustness, tiny)")
+                   help="campaign TOML, or a shipped name ("
+                        f"{', '.join(_shipped_campaigns())})")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder; rerun with the same DIR to resume")
     p.add_argument("--gains", help="override the campaign's gains (spec or FILE.json)")

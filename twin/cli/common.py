@@ -41,7 +41,9 @@ class Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line and raise ConfigError (exit code 2)."""
 
     def error(self, message: str) -> NoReturn:
-        raise ConfigError(f"{self.prog}: {message}")
+        # main prints "twin: error: "; the command is named once, after the message
+        command = self.prog.removeprefix("twin").strip()
+        raise ConfigError(f"{message} (see twin {command + ' ' if command else ''}--help)")
 
 
 # ----------------------------------------------------------------------------------------
@@ -133,6 +135,11 @@ def scenario_from_args(args: argparse.Namespace):
         fields["variant"] = variant
         s = dataclasses.replace(s, plant=PlantParams(**fields))
     controller = s.controller
+    if args.disturbance == "exogenous":
+        raise ConfigError("--disturbance exogenous must come with its model (M1, M2, aleph, "
+                          "activation, eps0): give them in a scenario file's [disturbance] "
+                          "table (kind = \"exogenous\", docs/scenario-schema.md), or use a "
+                          "preset: ah, itw, wn; got --disturbance exogenous alone")
     if args.disturbance is not None:
         # gains "paper"/"default" then pick the case of the new disturbance, exactly as in a
         # file: a plain signal (step, sine, ...) has none, and resolve_gains says so

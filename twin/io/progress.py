@@ -25,6 +25,13 @@ class Progress:
         self._last_draw = 0.0
         self._last_decile = -1
 
+    def note(self, text: str) -> None:
+        """Print one line ``<label>: <text>`` now (e.g. before a long compile)."""
+        if self.quiet:
+            return
+        self.stream.write(f"{'' if not self.tty else chr(13)}{self.label}: {text}\n")
+        self.stream.flush()
+
     def __call__(self, fraction: float) -> None:
         if self.quiet:
             return

@@ -99,6 +99,12 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     if choice.compiled:
         if controller is not None:
             controller.reset()
+        kernel = "reference" if (engine is None and sim.engine == "reference") \
+            or type(engine).__name__ == "ReferenceEngine" else "mujoco"
+        if kernel not in compiled.jit_seconds() and hasattr(progress, "note"):
+            # the first compiled run of a process compiles (or cache-loads) its kernel
+            progress.note("compiling the loop with numba (first run of this process: about "
+                          "1 s from numba's cache, 5-10 s without it)")
         return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
                             chunk_size=max(1, int(chunk_size)), reason=choice.reason)
