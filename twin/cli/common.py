@@ -57,8 +57,15 @@ def float_arg(text: str) -> float:
     return value
 
 
-def add_scenario_options(p: argparse.ArgumentParser) -> None:
+def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = ()) -> None:
+    """The scenario flags; ``skip`` leaves out flags a command does not accept (``engine``)."""
     g = p.add_argument_group("scenario")
+    add = g.add_argument
+
+    def only(name: str, *a: Any, **kw: Any) -> None:
+        if name not in skip:
+            add(*a, **kw)
+
     g.add_argument("--scenario", default="paper-ah",
                    help="shipped scenario name (paper-ah, paper-itw, paper-wn) [paper-ah]")
     g.add_argument("--config", metavar="FILE.toml",
@@ -78,8 +85,8 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                         "'unverified'")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
-    g.add_argument("--engine", help="reference, mujoco, dcmotor")
-    g.add_argument("--duration", type=float_arg, help="simulated time [s]")
+    only("engine", "--engine", help="reference, mujoco, dcmotor")
+    only("duration", "--duration", type=float_arg, help="simulated time [s]")
     g.add_argument("--dt", type=float_arg,
                    help="physics step [s] (a --dt above the record period records every step)")
     g.add_argument("--control-period", type=float_arg, help="controller sample period [s]")
@@ -150,7 +157,8 @@ def scenario_from_args(args: argparse.Namespace):
         controller = dataclasses.replace(
             controller, observer=dataclasses.replace(controller.observer, variant=args.observer))
     sim_changes = {k: v for k, v in (
-        ("engine", args.engine), ("duration", args.duration), ("dt", args.dt),
+        ("engine", getattr(args, "engine", None)),
+        ("duration", getattr(args, "duration", None)), ("dt", args.dt),
         ("control_period", args.control_period), ("record_period", args.record_period),
         ("seed", args.seed)) if v is not None}
     if args.dt is not None and args.record_period is None \

@@ -33,16 +33,13 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from twin.studies.crosscheck import (
         CASES,
         CHANNEL_LABELS,
+        CHANNELS,
+        PAIRS,
         crosscheck,
         difference_series,
         overlay_series,
     )
 
-    for flag, value in (("--engine", args.engine), ("--duration", args.duration)):
-        if value is not None:
-            raise ConfigError(f"twin crosscheck: {flag} must not be given (it runs every engine "
-                              "and uses --open-duration/--closed-duration); got "
-                              f"{flag} {value}")
     for flag, value in (("--open-duration", args.open_duration),
                         ("--closed-duration", args.closed_duration)):
         if not value > 0.0:
@@ -78,10 +75,16 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
         for case, runs in result.runs.items():
             head = (f"{case} — {scenario.name}: plant {scenario.plant.variant}, dt "
                     f"{scenario.simulation.dt:g} s, integrator {args.integrator}")
-            for stem, series, what in ((f"crosscheck-{case}", overlay_series(runs), "engines"),
-                                       (f"crosscheck-{case}-diff", difference_series(runs),
-                                        "differences")):
-                fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}")
+            pairs = result.report["cases"][case]["pairs"]
+            tols = {f"{b} - {a}": [pairs[f"{a}-vs-{b}"]["channels"][ch]["tolerance"]
+                                   for ch in CHANNELS]
+                    for a, b, _ in PAIRS if f"{a}-vs-{b}" in pairs}
+            for stem, series, what, tol in (
+                    (f"crosscheck-{case}", overlay_series(runs), "engines", None),
+                    (f"crosscheck-{case}-diff", difference_series(runs),
+                     "differences against their tolerances", tols)):
+                fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}",
+                                     tolerances=tol)
                 write_with(inside(out, out / f"{stem}.png"),
                            lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
     if not args.quiet:
@@ -94,14 +97,28 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cell(ch: str, v: dict[str, Any]) -> str:
+    """``ch max/tolerance``; a channel beyond its bound that passes the first-order
+    convergence test (crosscheck.json ``first_order_ratio``) says so instead of looking failed."""
+    text = f"{ch} {v['max']:.2e}/{v['tolerance']:.1e}"
+    if "first_order_ratio" in v:
+        return text + (f" (> tol; converges at first order: halving dt gives ratio "
+                       f"{v['first_order_ratio']:.2f}{'' if v['pass'] else ', FAIL'})")
+    return text + ("" if v["pass"] else " FAIL")
+
+
 def _format_crosscheck(report: dict[str, Any]) -> str:
     lines = [f"crosscheck {report['scenario']}: plant {report['plant']}, dt {report['dt_s']:g} s, "
              f"integrator {report['integrator']}  (max |difference| / tolerance)"]
     for case, c in report["cases"].items():
-        lines.append(f"  {case}")
+        sat = c.get("saturated_fraction")
+        extra = "" if sat is None else (
+            f"  (input saturated {100 * sat:.0f} % of the run"
+            + ("" if c.get("last_saturated_s") is None
+               else f", last at t = {c['last_saturated_s']:.3g} s") + ")")
+        lines.append(f"  {case}{extra}")
         for pair, p in c["pairs"].items():
-            cells = [f"{ch} {v['max']:.2e}/{v['tolerance']:.1e}{'' if v['pass'] else ' FAIL'}"
-                     for ch, v in p["channels"].items()]
+            cells = [_cell(ch, v) for ch, v in p["channels"].items()]
             lines.append(f"    {pair:22s} " + "  ".join(cells))
     lines.append("  passed" if report["passed"] else f"  FAILED: {', '.join(report['failures'])}")
     return "\n".join(lines)
@@ -110,7 +127,7 @@ def _format_crosscheck(report: dict[str, Any]) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("crosscheck",
                        help="compare the reference, MuJoCo and dcmotor engines (exit 5 on failure)")
-    add_scenario_options(p)
+    add_scenario_options(p, skip=("engine", "duration"))  # it runs every engine, own lengths
     g = p.add_argument_group("crosscheck")
     g.add_argument("--open-duration", type=float_arg, default=2.0,
                    help="length of the open-loop chirp and step runs [s] [2]")

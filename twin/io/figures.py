@@ -6,13 +6,15 @@ Each function takes a finished :class:`twin.sim.trajectory.Trajectory` and retur
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
 __all__ = [
+    "ALEPH_NOISE_FLOOR",
     "FIGURES",
+    "TRACKING_BAND",
     "campaign_box_figure",
     "disturbance_figure",
     "figure_set",
@@ -25,107 +27,182 @@ __all__ = [
     "weights_figure",
 ]
 
-_STATE_LABELS = ("q = x1 [rad]", "q̇ = x2 [rad/s]", "q_m = x3 [rad]", "q̇_m = x4 [rad/s]",
-                 "i_q = x5 [A]")
+#: Tracking band of the verdict (:data:`twin.sim.verdict.TRACKING_BAND`; io sits below sim,
+#: so the number is repeated here and a test keeps the two equal), fraction of |y_d|.
+TRACKING_BAND = 0.01
+#: |ℵ̂| below this is drawn as "not excited", not as data: the weights start at 0, and with
+#: the printed gains (L·B* = 0, errata E12) ε̂ stays ~1e-21, round-off many orders below any
+#: weight that changes σ̂2 (ℵ* entries are 0.004-8).
+ALEPH_NOISE_FLOOR = 1e-12
+#: |applied| >= limit·(1 - 1e-9) counts as saturated (as in twin.sim.metrics.SAT_TOL).
+_SAT_TOL = 1e-9
+
+_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0,
+            "fontsize": 8}
 
 
 def _title(traj, what: str) -> str:
     s = traj.scenario
+    gains = "" if traj.gains is None else f", gains {traj.gains.name}"
     return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name}, "
-            f"controller {traj.controller}, engine {traj.engine}")
+            f"controller {traj.controller}{gains}, observer {s.controller.observer.variant}, "
+            f"engine {traj.engine}")
+
+
+def _saturated(traj) -> np.ndarray:
+    limit = traj.scenario.plant.voltage_limit
+    return np.abs(traj.applied) >= limit * (1.0 - _SAT_TOL)
+
+
+def _shade_saturation(axes, traj, *, label: bool = True) -> None:
+    """Grey bands over the intervals where the applied voltage sits at the limit."""
+    mask = _saturated(traj)
+    if not mask.any():
+        return
+    for k, ax in enumerate(axes):
+        ax.fill_between(traj.t, 0, 1, where=mask, transform=ax.get_xaxis_transform(),
+                        color="0.6", alpha=0.18, lw=0, step="mid",
+                        label="input saturated" if (label and k == 0) else None)
 
 
 def states_figure(traj) -> Figure:
-    """State trajectories (cf. Figs. 2, 7, 12), with the ±x_2d bound on q̇."""
-    fig = Figure(figsize=(10, 9), layout="constrained")
+    """States (cf. Figs. 2, 7, 12): q against r, q̇ against ±x_2d, the spring deflection
+    q - q_m, q̇_m and i_q; saturated intervals shaded."""
+    fig = Figure(figsize=(11, 9.5), layout="constrained")
     axes = fig.subplots(5, 1, sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(traj.t, traj.x[:, i], lw=1.0)
-        ax.set_ylabel(_STATE_LABELS[i])
-        ax.grid(True, alpha=0.3)
+    x = traj.x
+    axes[0].plot(traj.t, x[:, 0], lw=1.0, label="q = x1")
+    if not np.allclose(traj.reference, traj.y_d):
+        axes[0].plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label="r")
+    axes[0].plot(traj.t, traj.y_d, lw=0.8, ls="--", color="k", label="y_d")
+    axes[0].set_ylabel("q [rad]")
+    axes[1].plot(traj.t, x[:, 1], lw=1.0, label="q̇ = x2")
     x2d = traj.scenario.reference.x2d
-    axes[1].axhline(x2d, color="r", ls="--", lw=0.8, label="±x_2d")
-    axes[1].axhline(-x2d, color="r", ls="--", lw=0.8)
-    axes[1].legend(loc="upper right")
+    axes[1].axhline(x2d, color="C3", ls="--", lw=0.8, label="±x_2d")
+    axes[1].axhline(-x2d, color="C3", ls="--", lw=0.8)
+    axes[1].set_ylabel("q̇ [rad/s]")
+    axes[2].plot(traj.t, x[:, 0] - x[:, 2], lw=1.0, color="C4", label="q - q_m")
+    axes[2].set_ylabel("q - q_m [rad]")
+    axes[3].plot(traj.t, x[:, 3], lw=1.0, color="C1", label="q̇_m = x4")
+    axes[3].set_ylabel("q̇_m [rad/s]")
+    axes[4].plot(traj.t, x[:, 4], lw=1.0, color="C5", label="i_q = x5")
+    axes[4].set_ylabel("i_q [A]")
+    _shade_saturation(axes, traj)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(**_OUTSIDE)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(_title(traj, "States"), fontsize=9)
     return fig
 
 
 def disturbance_figure(traj) -> Figure:
-    """Disturbance σ2, its estimate σ̂2 and the estimation error (cf. Figs. 3, 8, 13)."""
-    fig = Figure(figsize=(10, 6), layout="constrained")
+    """Disturbance σ2, its estimate σ̂2 and |σ2 - σ̂2| on a log scale (cf. Figs. 3, 8, 13)."""
+    fig = Figure(figsize=(11, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     top.plot(traj.t, traj.sigma, lw=1.0, label="σ2")
     top.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", label="σ̂2")
     top.set_ylabel("[V]")
-    top.legend(loc="upper right")
-    bottom.plot(traj.t, traj.sigma - traj.sigma_hat, lw=1.0, color="C3")
-    bottom.set_ylabel("σ2 - σ̂2 [V]")
+    err = np.abs(traj.sigma - traj.sigma_hat)
+    bottom.plot(traj.t, np.where(err > 0, err, np.nan), lw=0.8, color="C3",
+                label="|σ2 - σ̂2|")
+    if np.any(err > 0):
+        bottom.set_yscale("log")
+    bottom.set_ylabel("|σ2 - σ̂2| [V]")
     bottom.set_xlabel("t [s]")
+    _shade_saturation((top, bottom), traj)
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
+        ax.legend(**_OUTSIDE)
     fig.suptitle(_title(traj, "Disturbance and estimate"), fontsize=9)
     return fig
 
 
 def input_figure(traj) -> Figure:
-    """Applied (saturated) input sat(u + σ2) and the command u (cf. Figs. 4, 9, 14)."""
+    """Command u and applied sat(u + σ2) on the same axes against ±u_max (cf. Figs. 4, 9, 14).
+
+    Saturated intervals are shaded. When u winds up far beyond the limit the axis is
+    symmetric-logarithmic, linear within ±u_max, so the limit and the windup both show.
+    """
     limit = traj.scenario.plant.voltage_limit
-    fig = Figure(figsize=(10, 6), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(traj.t, traj.applied, lw=0.8)
-    for s in (limit, -limit):
-        top.axhline(s, color="r", ls="--", lw=0.8)
-    top.set_ylabel("sat(u + σ2) [V]")
-    bottom.plot(traj.t, traj.u, lw=0.8, color="C1")
-    bottom.set_ylabel("u [V]")
-    bottom.set_xlabel("t [s]")
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(_title(traj, "Saturated input"), fontsize=9)
+    fig = Figure(figsize=(11, 4.5), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(traj.t, traj.u, lw=0.8, color="C1", label="u (command)")
+    ax.plot(traj.t, traj.applied, lw=1.0, color="C0", label="sat(u + σ2) (applied)")
+    ax.axhline(limit, color="C3", ls="--", lw=0.8, label=f"±u_max = ±{limit:g} V")
+    ax.axhline(-limit, color="C3", ls="--", lw=0.8)
+    if np.nanmax(np.abs(traj.u), initial=0.0) > 5 * limit:
+        from matplotlib.ticker import FuncFormatter
+
+        ax.set_yscale("symlog", linthresh=limit)
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+        ax.set_ylabel("[V] (symmetric log: linear within ±u_max)")
+    else:
+        ax.set_ylabel("[V]")
+    ax.set_xlabel("t [s]")
+    _shade_saturation((ax,), traj)
+    ax.grid(True, alpha=0.3)
+    ax.legend(**_OUTSIDE)
+    fig.suptitle(_title(traj, "Input and saturation"), fontsize=9)
     return fig
 
 
 def output_figure(traj) -> Figure:
-    """Output y = q against y_d, and the error (cf. Figs. 5, 10, 15)."""
-    fig = Figure(figsize=(10, 6), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(traj.t, traj.y, lw=1.0, label="y")
-    if np.any(np.isfinite(traj.reference)) and not np.allclose(traj.reference, traj.y_d):
-        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label="r (ramp)")
+    """Output y = q against r and y_d, y - r, and |e| = |y - y_d| on a log scale against the
+    1 % tracking band (cf. Figs. 5, 10, 15); saturated intervals shaded."""
+    fig = Figure(figsize=(11, 8), layout="constrained")
+    top, mid, bottom = fig.subplots(3, 1, sharex=True)
+    top.plot(traj.t, traj.y, lw=1.0, label="y = q")
+    ramp = not np.allclose(traj.reference, traj.y_d)
+    if ramp:
+        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label="r (reference)")
     top.plot(traj.t, traj.y_d, lw=1.0, ls="--", color="k", label="y_d")
     top.set_ylabel("[rad]")
-    top.legend(loc="lower right")
-    bottom.plot(traj.t, traj.error, lw=1.0, color="C3")
-    band = 0.01 * abs(float(traj.y_d[0]))
+    mid.plot(traj.t, traj.y - traj.reference, lw=0.8, color="C4", label="y - r")
+    mid.set_ylabel("y - r [rad]")
+    e = np.abs(traj.error)
+    bottom.plot(traj.t, np.where(e > 0, e, np.nan), lw=0.8, color="C3", label="|e| = |y - y_d|")
+    band = TRACKING_BAND * abs(float(traj.y_d[0]))
     if band > 0:
-        bottom.axhspan(-band, band, color="g", alpha=0.15, label="±1 % of y_d")
-        bottom.legend(loc="upper right")
-    bottom.set_ylabel("e = y - y_d [rad]")
+        bottom.axhline(band, color="k", ls="--", lw=0.8,
+                       label=f"{100 * TRACKING_BAND:g} % of |y_d| = {band:.3g} rad")
+    if np.any(e > 0):
+        bottom.set_yscale("log")
+    bottom.set_ylabel("|e| [rad]")
     bottom.set_xlabel("t [s]")
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
+    _shade_saturation((top, mid, bottom), traj)
+    for ax in (top, mid, bottom):
+        ax.grid(True, alpha=0.3, which="both" if ax is bottom else "major")
+        ax.legend(**_OUTSIDE)
     fig.suptitle(_title(traj, "Output and reference"), fontsize=9)
     return fig
 
 
 def weights_figure(traj) -> Figure:
-    """Entries of the adaptive weight ℵ̂ of (17) (cf. Figs. 6, 11, 16)."""
-    fig = Figure(figsize=(10, 4), layout="constrained")
+    """Entries of the adaptive weight ℵ̂ of (17) (cf. Figs. 6, 11, 16).
+
+    Weights that stay below :data:`ALEPH_NOISE_FLOOR` are not drawn as data: the panel says
+    the law was not excited and gives the largest value.
+    """
+    fig = Figure(figsize=(11, 4), layout="constrained")
     ax = fig.subplots()
     n = traj.aleph_hat.shape[1]
-    for i in range(n):
-        for j in range(n):
-            ax.plot(traj.t, traj.aleph_hat[:, i, j], lw=1.0, label=f"ℵ̂[{i + 1},{j + 1}]")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("ℵ̂")
-    ax.grid(True, alpha=0.3)
-    if n:
-        ax.legend(loc="upper right", ncols=min(4, n * n))
+    peak = float(np.max(np.abs(traj.aleph_hat))) if n and traj.aleph_hat.size else 0.0
+    if n and peak >= ALEPH_NOISE_FLOOR:
+        for i in range(n):
+            for j in range(n):
+                ax.plot(traj.t, traj.aleph_hat[:, i, j], lw=1.0, label=f"ℵ̂[{i + 1},{j + 1}]")
+        ax.legend(**_OUTSIDE)
+    elif n:
+        ax.text(0.5, 0.5, f"ℵ̂ not excited: max |ℵ̂| = {peak:.2g}, below {ALEPH_NOISE_FLOOR:g}\n"
+                "(the observer's ε̂ stays at round-off; errata E12 for the printed gains)",
+                transform=ax.transAxes, ha="center", va="center")
     else:
         ax.text(0.5, 0.5, "this controller has no adaptive weight", transform=ax.transAxes,
                 ha="center")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("ℵ̂")
+    ax.grid(True, alpha=0.3)
     fig.suptitle(_title(traj, "DNN weight"), fontsize=9)
     return fig
 
@@ -146,17 +223,33 @@ def figure_set(traj) -> dict[str, Figure]:
 
 
 def overlay_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, labels: tuple[str, ...],
-                   title: str) -> Figure:
-    """Overlay several runs' channels: ``series[run] = (t, Y)``, Y shaped (n, len(labels))."""
-    fig = Figure(figsize=(10, 2.0 * len(labels) + 1), layout="constrained")
+                   title: str, tolerances: Mapping[str, Sequence[float | None]] | None = None
+                   ) -> Figure:
+    """Overlay several runs' channels: ``series[run] = (t, Y)``, Y shaped (n, len(labels)).
+
+    With ``tolerances`` (``{run: one tolerance per channel}``, for difference series) each
+    panel shows |Y| on a log scale with each run's tolerance as a dotted line of its colour.
+    """
+    fig = Figure(figsize=(11, 2.0 * len(labels) + 1), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(labels), 1, sharex=True))
     for k, (run, (t, Y)) in enumerate(series.items()):
         for i, ax in enumerate(axes):
-            ax.plot(t, Y[:, i], lw=1.0, ls=("-", "--", ":", "-.")[k % 4], label=run)
+            y = Y[:, i]
+            if tolerances is not None:
+                y = np.abs(y)
+                y = np.where(y > 0, y, np.nan)  # exact agreement has no place on a log axis
+            ls = "-" if tolerances is not None else ("-", "--", ":", "-.")[k % 4]
+            ax.plot(t, y, lw=0.9, ls=ls, color=f"C{k}", label=run)
+            tol = None if tolerances is None else tolerances.get(run, [None] * len(labels))[i]
+            if tol is not None:
+                ax.axhline(tol, color=f"C{k}", ls=":", lw=1.2,
+                           label=f"tolerance {run}" if i == 0 else None)
     for ax, label in zip(axes, labels, strict=True):
-        ax.set_ylabel(label)
+        ax.set_ylabel(f"|Δ{label}|" if tolerances is not None else label)
+        if tolerances is not None:
+            ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right")
+    axes[0].legend(**_OUTSIDE)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=9)
     return fig

@@ -14,9 +14,11 @@ Cases (all from the scenario's x0, on its physics and record grids):
     v = 0, then u_max from t = T/20 on.
 ``closed``
     The scenario's closed loop (disturbance, DOBC, saturation) via
-    :func:`twin.sim.simulate.simulate`.
-    In its first seconds the default scenario saturates the input all the time, so this case
-    mostly exercises the controller's arithmetic, not the feedback.
+    :func:`twin.sim.simulate.simulate`, tracking y_d = q(0) + :data:`CLOSED_TARGET_OFFSET`
+    instead of the scenario's y_d: with 25 rad the ramp lasts 23 s and a 10 s run never
+    leaves saturation (the feedback would not be exercised); with q(0) + 2 rad the ramp ends
+    at 2 s and the run leaves saturation (paper-ah: saturated 54 % of 10 s, linear from
+    5.4 s on). The report records the saturated fraction and the last saturated time.
 ``closed-regulation``
     The same controller without disturbance from x0 = [y_d + 0.5, 0, y_d + 0.5, 0, 0]: the
     feedback is active and (for a reasonable design) unsaturated.
@@ -85,6 +87,8 @@ RELATIVE_TOLERANCE = 0.01
 CHIRP_BAND = (0.2, 5.0)
 #: The open-loop step starts at this fraction of the run. [-]
 STEP_START_FRACTION = 0.05
+#: Target of the closed case above the initial link angle q(0) (see the module docstring). [rad]
+CLOSED_TARGET_OFFSET = 2.0
 #: Initial offset from y_d of the closed-regulation case (link and rotor). [rad]
 REGULATION_OFFSET = 0.5
 #: First-order convergence test of the dcmotor's closed-loop u: the difference at h divided
@@ -337,7 +341,9 @@ def _first_order(at_h: float, at_half: dict[str, float], channel: str = "u") -> 
 def _closed_scenario(scenario: Scenario, case: str, duration: float) -> Scenario:
     sim = dataclasses.replace(scenario.simulation, duration=duration)
     if case == "closed":
-        return dataclasses.replace(scenario, simulation=sim)
+        target = dataclasses.replace(scenario.reference,
+                                     y_d=scenario.simulation.x0[0] + CLOSED_TARGET_OFFSET)
+        return dataclasses.replace(scenario, reference=target, simulation=sim)
     y = scenario.reference.y_d + REGULATION_OFFSET
     sim = dataclasses.replace(sim, x0=(y, 0.0, y, 0.0, 0.0))
     return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), simulation=sim)
@@ -411,11 +417,13 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
                     engine.close()
                 runs[case][key] = Run(t=traj.t, x=traj.x, u=traj.u, applied=traj.applied,
                                       engine=key, wall_time=traj.wall_time, info=info)
-            applied = runs[case]["reference"].applied
+            ref = runs[case]["reference"]
+            sat = saturated_mask(ref.applied, plant.voltage_limit)
             setup = {"duration_s": closed_duration, "x0": list(s.simulation.x0),
+                     "y_d": s.reference.y_d,
                      "disturbance": s.disturbance.name, "gains": gains.name,
-                     "saturated_fraction": float(np.mean(
-                         saturated_mask(applied, plant.voltage_limit)))}
+                     "saturated_fraction": float(np.mean(sat)),
+                     "last_saturated_s": float(ref.t[sat][-1]) if sat.any() else None}
         half: dict[str, Run] | None = None  # the closed case at dt/2, run only when needed
         pairs = {}
         for a, b, kind in PAIRS:
