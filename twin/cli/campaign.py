@@ -57,8 +57,11 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         labels, counts = success_by_error(result.rows)
         sets, grid = success_by_error_set(result.rows)
         for stem, fig in (
-                ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
-                                                 title=title)),
+                ("boxplots", campaign_box_figure(
+                    result.rows, controllers=spec.controllers, title=title,
+                    thresholds={"tail_max_abs_error": spec.success_band
+                                * abs(spec.base.reference.y_d),
+                                "max_abs_x2": spec.base.reference.x2d})),
                 ("success-vs-error", success_rate_figure(labels, counts, title=title)),
                 ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
             written.append(write_with(out / f"{stem}.png",

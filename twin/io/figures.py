@@ -266,26 +266,40 @@ CAMPAIGN_BOX_METRICS = (
 )
 
 
-def campaign_box_figure(rows, *, controllers, title: str) -> Figure:
+def campaign_box_figure(rows, *, controllers, title: str,
+                        thresholds: Mapping[str, float] | None = None) -> Figure:
     """Box plots per controller of the finished runs of a campaign (one panel a metric).
 
     ``rows`` are result rows of :func:`twin.studies.campaign.run_campaign` (dicts); runs that
-    did not finish are left out of the boxes and counted in the x labels.
+    did not finish are left out of the boxes and counted in the x labels. ``thresholds``
+    (metric -> value, e.g. the success band of ``tail_max_abs_error`` and x_2d of
+    ``max_abs_x2``) are drawn as dashed lines. A panel is logarithmic only when its values
+    span more than two decades; its ticks are then labelled at whole decades only.
     """
-    fig = Figure(figsize=(12, 7), layout="constrained")
+    from matplotlib.ticker import LogFormatterSciNotation, LogLocator, NullFormatter
+
+    fig = Figure(figsize=(12, 7.5), layout="constrained")
     axes = np.atleast_1d(fig.subplots(2, 3)).ravel()
     ok = {c: [r for r in rows if r["controller"] == c and r["status"] == "ok"]
           for c in controllers}
     total = {c: sum(r["controller"] == c for r in rows) for c in controllers}
     labels = [f"{c}\n{len(ok[c])}/{total[c]} ran" for c in controllers]
+    thresholds = thresholds or {}
     for ax, (column, label, log) in zip(axes, CAMPAIGN_BOX_METRICS, strict=True):
         data = [[r[column] for r in ok[c] if r[column] is not None] for c in controllers]
         positive = [v for d in data for v in d if v > 0]
-        if log and positive:
+        if log and positive and max(positive) > 100 * min(positive):
             floor = min(positive)
             data = [[max(v, floor) for v in d] for d in data]  # a 0 cannot sit on a log axis
             ax.set_yscale("log")
+            ax.yaxis.set_major_locator(LogLocator(base=10, numticks=6))
+            ax.yaxis.set_major_formatter(LogFormatterSciNotation())
+            ax.yaxis.set_minor_formatter(NullFormatter())
         ax.boxplot([d if d else [np.nan] for d in data], tick_labels=labels)
+        if column in thresholds:
+            ax.axhline(thresholds[column], color="C3", ls="--", lw=1.0,
+                       label=f"success threshold {thresholds[column]:.3g}")
+            ax.legend(loc="best", fontsize=7)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
         ax.tick_params(axis="x", labelsize=8)
@@ -326,10 +340,13 @@ def success_grid_figure(sets, grid, *, title: str) -> Figure:
     fig = Figure(figsize=(max(6.0, 0.7 * len(sets) + 2), 0.5 * len(controllers) + 2),
                  layout="constrained")
     ax = fig.subplots()
-    im = ax.imshow(100 * rate, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+    # cividis: perceptually uniform and readable with red-green colour blindness
+    im = ax.imshow(100 * rate, cmap="cividis", vmin=0, vmax=100, aspect="auto")
     for i, c in enumerate(controllers):
         for j, (s, n) in enumerate(grid[c]):
-            ax.text(j, i, f"{s}/{n}" if n else "–", ha="center", va="center", fontsize=8)
+            dark = n and s / n < 0.5  # cividis is dark blue at 0 %, light yellow at 100 %
+            ax.text(j, i, f"{s}/{n}" if n else "–", ha="center", va="center", fontsize=8,
+                    color="white" if dark else "black")
     ax.set_xticks(np.arange(len(sets)), sets, rotation=45, ha="right")
     ax.set_yticks(np.arange(len(controllers)), controllers)
     fig.colorbar(im, ax=ax, label="success rate [%]")
