@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -61,3 +62,32 @@ def test_optional_rows_say_not_available_when_their_module_is_missing(monkeypatc
 def test_bench_rejects_bad_repeats(capsys):
     assert main(["bench", "--quick", "--repeats", "0"]) == 2
     assert "--repeats must be >= 1" in capsys.readouterr().err
+
+
+def test_rerun_row_saves_a_run_of_at_least_20_s_paired_with_its_loop(monkeypatch):
+    """Start-up of the recording must not be measured as overhead: the row lengthens the run."""
+    import types
+
+    import numpy as np
+
+    import twin.io.recording as recording
+    import twin.sim.simulate as sim
+
+    seen = []
+
+    def fake_simulate(scenario, **_kw):
+        seen.append(scenario.simulation.duration)
+        wall = 0.5 * len(seen)  # a different loop time each repeat: the ratio must pair them
+        return types.SimpleNamespace(t=np.zeros(11), wall_time=wall)
+
+    saved = []
+    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    monkeypatch.setattr(recording, "save_trajectory", lambda traj, path: saved.append(path))
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=0.2))
+    row = bench._rerun_row(s, None, 1, 1.0, lambda _m: None, 3)
+    assert seen == [bench.RERUN_DURATION] * 3
+    assert bench.RERUN_DURATION >= 20.0
+    assert len(saved) == 3
+    assert row["simulated_s"] == bench.RERUN_DURATION
+    assert row["loop_seconds"] == 1.0  # median of 0.5, 1.0, 1.5

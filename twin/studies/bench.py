@@ -29,8 +29,11 @@ pass; the report keeps the medians, the best runs and every sample. Rows:
     :func:`twin.control.synthesis.synthesize` of the default design, seconds (when
     ``twin.control.synthesis`` exists; "not available" otherwise).
 ``Rerun save overhead``
-    :func:`twin.io.recording.save_trajectory` of the compiled MuJoCo run's trajectory, µs per
-    physics step of that run (when ``twin.io.recording`` exists).
+    :func:`twin.io.recording.save_trajectory` of a compiled MuJoCo run of
+    :data:`RERUN_DURATION` simulated seconds (also under ``--quick``: on a 0.2 s run the
+    recording's start-up cost dominates and the ratio says nothing about a real run), µs per
+    physics step, and the save time over the loop time of the same run, paired per repeat
+    in this process (when ``twin.io.recording`` exists).
 ``JIT``
     Compile time of the kernels with an empty numba cache, and load time from the cache,
     each in a fresh interpreter (the cold compile is skipped by ``--quick``); plus what this
@@ -263,7 +266,7 @@ def run_bench(config: BenchConfig | None = None, *,
                       "ratio_to_bare_of_minima": min(bare_samples) / min(vals),
                       "samples": vals})
     table.append(_synthesis_row(base, say))
-    table.append(_rerun_row(single["mujoco"], gains, n, bare, say))
+    table.append(_rerun_row(single["mujoco"], gains, n, bare, say, cfg.repeats))
     jit = {"this_process_s": jit_here}
     if cfg.cold_jit:
         say("JIT: cold compile in a fresh interpreter (empty cache)")
@@ -340,7 +343,14 @@ def _synthesis_row(base: Scenario, say) -> dict[str, Any]:
     return {"name": name, "available": True, "unit": "s", "seconds": time.perf_counter() - t}
 
 
-def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str, Any]:
+#: Simulated time of the run the Rerun row saves: long enough that the recording's fixed
+#: start-up (stream, schema, footer; ~0.1 s) is amortised as in a real 60 s run. [s]
+RERUN_DURATION = 20.0
+
+
+def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say,
+               repeats: int = 1) -> dict[str, Any]:
+    """The Rerun row on ``scenario`` lengthened to :data:`RERUN_DURATION` (``n`` unused)."""
     name = "Rerun save overhead"
     try:
         recording = importlib.import_module("twin.io.recording")
@@ -351,20 +361,29 @@ def _rerun_row(scenario: Scenario, gains, n: int, bare: float, say) -> dict[str,
         return _not_available(name, "twin.io.recording has no save_trajectory()")
     from twin.sim.simulate import simulate
 
-    say("Rerun save")
-    traj = simulate(scenario, gains=gains, fast=True)
+    long = _with_sim(scenario, duration=max(RERUN_DURATION, scenario.simulation.duration))
+    n = long.simulation.n_steps
+    say(f"Rerun save of a {long.simulation.duration:g} s run")
+    loops, saves = [], []
     with tempfile.TemporaryDirectory(prefix="twin-bench-") as tmp:
-        t = time.perf_counter()
-        try:
-            save(traj, Path(tmp) / "bench.rrd")
-        except TwinError as e:  # a recording failure is reported, not fatal; bugs raise
-            return {"name": name, "available": True, "unit": "us/step",
-                    "error": f"{type(e).__name__}: {e}"}
-        secs = time.perf_counter() - t
-    us = secs / n * 1e6
-    return {"name": name, "available": True, "unit": "us/step", "us_per_step": us,
+        for k in range(max(1, repeats)):
+            traj = simulate(long, gains=gains, fast=True)  # loop and save paired per repeat
+            t = time.perf_counter()
+            try:
+                save(traj, Path(tmp) / f"bench-{k}.rrd")
+            except TwinError as e:  # a recording failure is reported, not fatal; bugs raise
+                return {"name": name, "available": True, "unit": "us/step",
+                        "error": f"{type(e).__name__}: {e}"}
+            saves.append(time.perf_counter() - t)
+            loops.append(traj.wall_time)
+    secs = statistics.median(saves)
+    return {"name": name, "available": True, "unit": "us/step", "us_per_step": secs / n * 1e6,
             "seconds": secs, "samples_saved": int(traj.t.size),
-            "ratio_to_compiled_loop": us / (traj.wall_time / n * 1e6)}
+            "simulated_s": long.simulation.duration,
+            "loop_seconds": statistics.median(loops),
+            "ratio_to_compiled_loop": statistics.median(
+                sv / lp for sv, lp in zip(saves, loops, strict=True)),
+            "samples": saves}
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -387,8 +406,10 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"{name:54s} {row['seconds']:8.3f} s")
         elif "ratio_to_compiled_loop" in row:
             lines.append(f"{name:54s} {row['us_per_step']:8.3f} {'':8s} {'':6s} {'':6s} "
-                         f"({row['seconds']:.2f} s for {row['samples_saved']} samples, "
-                         f"{row['ratio_to_compiled_loop']:.1f}x the compiled loop)")
+                         f"({row['seconds']:.2f} s for {row['samples_saved']} samples of a "
+                         f"{row.get('simulated_s', 0):g} s run: "
+                         f"{row['ratio_to_compiled_loop']:.2f}x that run's compiled loop, "
+                         "paired per repeat)")
         else:
             lines.append(f"{name:54s} {row['us_per_step']:8.3f} {row['us_per_step_min']:8.3f} "
                          f"{1.0 / row['us_per_step']:6.2f} {row['ratio_to_bare']:6.2f}")
