@@ -26,9 +26,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     import base64
 
     from twin.io import write_json, write_text, write_with
-    from twin.io.figures import figure_set
+    from twin.io.figures import FIGURES
     from twin.io.progress import Progress
-    from twin.studies.reproduce import readme_section, render_html, render_markdown, reproduce
+    from twin.studies.reproduce import (
+        claim_figures,
+        figure_caption,
+        readme_section,
+        render_html,
+        render_markdown,
+        reproduce,
+    )
 
     out = Path(args.out) if args.out else Path("twin-runs") / "reproduce"
     bar = Progress("reproduce", quiet=args.quiet)
@@ -40,20 +47,30 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise ConfigError(f"twin reproduce: --engines must be a comma-separated subset of "
                           f"{', '.join(ENGINES)}; got {unknown[0]!r}")
     rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
-    md_figs: dict[str, list[str]] = {}
-    html_figs: dict[str, list[tuple[str, str]]] = {}
+    # figures: only those a claim rests on, captioned and placed next to it
+    md_figs: dict[str, list[tuple[str, str]]] = {}
+    html_figs: dict[str, list[tuple[str, str, str]]] = {}
     if not args.no_plots:
         fig_bar = Progress("figures", quiet=args.quiet)
-        runs = [r for r in rep.runs if r.trajectory is not None and r.trajectory.t.size > 1]
-        for i, r in enumerate(runs):
-            for name, fig in figure_set(r.trajectory).items():
-                rel = f"figures/{r.spec.key}/{name}.png"
-                path = write_with(out / rel, lambda p, fig=fig: fig.savefig(
-                    p, format="png", dpi=80 if args.quick else 100))
-                md_figs.setdefault(r.spec.key, []).append(rel)
-                html_figs.setdefault(r.spec.key, []).append(
-                    (name, base64.b64encode(path.read_bytes()).decode("ascii")))
-            fig_bar((i + 1) / len(runs))
+        trajectories = {r.spec.key: r.trajectory for r in rep.runs
+                        if r.trajectory is not None and r.trajectory.t.size > 1}
+        wanted = {cl.id: [(run, name) for run, name in claim_figures(cl)
+                          if run in trajectories] for cl in rep.claims}
+        needed = sorted({pair for pairs in wanted.values() for pair in pairs})
+        made: dict[tuple[str, str], tuple[str, str]] = {}
+        for i, (run, name) in enumerate(needed):
+            fig = FIGURES[name](trajectories[run])
+            rel = f"figures/{run}/{name}.png"
+            path = write_with(out / rel, lambda p, fig=fig: fig.savefig(
+                p, format="png", dpi=70 if args.quick else 90))
+            made[(run, name)] = (rel, base64.b64encode(path.read_bytes()).decode("ascii"))
+            fig_bar((i + 1) / len(needed))
+        for cid, pairs in wanted.items():
+            for run, name in pairs:
+                rel, b64 = made[(run, name)]
+                caption = figure_caption(run, name)
+                md_figs.setdefault(cid, []).append((rel, caption))
+                html_figs.setdefault(cid, []).append((name, b64, caption))
     write_json(out / "verdicts.json", rep.verdicts())
     write_text(out / "report.md", render_markdown(rep, md_figs))
     write_text(out / "report.html", render_html(rep, html_figs))
@@ -67,10 +84,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         _, tail = rest.split(README_END, 1)
         write_text(readme, head + README_START + "\n" + readme_section(rep.verdicts())
                    + README_END + tail)
-    c = rep.counts()
+    ov = rep.overview()
     if not args.quiet:
-        print(f"{c['reproduced']} reproduced, {c['not reproduced']} not reproduced, "
-              f"{c['not checkable']} not checkable")
+        p, k = ov["paper"], ov["corrections"]
+        print(f"the paper's claims: {p['reproduced']} reproduced, {p['not reproduced']} not "
+              f"reproduced, {p['not checkable']} not checkable; the method with corrections: "
+              f"{k['reproduced']} of {sum(k.values())} reproduced")
     print(f"report written to {out / 'report.md'} and {out / 'report.html'}")
     return EXIT_OK
 

@@ -36,14 +36,19 @@ from twin.sim.simulate import simulate
 from twin.sim.trajectory import Trajectory
 
 __all__ = [
+    "CLAIM_FIGURES",
     "NOT_CHECKABLE",
     "NOT_REPRODUCED",
     "REPRODUCED",
     "Claim",
     "Reproduction",
     "RunSpec",
+    "claim_figures",
+    "claim_kind",
+    "figure_caption",
     "gain_audit",
     "model_audit",
+    "overview",
     "readme_section",
     "render_html",
     "render_markdown",
@@ -101,12 +106,74 @@ class Claim:
     verdict: str
     reason: str
     data: Mapping[str, Any] = field(default_factory=dict)
+    runs: tuple[str, ...] = ()
+    evidence: str = ""
+    evidence_reason: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``paper`` (a claim of the paper) or ``correction`` (the method with the project's
+        corrections, docs/errata.md): counted apart in the overview."""
+        return claim_kind(self.id)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form (a row of ``verdicts.json``)."""
-        return {"id": self.id, "section": self.section, "statement": self.statement,
-                "measured": self.measured, "verdict": self.verdict, "reason": self.reason,
+        return {"id": self.id, "section": self.section, "kind": self.kind,
+                "statement": self.statement, "measured": self.measured,
+                "verdict": self.verdict, "reason": self.reason, "evidence": self.evidence,
+                "evidence_reason": self.evidence_reason, "runs": list(self.runs),
                 "data": _jsonable(self.data)}
+
+
+#: Claims that test the method with the project's corrections, not a statement of the paper.
+CORRECTION_SUFFIX = "method-works-with-corrections"
+
+
+def claim_kind(claim_id: str) -> str:
+    """``correction`` for the claims of the method with corrections, else ``paper``."""
+    return "correction" if claim_id.endswith(CORRECTION_SUFFIX) else "paper"
+
+
+#: A simulated verdict whose deciding numbers lie within this fraction of their threshold
+#: is *weak* evidence: an equally defensible reading of the criterion (tail window, record
+#: period, a limit 10 % looser or tighter) could flip it. E.g. AH's printed observer error
+#: 0.001029 V against the 0.001 V limit (3 % over) is weak; the observer's blindness
+#: (L·B* = 0, gains/ah/observer-sees-disturbance) is the strong evidence behind it.
+WEAK_MARGIN = 0.1
+
+
+def _evidence(pairs: list[tuple[str, float, float]], mode: str) -> tuple[str, str]:
+    """(evidence, reason) of a verdict on upper bounds ``value <= threshold``.
+
+    ``pairs`` are (run, value, threshold). ``mode`` ``all``: the claim needs every run to
+    pass; ``any``: one passing run suffices. The deciding runs are those whose flip would
+    flip the verdict; the evidence is weak when that flip needs only runs within
+    :data:`WEAK_MARGIN` of their threshold.
+    """
+    pairs = [(r, v, th) for r, v, th in pairs if math.isfinite(v) and th > 0]
+    if not pairs:
+        return "", ""
+    passed = [p for p in pairs if p[1] <= p[2]]
+    failed = [p for p in pairs if p[1] > p[2]]
+
+    def close(p: tuple[str, float, float]) -> bool:
+        return abs(p[1] / p[2] - 1.0) < WEAK_MARGIN
+
+    if mode == "all":
+        ok = not failed
+        flips = [p for p in passed if close(p)] if ok else (
+            failed if all(close(p) for p in failed) else [])
+    else:
+        ok = bool(passed)
+        flips = (passed if all(close(p) for p in passed) else []) if ok else [
+            p for p in failed if close(p)]
+    if flips:
+        run, v, th = flips[0]
+        return "weak", (f"{run}: {_fmt(v)} against the threshold {_fmt(th)}, within "
+                        f"{100 * WEAK_MARGIN:g} %; a criterion that much looser or tighter "
+                        "would flip the verdict")
+    return "strong", (f"no deciding number lies within {100 * WEAK_MARGIN:g} % of its "
+                      "threshold")
 
 
 def _jsonable(o: Any) -> Any:
@@ -376,6 +443,21 @@ def _estimates(r: RunResult) -> bool:
     return m["tail_sigma_est_rms_error"] < ESTIMATION_RATIO * m["tail_sigma_rms"]
 
 
+def _estimation_threshold(r: RunResult) -> float:
+    """The limit :func:`_estimates` holds RMS(σ2 - σ̂2) to for this run. [V]"""
+    m = r.metrics
+    if not m:
+        return math.nan
+    if m["tail_sigma_rms"] < DECAYED_SIGMA_RMS:
+        return ESTIMATION_ABSOLUTE
+    return ESTIMATION_RATIO * m["tail_sigma_rms"]
+
+
+def _ev(pairs: list[tuple[str, float, float]], mode: str) -> dict[str, str]:
+    evidence, reason = _evidence(pairs, mode)
+    return {"evidence": evidence, "evidence_reason": reason}
+
+
 def _run_line(r: RunResult) -> str:
     s = r.spec
     label = f"{s.plant}{'' if s.gravity else ' no-gravity'} {s.engine}"
@@ -408,7 +490,10 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                         "20 %; runs as printed: step y_d, observer input u, printed plant "
                         "and Table 1's, gravity as printed and off; docs/errata.md#e21, "
                         "#e22"),
-                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in printed}))
+                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in printed},
+                runs=tuple(r.spec.key for r in printed),
+                **_ev([(r.spec.key, r.metrics.get("tail_max_abs_error", math.nan),
+                        TRACKING_BAND * abs(y_d)) for r in printed if not r.diverged], "any")))
             ok_x2 = [not r.diverged and r.metrics.get("max_abs_x2", math.inf) <= x2d
                      for r in printed]
             claims.append(Claim(
@@ -419,7 +504,10 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                     f"{'' if r.spec.gravity else ' no-g'})" for r in printed),
                 verdict=_verdict(all(ok_x2)),
                 reason="every printed-gain run must respect the bound Theorem 2 guarantees",
-                data={r.spec.key: r.metrics.get("max_abs_x2") for r in printed}))
+                data={r.spec.key: r.metrics.get("max_abs_x2") for r in printed},
+                runs=tuple(r.spec.key for r in printed),
+                **_ev([(r.spec.key, r.metrics.get("max_abs_x2", math.nan), x2d)
+                       for r in printed if not r.diverged], "all")))
             n_est = sum(_estimates(r) for r in printed)
             claims.append(Claim(
                 id=f"simulation/{case}/printed-gains-estimate", section="simulation",
@@ -433,7 +521,11 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                         f"20 % (< {ESTIMATION_ABSOLUTE:g} V once RMS(σ2) < "
                         f"{DECAYED_SIGMA_RMS:g} V); the printed L is blind, "
                         "docs/errata.md#e12"),
-                data={}))
+                data={r.spec.key: {"value": r.metrics.get("tail_sigma_est_rms_error"),
+                                   "threshold": _estimation_threshold(r)} for r in printed},
+                runs=tuple(r.spec.key for r in printed),
+                **_ev([(r.spec.key, r.metrics.get("tail_sigma_est_rms_error", math.nan),
+                        _estimation_threshold(r)) for r in printed if r.metrics], "any")))
             if case == "itw":
                 paper_runs = [r for r in printed if r.spec.plant == "paper" and r.spec.gravity]
                 if paper_runs and paper_runs[0].trajectory is not None:
@@ -453,7 +545,9 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                                   + " (printed matrices, gravity on)"),
                         verdict=_verdict(lo >= -ITW_INPUT_RANGE and hi <= ITW_INPUT_RANGE),
                         reason="range of sat(u + σ2) in the settled part of the printed run",
-                        data={"min": lo, "max": hi}))
+                        data={"min": lo, "max": hi}, runs=(r.spec.key,),
+                        **_ev([(r.spec.key, max(abs(lo), abs(hi)), ITW_INPUT_RANGE)],
+                              "all")))
         if design:
             n_track = sum(_tracks(r, y_d) and r.metrics["max_abs_x2"] <= x2d
                           and _estimates(r) for r in design)
@@ -468,7 +562,13 @@ def simulation_audit(results: list[RunResult], *, y_d: float, x2d: float) -> lis
                 reason=("with the documented departures: V3 free in (16), error "
                         "coordinates, ramp reference, saturation-aware observer; on both "
                         "engines; docs/errata.md#e14, #e18, #e22, #e23"),
-                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in design}))
+                data={r.spec.key: {"diverged": r.diverged, **r.metrics} for r in design},
+                runs=tuple(r.spec.key for r in design),
+                **_ev([p for r in design if r.metrics for p in (
+                    (r.spec.key, r.metrics["tail_max_abs_error"], TRACKING_BAND * abs(y_d)),
+                    (r.spec.key, r.metrics["max_abs_x2"], x2d),
+                    (r.spec.key, r.metrics["tail_sigma_est_rms_error"],
+                     _estimation_threshold(r)))], "all")))
     return claims
 
 
@@ -484,16 +584,59 @@ class Reproduction:
     quick: bool
 
     def counts(self) -> dict[str, int]:
-        """Number of claims per verdict."""
+        """Number of claims per verdict (the paper's and the corrections' together)."""
         out = {REPRODUCED: 0, NOT_REPRODUCED: 0, NOT_CHECKABLE: 0}
         for c in self.claims:
             out[c.verdict] += 1
         return out
 
+    def overview(self) -> dict[str, dict[str, int]]:
+        """Counts per verdict of the paper's claims and, apart, of the method with corrections."""
+        return overview([c.to_dict() for c in self.claims])
+
     def verdicts(self) -> dict[str, Any]:
         """``verdicts.json`` content."""
-        return {"quick": self.quick, "counts": self.counts(),
+        return {"quick": self.quick, "counts": self.counts(), "overview": self.overview(),
                 "claims": [c.to_dict() for c in self.claims]}
+
+
+def overview(claims: list[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
+    """``{"paper": counts, "corrections": counts}`` of claim dicts (kind read from the id)."""
+    out = {k: {REPRODUCED: 0, NOT_REPRODUCED: 0, NOT_CHECKABLE: 0}
+           for k in ("paper", "corrections")}
+    for c in claims:
+        key = "corrections" if claim_kind(c["id"]) == "correction" else "paper"
+        out[key][c["verdict"]] += 1
+    return out
+
+
+#: Figures shown next to each kind of simulation claim (by the claim id's last part).
+CLAIM_FIGURES = {
+    "printed-gains-track": ("output",),
+    "printed-gains-velocity-bound": ("states",),
+    "printed-gains-estimate": ("disturbance",),
+    "input-range": ("input",),
+    CORRECTION_SUFFIX: ("output", "disturbance"),
+}
+
+
+def claim_figures(claim: Claim | Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(run key, figure name) pairs shown with ``claim`` (see :data:`CLAIM_FIGURES`)."""
+    cid = claim.id if isinstance(claim, Claim) else claim["id"]
+    runs = claim.runs if isinstance(claim, Claim) else claim.get("runs", ())
+    names = CLAIM_FIGURES.get(cid.rsplit("/", 1)[-1], ())
+    return [(run, name) for run in runs for name in names]
+
+
+_FIGURE_WHAT = {"output": "output y against r and y_d, and |e| on a log scale",
+                "states": "states, |q̇| against ±x_2d",
+                "disturbance": "σ2, its estimate σ̂2 and |σ2 - σ̂2|",
+                "input": "command u and applied sat(u + σ2) against ±u_max"}
+
+
+def figure_caption(run: str, name: str) -> str:
+    """Caption of figure ``name`` of run ``run`` (the run key says case, gains, plant)."""
+    return f"{_FIGURE_WHAT.get(name, name)} — run `{run}`"
 
 
 def _synthesis_checks() -> Callable[[str, Gains], list[Claim]] | None:
@@ -653,79 +796,154 @@ def _md_cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def render_markdown(rep: Reproduction, figures: Mapping[str, list[str]] | None = None) -> str:
-    """``report.md``: the claims table, then per-run figure links."""
-    c = rep.counts()
+_SECTIONS = (("model", "The model (Table 1, eq. (4))"),
+             ("gains", "The printed gains"),
+             ("synthesis", "The LMIs (16), (29), (30)"),
+             ("simulation", "The simulations of Sec. V"))
+
+
+def _overview_lines(ov: Mapping[str, Mapping[str, int]]) -> list[str]:
+    p, k = ov["paper"], ov["corrections"]
+    return [
+        "| | reproduced | not reproduced | not checkable |",
+        "|---|---:|---:|---:|",
+        f"| the paper's claims | {p[REPRODUCED]} | {p[NOT_REPRODUCED]} | {p[NOT_CHECKABLE]} |",
+        f"| the method with corrections (the project's readings, docs/errata.md) | "
+        f"{k[REPRODUCED]} | {k[NOT_REPRODUCED]} | {k[NOT_CHECKABLE]} |",
+    ]
+
+
+def render_markdown(rep: Reproduction,
+                    figures: Mapping[str, list[tuple[str, str]]] | None = None) -> str:
+    """``report.md``: the overview, then one section per claim with its figures.
+
+    ``figures`` maps a claim id to ``(relative PNG path, caption)`` pairs.
+    """
+    figures = figures or {}
+    ov = rep.overview()
+    weak = [c for c in rep.claims if c.evidence == "weak"]
     lines = [
         "# Does the paper reproduce?",
         "",
         "Zhou, Lin, Yi, *Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based "
         "Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint*, "
         "IEEE Access. Every verdict below was computed by `twin reproduce`"
-        + (" in --quick mode (shortened runs)." if rep.quick else "."),
+        + (" in --quick mode (shortened runs; figures of the shortened runs)."
+           if rep.quick else "."),
         "",
-        f"**{c[REPRODUCED]} reproduced, {c[NOT_REPRODUCED]} not reproduced, "
-        f"{c[NOT_CHECKABLE]} not checkable.**",
+        "## Overview",
         "",
-        "| claim | paper says | measured | verdict | reason |",
-        "|---|---|---|---|---|",
+        f"**The paper's claims: {ov['paper'][REPRODUCED]} reproduced, "
+        f"{ov['paper'][NOT_REPRODUCED]} not reproduced, {ov['paper'][NOT_CHECKABLE]} not "
+        f"checkable.** The method with the project's corrections, counted apart: "
+        f"{ov['corrections'][REPRODUCED]} of {sum(ov['corrections'].values())} reproduced.",
+        "",
+        *_overview_lines(ov),
+        "",
+        f"Evidence: a simulated verdict that would flip if its deciding numbers moved by "
+        f"{100 * WEAK_MARGIN:g} % against their thresholds is marked *weak* (an equally "
+        f"defensible criterion could flip it): {len(weak)} of the verdicts"
+        + (": " + ", ".join(f"`{c.id}`" for c in weak) if weak else "") + ". Claims of "
+        "the model, gains and LMIs are exact computations and are not graded.",
+        "",
     ]
-    for cl in rep.claims:
-        lines.append(f"| `{cl.id}` | {_md_cell(cl.statement)} | {_md_cell(cl.measured)} | "
-                     f"{_BADGE[cl.verdict]} | {_md_cell(cl.reason)} |")
-    if figures:
-        lines += ["", "## Figures", ""]
-        for key, files in figures.items():
-            lines.append(f"### {key}")
-            lines.append("")
-            lines.extend(f"![{f}]({f})" for f in files)
-            lines.append("")
-    return "\n".join(lines) + "\n"
+    fig_no = 0
+    for section, title in _SECTIONS:
+        claims = [c for c in rep.claims if c.section == section and c.kind == "paper"]
+        if not claims:
+            continue
+        lines += [f"## {title}", ""]
+        for cl in claims:
+            fig_no = _claim_md(lines, cl, figures.get(cl.id, []), fig_no)
+    corrections = [c for c in rep.claims if c.kind == "correction"]
+    if corrections:
+        lines += ["## The method with corrections", "",
+                  "Not claims of the paper: the same method with the departures documented in "
+                  "docs/errata.md, checked the same way.", ""]
+        for cl in corrections:
+            fig_no = _claim_md(lines, cl, figures.get(cl.id, []), fig_no)
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
-def render_html(rep: Reproduction, figures: Mapping[str, list[tuple[str, str]]] | None = None
+def _claim_md(lines: list[str], cl: Claim, figs: list[tuple[str, str]], fig_no: int) -> int:
+    lines += [f"### `{cl.id}` — {_BADGE[cl.verdict]}", "",
+              f"- **Paper:** {cl.statement}",
+              f"- **Measured:** {cl.measured}",
+              f"- **Why this verdict:** {cl.reason}"]
+    if cl.evidence:
+        lines.append(f"- **Evidence:** {cl.evidence} — {cl.evidence_reason}")
+    lines.append("")
+    for path, caption in figs:
+        fig_no += 1
+        lines += [f"![Figure {fig_no}]({path})", "", f"*Figure {fig_no}. {caption}.*", ""]
+    return fig_no
+
+
+def render_html(rep: Reproduction, figures: Mapping[str, list[tuple[str, str, str]]] | None = None
                 ) -> str:
-    """``report.html``: the same table, figures embedded (``(name, base64 PNG)`` per run)."""
-    c = rep.counts()
-    rows = "\n".join(
-        f"<tr class='{cl.verdict.replace(' ', '-')}'><td><code>{html.escape(cl.id)}</code></td>"
-        f"<td>{html.escape(cl.statement)}</td><td>{html.escape(cl.measured)}</td>"
-        f"<td>{html.escape(_BADGE[cl.verdict])}</td><td>{html.escape(cl.reason)}</td></tr>"
-        for cl in rep.claims)
-    figs = ""
-    for key, items in (figures or {}).items():
-        imgs = "".join(f"<figure><img src='data:image/png;base64,{b64}' alt='{html.escape(n)}'>"
-                       f"<figcaption>{html.escape(n)}</figcaption></figure>" for n, b64 in items)
-        figs += f"<h3>{html.escape(key)}</h3>{imgs}"
+    """``report.html``: the overview, then each claim with its figures embedded.
+
+    ``figures`` maps a claim id to ``(name, base64 PNG, caption)`` triples.
+    """
+    figures = figures or {}
+    ov = rep.overview()
+    overview_rows = "".join(
+        f"<tr><td>{label}</td><td>{ov[k][REPRODUCED]}</td><td>{ov[k][NOT_REPRODUCED]}</td>"
+        f"<td>{ov[k][NOT_CHECKABLE]}</td></tr>"
+        for k, label in (("paper", "the paper's claims"),
+                         ("corrections", "the method with corrections")))
+    parts = []
+    fig_no = 0
+    for cl in sorted(rep.claims, key=lambda c: c.kind == "correction"):
+        imgs = ""
+        for name, b64, caption in figures.get(cl.id, []):
+            fig_no += 1
+            imgs += (f"<figure><img src='data:image/png;base64,{b64}' alt='{html.escape(name)}'>"
+                     f"<figcaption>Figure {fig_no}. {html.escape(caption)}</figcaption>"
+                     "</figure>")
+        ev = (f"<p><b>Evidence:</b> {html.escape(cl.evidence)} — "
+              f"{html.escape(cl.evidence_reason)}</p>" if cl.evidence else "")
+        parts.append(
+            f"<section class='{cl.verdict.replace(' ', '-')}'>"
+            f"<h3><code>{html.escape(cl.id)}</code> — {html.escape(_BADGE[cl.verdict])}"
+            f"{' (the method with corrections)' if cl.kind == 'correction' else ''}</h3>"
+            f"<p><b>Paper:</b> {html.escape(cl.statement)}</p>"
+            f"<p><b>Measured:</b> {html.escape(cl.measured)}</p>"
+            f"<p><b>Why this verdict:</b> {html.escape(cl.reason)}</p>{ev}{imgs}</section>")
+    body = "\n".join(parts)
     return f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>twin: does the paper reproduce?</title>
 <style>
-body {{ font-family: sans-serif; margin: 2em; }} table {{ border-collapse: collapse; }}
-td, th {{ border: 1px solid #ccc; padding: 4px 6px; vertical-align: top; font-size: 13px; }}
-tr.reproduced td:nth-child(4) {{ background: #e6f4e6; }}
-tr.not-reproduced td:nth-child(4) {{ background: #fbe4e4; }}
-tr.not-checkable td:nth-child(4) {{ background: #eee; }}
+body {{ font-family: sans-serif; margin: 2em; max-width: 1200px; }}
+table {{ border-collapse: collapse; }}
+td, th {{ border: 1px solid #ccc; padding: 4px 6px; font-size: 13px; }}
+section {{ border-left: 6px solid #ccc; padding-left: 10px; margin: 1.2em 0; }}
+section.reproduced {{ border-color: #3a7; }} section.not-reproduced {{ border-color: #c55; }}
 figure {{ display: inline-block; margin: 4px; }} img {{ max-width: 560px; }}
 </style></head><body>
 <h1>Does the paper reproduce?</h1>
-<p>{c[REPRODUCED]} reproduced, {c[NOT_REPRODUCED]} not reproduced, {c[NOT_CHECKABLE]} not
-checkable{' (--quick: shortened runs)' if rep.quick else ''}.</p>
-<table><tr><th>claim</th><th>paper says</th><th>measured</th><th>verdict</th><th>reason</th></tr>
-{rows}
-</table>
-<h2>Figures</h2>
-{figs}
+<p>{'--quick: shortened runs. ' if rep.quick else ''}Counts of the paper's claims, and apart
+those of the method with the project's corrections (docs/errata.md):</p>
+<table><tr><th></th><th>reproduced</th><th>not reproduced</th><th>not checkable</th></tr>
+{overview_rows}</table>
+<p>A simulated verdict that would flip if its deciding numbers moved by
+{100 * WEAK_MARGIN:g} % against their thresholds is marked weak.</p>
+{body}
 </body></html>
 """
 
 
 def readme_section(verdicts: Mapping[str, Any]) -> str:
     """The README's "Does the paper reproduce?" summary, generated from ``verdicts.json``."""
-    c = verdicts["counts"]
+    ov = overview(verdicts["claims"])
+    p, k = ov["paper"], ov["corrections"]
     lines = [
-        f"{c[REPRODUCED]} claims reproduced, {c[NOT_REPRODUCED]} not reproduced, "
-        f"{c[NOT_CHECKABLE]} not checkable"
-        + (" (quick run)." if verdicts.get("quick") else "."),
+        f"The paper's claims: {p[REPRODUCED]} reproduced, {p[NOT_REPRODUCED]} not reproduced, "
+        f"{p[NOT_CHECKABLE]} not checkable"
+        + (" (quick run)" if verdicts.get("quick") else "")
+        + f". The method with the project's corrections, counted apart: {k[REPRODUCED]} of "
+        f"{sum(k.values())} reproduced. Full report with figures: "
+        "[docs/reproduction/report.md](docs/reproduction/report.md).",
         "",
         "| claim | verdict | measured |",
         "|---|---|---|",
