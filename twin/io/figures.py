@@ -59,10 +59,16 @@ def _shade_saturation(axes, traj, *, label: bool = True) -> None:
     mask = _saturated(traj)
     if not mask.any():
         return
+    # intervals [t_start, t_end) of consecutive saturated samples, as one bar collection
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.view(np.int8), [0]))))
+    starts, ends = edges[::2], edges[1::2]
+    t = traj.t
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    spans = [(float(t[a]), float(t[min(b, t.size - 1)] - t[a]) if b < t.size else
+              float(t[-1] - t[a]) + dt) for a, b in zip(starts, ends, strict=True)]
     for k, ax in enumerate(axes):
-        ax.fill_between(traj.t, 0, 1, where=mask, transform=ax.get_xaxis_transform(),
-                        color="0.6", alpha=0.18, lw=0, step="mid",
-                        label="input saturated" if (label and k == 0) else None)
+        ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), color="0.6",
+                       alpha=0.18, lw=0, label="input saturated" if (label and k == 0) else None)
 
 
 def states_figure(traj) -> Figure:
