@@ -17,7 +17,8 @@ code  meaning
 3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, solver panic, failed
       verification, or a gains file failing the re-check on load (without --unverified)
 4     simulation failed: divergence, non-finite state, physics engine error
-5     a check failed: cross-check tolerance, reproduction or campaign acceptance
+5     a check failed: cross-check tolerance, reproduction or campaign acceptance, the
+      verdict of ``simulate --check``
 6     recording failed: the Rerun recording process failed, died or did not finish
 130   interrupted (Ctrl-C); no partial file is left under a final name
 ====  ==================================================================
