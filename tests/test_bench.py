@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -74,3 +75,32 @@ def test_the_campaign_row_counts_the_campaigns_scenario_steps():
     assert row["kernel_seconds"] == pytest.approx(row["scenario_steps"] * 0.1e-6)
     assert row["overhead_ratio"] == pytest.approx(row["seconds"] / row["kernel_seconds"])
     assert row["seconds"] > 0.0
+
+
+def test_rerun_row_saves_a_run_of_at_least_20_s_paired_with_its_loop(monkeypatch):
+    """Start-up of the recording must not be measured as overhead: the row lengthens the run."""
+    import types
+
+    import numpy as np
+
+    import twin.io.recording as recording
+    import twin.sim.simulate as sim
+
+    seen = []
+
+    def fake_simulate(scenario, **_kw):
+        seen.append(scenario.simulation.duration)
+        wall = 0.5 * len(seen)  # a different loop time each repeat: the ratio must pair them
+        return types.SimpleNamespace(t=np.zeros(11), wall_time=wall)
+
+    saved = []
+    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    monkeypatch.setattr(recording, "save_trajectory", lambda traj, path: saved.append(path))
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=0.2))
+    row = bench._rerun_row(s, None, 1, 1.0, lambda _m: None, 3)
+    assert seen == [bench.RERUN_DURATION] * 3
+    assert bench.RERUN_DURATION >= 20.0
+    assert len(saved) == 3
+    assert row["simulated_s"] == bench.RERUN_DURATION
+    assert row["loop_seconds"] == 1.0  # median of 0.5, 1.0, 1.5

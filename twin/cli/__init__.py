@@ -18,7 +18,8 @@ code  meaning
       verification, or a gains file failing the re-check on load (without --unverified);
       a calibration that did not converge from any start
 4     simulation failed: divergence, non-finite state, physics engine error
-5     a check failed: cross-check tolerance, reproduction or campaign acceptance
+5     a check failed: cross-check tolerance, reproduction or campaign acceptance, the
+      verdict of ``simulate --check``
 6     recording failed: the Rerun recording process failed, died or did not finish
 130   interrupted (Ctrl-C); no partial file is left under a final name
 ====  ==================================================================
@@ -26,7 +27,7 @@ code  meaning
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
 :mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`,
-:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`), each with
+:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`, :mod:`.scenario`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -48,6 +49,7 @@ from twin.cli import (
     limits,
     linearize,
     reproduce,
+    scenario,
     simulate,
     synthesize,
 )
@@ -64,8 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
-    for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits,
-                    linearize, export_fmu, experiment, calibrate):
+    for command in (simulate, scenario, synthesize, crosscheck, reproduce, campaign, bench,
+                    limits, linearize, export_fmu, experiment, calibrate):
         command.register(sub)
     return parser
 
@@ -74,6 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    if debug:  # accepted anywhere on the line, before or after the subcommand
+        argv = ["--debug", *(a for a in argv if a != "--debug")]
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

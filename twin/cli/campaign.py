@@ -57,8 +57,11 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         labels, counts = success_by_error(result.rows)
         sets, grid = success_by_error_set(result.rows)
         for stem, fig in (
-                ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
-                                                 title=title)),
+                ("boxplots", campaign_box_figure(
+                    result.rows, controllers=spec.controllers, title=title,
+                    thresholds={"tail_max_abs_error": spec.success_band
+                                * abs(spec.base.reference.y_d),
+                                "max_abs_x2": spec.base.reference.x2d})),
                 ("success-vs-error", success_rate_figure(labels, counts, title=title)),
                 ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
             written.append(write_with(out / f"{stem}.png",
@@ -74,11 +77,20 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _shipped_campaigns() -> tuple[str, ...]:
+    """Names of the campaign files shipped in ``twin/studies/campaigns`` (no import of it)."""
+    from importlib import resources
+
+    root = resources.files("twin.studies").joinpath("campaigns")
+    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("campaign", help="many runs: controllers x disturbances x parameter "
                                         "errors x engines, resumable, local or on Dask")
     p.add_argument("--config", required=True, metavar="FILE.toml",
-                   help="campaign TOML, or a shipped name (robustness, tiny)")
+                   help="campaign TOML, or a shipped name ("
+                        f"{', '.join(_shipped_campaigns())})")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder; rerun with the same DIR to resume")
     p.add_argument("--gains", help="override the campaign's gains (spec or FILE.json)")

@@ -41,7 +41,9 @@ class Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line and raise ConfigError (exit code 2)."""
 
     def error(self, message: str) -> NoReturn:
-        raise ConfigError(f"{self.prog}: {message}")
+        # main prints "twin: error: "; the command is named once, after the message
+        command = self.prog.removeprefix("twin").strip()
+        raise ConfigError(f"{message} (see twin {command + ' ' if command else ''}--help)")
 
 
 # ----------------------------------------------------------------------------------------
@@ -55,8 +57,15 @@ def float_arg(text: str) -> float:
     return value
 
 
-def add_scenario_options(p: argparse.ArgumentParser) -> None:
+def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = ()) -> None:
+    """The scenario flags; ``skip`` leaves out flags a command does not accept (``engine``)."""
     g = p.add_argument_group("scenario")
+    add = g.add_argument
+
+    def only(name: str, *a: Any, **kw: Any) -> None:
+        if name not in skip:
+            add(*a, **kw)
+
     g.add_argument("--scenario", default="paper-ah",
                    help="shipped scenario name (paper-ah, paper-itw, paper-wn) [paper-ah]")
     g.add_argument("--config", metavar="FILE.toml",
@@ -76,9 +85,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                         "'unverified'")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
-    g.add_argument("--engine", help="reference, mujoco, dcmotor")
-    g.add_argument("--duration", type=float_arg, help="simulated time [s]")
-    g.add_argument("--dt", type=float_arg, help="physics step [s]")
+    only("engine", "--engine", help="reference, mujoco, dcmotor")
+    only("duration", "--duration", type=float_arg, help="simulated time [s]")
+    g.add_argument("--dt", type=float_arg,
+                   help="physics step [s] (a --dt above the record period records every step)")
     g.add_argument("--control-period", type=float_arg, help="controller sample period [s]")
     g.add_argument("--record-period", type=float_arg, help="recording period [s]")
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
@@ -114,12 +124,7 @@ def limits_from_args(args: argparse.Namespace):
 
 def scenario_from_args(args: argparse.Namespace):
     """Load the scenario named by ``--config``/``--scenario`` and apply the override flags."""
-    from twin.config import (
-        PAPER_PRESETS,
-        PlantParams,
-        default_disturbance,
-        load_scenario,
-    )
+    from twin.config import PlantParams, default_disturbance, load_scenario
 
     limits = limits_from_args(args)
     s = load_scenario(args.config if args.config else args.scenario,
@@ -137,22 +142,28 @@ def scenario_from_args(args: argparse.Namespace):
         fields["variant"] = variant
         s = dataclasses.replace(s, plant=PlantParams(**fields))
     controller = s.controller
+    if args.disturbance == "exogenous":
+        raise ConfigError("--disturbance exogenous must come with its model (M1, M2, aleph, "
+                          "activation, eps0): give them in a scenario file's [disturbance] "
+                          "table (kind = \"exogenous\", docs/scenario-schema.md), or use a "
+                          "preset: ah, itw, wn; got --disturbance exogenous alone")
     if args.disturbance is not None:
-        old = s.disturbance.name
-        new = default_disturbance(args.disturbance)
-        if controller.gains in ("paper", "default") and new.name not in PAPER_PRESETS \
-                and old in PAPER_PRESETS:
-            controller = dataclasses.replace(controller, gains=f"{controller.gains}-{old}")
-        s = dataclasses.replace(s, disturbance=new)
+        # gains "paper"/"default" then pick the case of the new disturbance, exactly as in a
+        # file: a plain signal (step, sine, ...) has none, and resolve_gains says so
+        s = dataclasses.replace(s, disturbance=default_disturbance(args.disturbance))
     if args.gains is not None:
         controller = dataclasses.replace(controller, gains=args.gains)
     if args.observer is not None:
         controller = dataclasses.replace(
             controller, observer=dataclasses.replace(controller.observer, variant=args.observer))
     sim_changes = {k: v for k, v in (
-        ("engine", args.engine), ("duration", args.duration), ("dt", args.dt),
+        ("engine", getattr(args, "engine", None)),
+        ("duration", getattr(args, "duration", None)), ("dt", args.dt),
         ("control_period", args.control_period), ("record_period", args.record_period),
         ("seed", args.seed)) if v is not None}
+    if args.dt is not None and args.record_period is None \
+            and s.simulation.record_period < args.dt:
+        sim_changes["record_period"] = args.dt  # a coarser step records every step
     reference = s.reference
     if args.y_d is not None:
         reference = dataclasses.replace(reference, y_d=args.y_d)
@@ -217,9 +228,12 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
     from twin.versions import dependency_versions
 
     s = traj.scenario
+    from twin.sim.verdict import run_verdict
+
     out: dict[str, Any] = {}
     if traj.t.size > 1:
         out.update(summarize(traj))
+        out["verdict"] = run_verdict(traj, diverged=diverged).to_dict()
     out.update({
         "diverged": diverged,
         "error": error,

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli.common import (
+    EXIT_CHECK_FAILED,
     EXIT_OK,
     add_scenario_options,
     default_out,
@@ -37,6 +38,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # refused here (exit 3) before any folder, recording or engine exists
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
+    _check_sample_rate(gains, scenario, strict=args.strict)
     out = Path(args.out) if args.out else default_out("simulate", scenario)
     log_out = _check_log_out(args.log_out, out)
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
@@ -87,9 +89,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise failure
     if not args.quiet:
         print(_format_summary(summary))
+    verdict = summary.get("verdict")
+    if verdict is not None:
+        from twin.sim.verdict import verdict_lines
+
+        print("\n".join(verdict_lines(verdict)))
     print(f"results written to {out}")
     if log_out is not None:
         print(f"log written to {log_out}")
+    if args.check and verdict is not None and not verdict["passed"]:
+        return EXIT_CHECK_FAILED
     return EXIT_OK
 
 
@@ -126,11 +135,29 @@ def _write_log(path: Path, traj) -> None:
     write_trajectory_log(path, traj)
 
 
+def _check_sample_rate(gains, scenario, *, strict: bool) -> None:
+    """Warn on stderr (raise ConfigError with --strict) when the period is too long for a pole."""
+    from twin.control.sampling import sample_rate_findings
+
+    for finding in sample_rate_findings(gains, scenario.plant,
+                                        scenario.simulation.control_period):
+        if strict:
+            raise ConfigError(f"simulation.control_period must suit the fastest poles "
+                              f"(--strict); got {finding.message()}")
+        print(f"twin: warning: {finding.message()}", file=sys.stderr)
+
+
 def _format_summary(s: dict[str, Any]) -> str:
-    def f(v: Any) -> str:
+    from twin.sim.metrics import METRIC_UNITS
+
+    units = {**METRIC_UNITS, "saturated_fraction": "of the run", "settling_time": "s",
+             "real_time_factor": "simulated s per wall s"}
+
+    def f(k: str, v: Any) -> str:
         if v is None:
             return "never"
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
+        text = f"{v:.4g}" if isinstance(v, float) else str(v)
+        return f"{text} {units.get(k, '')}".rstrip()
 
     keys = ("final_abs_error", "tail_max_abs_error", "max_abs_x2", "max_abs_u_applied",
             "saturated_fraction", "settling_time", "iae", "tail_sigma_est_rms_error",
@@ -143,7 +170,7 @@ def _format_summary(s: dict[str, Any]) -> str:
         how += f" (JIT compile or cache load {s['jit_s']:.2f} s)"
     elif s.get("path_reason"):
         how += f" ({s['path_reason']})"
-    return "\n".join([head, *(f"  {k:26s} {f(s.get(k))}" for k in keys), how])
+    return "\n".join([head, *(f"  {k:26s} {f(k, s.get(k))}" for k in keys), how])
 
 
 # ----------------------------------------------------------------------------------------
@@ -211,6 +238,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "FILE.<ext>.json (docs/log-format.md): the measured signals when "
                         "[sensors] is on, the true state otherwise; read back by twin replay")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse (exit 2) instead of warning when an observer or controller "
+                        "pole is too fast for the control period")
+    p.add_argument("--check", action="store_true",
+                   help="exit 5 when the verdict is FAIL (tail tracking within 1 %% of y_d, "
+                        "|x2| <= x_2d, settled before the tail)")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
                    help="compiled loop (numba) instead of the Python one [default: compiled "
                         "when numba is installed, the controller is the DOBC, the engine is "

@@ -51,6 +51,13 @@ class Progress:
                              bar_format=BAR_FORMAT, mininterval=0.2, leave=True,
                              dynamic_ncols=True)
 
+    def note(self, text: str) -> None:
+        """Print one line ``<label>: <text>`` now (e.g. before a long compile)."""
+        if self.quiet:
+            return
+        self.stream.write(f"{'' if not self.tty else chr(13)}{self.label}: {text}\n")
+        self.stream.flush()
+
     def __call__(self, fraction: float) -> None:
         if self.quiet:
             return
