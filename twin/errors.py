@@ -14,6 +14,7 @@ __all__ = [
     "RecordingError",
     "SimulationError",
     "SynthesisError",
+    "Terminated",
     "TwinError",
 ]
 
@@ -114,3 +115,12 @@ class RecordingError(TwinError, RuntimeError):
     """
 
     exit_code = 6
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived; raised in the main thread so that it unwinds like Ctrl-C.
+
+    A KeyboardInterrupt on purpose: every cleanup written for Ctrl-C (temporary files
+    removed, finished campaign rows flushed, pool workers stopped) runs for SIGTERM too. The
+    CLI exits with 143 (128 + SIGTERM).
+    """

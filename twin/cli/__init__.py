@@ -20,6 +20,8 @@ code  meaning
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
 6     recording failed: the Rerun recording process failed, died or did not finish
 130   interrupted (Ctrl-C); no partial file is left under a final name
+143   terminated (SIGTERM), handled as Ctrl-C: finished campaign rows written, no partial
+      file, pool workers stopped
 ====  ==================================================================
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
@@ -33,13 +35,23 @@ handler).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from twin.cli import bench, campaign, crosscheck, limits, reproduce, simulate, synthesize
-from twin.cli.common import EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Parser
+from twin.cli.common import (
+    EXIT_CHECK_FAILED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    Parser,
+)
 from twin.cli.reproduce import README_END, README_START
-from twin.errors import TwinError
+from twin.errors import Terminated, TwinError
 
 __all__ = ["EXIT_CHECK_FAILED", "README_END", "README_START", "build_parser", "main"]
 
@@ -55,17 +67,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`twin.errors.Terminated` (a KeyboardInterrupt) in this process.
+
+    Only from the main thread and only when SIGTERM has its default action (a caller that
+    installed its own handler keeps it); the previous handler comes back afterwards.
+    """
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if getattr(args, "handler", None) is None:
-            parser.print_help()
-            return EXIT_OK
-        return int(args.handler(args))
+        with _sigterm_as_interrupt():
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if getattr(args, "handler", None) is None:
+                parser.print_help()
+                return EXIT_OK
+            return int(args.handler(args))
+    except Terminated:
+        print("twin: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except TwinError as e:
         if debug:
             raise

@@ -15,6 +15,7 @@ __all__ = [
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
+    "EXIT_TERMINATED",
     "RUN_FILES",
     "Parser",
     "add_limit_options",
@@ -35,6 +36,7 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_CHECK_FAILED = 5
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, the shell's convention
 
 
 class Parser(argparse.ArgumentParser):

@@ -350,6 +350,7 @@ class _AbortError(Exception):
 def _child_main(data, results, scenario, target, file, recording_id, inherited) -> None:
     """Entry point of the recording process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent decides
+    signal.signal(signal.SIGTERM, _terminated)  # SIGTERM: remove the temporary file, end
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     for conn in inherited:
@@ -375,6 +376,10 @@ def _child_main(data, results, scenario, target, file, recording_id, inherited) 
     # After a rename the temporary name no longer exists; otherwise nobody else is left to
     # remove it (the parent died) or the parent removes it as well.
     _remove(file)
+
+
+def _terminated(signum, frame) -> None:
+    raise _AbortError
 
 
 def _read_pipe(conn, inbox: queue.SimpleQueue) -> None:

@@ -10,6 +10,9 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -109,10 +112,82 @@ def execute_run(run: RunSpec) -> dict[str, Any]:
 # ----------------------------------------------------------------------------------------
 # executors
 # ----------------------------------------------------------------------------------------
+#: Linux prctl option: the signal a process gets when its parent dies (linux/prctl.h).
+_PR_SET_PDEATHSIG = 1
+#: How often a pool worker's watchdog looks for its parent. [s]
+WATCHDOG_PERIOD = 0.5
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this process end when process ``parent`` ends (SIGTERM or SIGKILL of it too).
+
+    Linux: the kernel's parent-death signal (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through
+    ctypes). Everywhere, as well: a daemon thread that polls the parent id every
+    :data:`WATCHDOG_PERIOD` and exits the process once it was re-parented.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCHDOG_PERIOD)
+        os._exit(1)
+
+    if os.getppid() != parent:  # it died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=watch, name="twin-parent-watchdog", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread; a process spawned meanwhile inherits the blocked mask.
+
+    A spawn worker imports this module (numpy, scipy, the engines) before its initializer
+    runs; a Ctrl-C in those seconds would print its KeyboardInterrupt traceback. Blocked, the
+    signal waits until :func:`_worker_init` has set it to be ignored.
+    """
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of a :class:`LocalExecutor` pool worker.
+
+    Ctrl-C reaches the whole process group: the worker ignores it (no KeyboardInterrupt
+    traceback per worker) and the parent stops the pool. SIGTERM keeps its default (the
+    worker ends). The worker dies with its parent (:func:`_die_with_parent`).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see _sigint_blocked
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent)
+
+
+def _stop_workers(pool) -> None:
+    """End the worker processes of a ProcessPoolExecutor now (runs in progress are lost)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            proc.terminate()
+
+
 class LocalExecutor:
     """A process pool on this machine (``spawn`` workers; every core by default).
 
-    With one worker the runs execute in this process, one after the other (no pool).
+    With one worker the runs execute in this process, one after the other (no pool). The
+    workers ignore Ctrl-C (the parent stops them) and die with the parent, also when it is
+    killed (:func:`_worker_init`): no worker outlives a campaign.
 
     Parameters
     ----------
@@ -143,11 +218,18 @@ class LocalExecutor:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=(os.getpid(),))
         try:
-            futures = [pool.submit(fn, item) for item in items]
+            with _sigint_blocked():  # submit spawns the workers: they start with it blocked
+                futures = [pool.submit(fn, item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
+        except BaseException:
+            # Ctrl-C, SIGTERM (twin.errors.Terminated) or an early close: the runs in
+            # progress are not waited for; the caller writes the finished rows.
+            _stop_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
