@@ -94,12 +94,13 @@ def test_missing_field_is_named(tmp_path, capsys):
 def test_diverging_run_exits_4_and_marks_the_summary(tmp_path, capsys):
     p = tmp_path / "div.toml"
     p.write_text('extends = "paper-ah"\n[simulation]\ndivergence_limit = 5.0\n', encoding="utf-8")
-    code = main(["simulate", "--config", str(p), *QUICK, "--no-plots", "--out", str(tmp_path)])
+    out = tmp_path / "out"
+    code = main(["simulate", "--config", str(p), *QUICK, "--no-plots", "--out", str(out)])
     assert code == 4
     err = capsys.readouterr().err
     assert "diverged at t =" in err
     assert "Traceback" not in err
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["diverged"] is True
     assert "diverged" in summary["error"]
 

@@ -41,8 +41,8 @@ def test_run_names_become_one_path_component(tmp_path, monkeypatch, name):
     root = (work / "twin-runs" / "simulate").resolve()
     written = [p for p in _files(tmp_path) if p != cfg]
     assert written, "the run wrote nothing"
-    for p in written:  # every file under twin-runs/simulate/<one component>/
-        assert p.resolve().parent.parent == root, p
+    for p in written:  # every file under twin-runs/simulate/<one component>/<run id>/
+        assert p.resolve().parent.parent.parent == root, p
     assert not (tmp_path / "abs-target").exists()
     assert not (tmp_path / "x").exists()
 

@@ -820,10 +820,18 @@ def _default_sigint() -> None:
 STARTED_BYTES = 100_000
 
 
+def _rrd_temporaries(out: Path) -> list[Path]:
+    """``.run.rrd.*`` files in ``out`` or in a staging folder of it (twin.io.outputs)."""
+    return [*out.parent.glob(f".{out.name}.*.staging/.run.rrd.*"), *out.glob(".run.rrd.*")]
+
+
 def _partial_files(out: Path) -> list[Path]:
-    """Temporary run.rrd files that already hold recorded samples."""
+    """Temporary run.rrd files that already hold recorded samples.
+
+    They are in the run's staging folder beside ``out`` until the run commits its folder.
+    """
     found = []
-    for p in out.glob(".run.rrd.*.part") if out.exists() else ():
+    for p in _rrd_temporaries(out):
         with contextlib.suppress(FileNotFoundError):  # SIGINT cleanup may race the listing
             if p.stat().st_size > STARTED_BYTES:
                 found.append(p)
@@ -891,7 +899,7 @@ def test_killed_run_leaves_no_file_and_no_recording_process(tmp_path, sig):
             proc.communicate()
     assert not (out / "run.rrd").exists()
     # Neither side leaves the temporary file: after SIGKILL the recording process removes it.
-    assert list(out.glob(".run.rrd.*")) == []
+    assert _rrd_temporaries(out) == []
     if sig == signal.SIGINT:
         assert proc.returncode == 130, stderr  # Ctrl-C: the documented exit code
     else:
@@ -915,4 +923,4 @@ def test_dead_recording_process_is_one_line_exit_6_and_no_file(tmp_path):
     assert stderr.startswith("twin: error: the Rerun recording process")
     assert "killed by signal 9" in stderr
     assert not (out / "run.rrd").exists()
-    assert list(out.glob(".run.rrd.*")) == []  # the parent removed the temporary file
+    assert _rrd_temporaries(out) == []  # the parent removed the temporary file

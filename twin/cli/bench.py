@@ -27,16 +27,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.repeats < 1:
             raise ConfigError(f"twin bench: --repeats must be >= 1; got {args.repeats}")
         cfg = dataclasses.replace(cfg, repeats=args.repeats)
-    out = Path(args.out) if args.out else Path("twin-runs") / "bench"
+    from twin.io.outputs import staged_folder
 
     def log(msg: str) -> None:
         if not args.quiet:
             print(f"bench: {msg}", file=sys.stderr, flush=True)
 
-    report = run_bench(cfg, log=log)
-    path = write_json(out / "bench.json", report)
+    with staged_folder(args.out, default=Path("twin-runs") / "bench", force=args.force,
+                       known=("bench.json",)) as folder:
+        report = run_bench(cfg, log=log)
+        write_json(folder.path / "bench.json", report)
     print(format_report(report))
-    print(f"results written to {path}")
+    print(f"results written to {folder.final / 'bench.json'}")
     return EXIT_OK
 
 
@@ -45,6 +47,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="short rows, 3 repeats, no cold-compile subprocess (a few seconds)")
     p.add_argument("--repeats", type=int, help="interleaved repeats per row [5; 3 with --quick]")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/bench]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/bench/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(handler=_cmd_bench)

@@ -17,6 +17,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_TERMINATED",
     "RUN_FILES",
+    "RUN_PATTERNS",
     "Parser",
     "add_limit_options",
     "add_scenario_options",
@@ -173,6 +174,10 @@ def scenario_record(s) -> dict[str, Any]:
 #: Files :func:`write_run` writes into a run's folder (figures: ``<name>.png`` of
 #: :data:`twin.io.figures.FIGURES`, listed by :func:`run_files`).
 RUN_FILES = ("summary.json", "trajectory.npz", "scenario.json", "gains.json")
+#: Everything a run folder of ``twin simulate`` may hold (for ``--force`` on a folder written
+#: before folders carried their list of files, :data:`twin.io.outputs.MANIFEST`).
+RUN_PATTERNS = (*RUN_FILES, "*.png", "run.rrd", "*.csv", "*.parquet", "*.csv.json",
+                "*.parquet.json")
 
 
 def run_files(out: Path) -> tuple[Path, ...]:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from twin.cli.common import (
@@ -16,7 +15,6 @@ from twin.cli.common import (
     add_scenario_options,
     default_out,
     float_arg,
-    prepare_out,
     scenario_from_args,
 )
 from twin.errors import ConfigError
@@ -55,35 +53,39 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
                           f"got {bad[0]!r}")
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
-    out = prepare_out(Path(args.out) if args.out else default_out("crosscheck", scenario))
+    from twin.io.outputs import staged_folder
 
-    def progress(label: str) -> None:
-        if not args.quiet:
-            print(f"crosscheck: {label}", file=sys.stderr, flush=True)
+    # checked and locked before the run; renamed into place when every file is written
+    with staged_folder(args.out, default=default_out("crosscheck", scenario), force=args.force,
+                       known=("crosscheck.json", "crosscheck.npz", "*.png")) as folder:
+        out, stage = folder.final, folder.path
 
-    result = crosscheck(scenario, gains, open_duration=args.open_duration,
-                        closed_duration=args.closed_duration, integrator=args.integrator,
-                        cases=cases, progress=progress)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(inside(out, out / "crosscheck.json"), result.report)
-    arrays = {}
-    for case, runs in result.runs.items():
-        for engine, run in runs.items():
-            for name in ("t", "x", "u", "applied"):
-                arrays[f"{case}/{engine}/{name}"] = getattr(run, name)
-    write_npz(inside(out, out / "crosscheck.npz"), arrays)
-    if not args.no_plots:
-        from twin.io.figures import overlay_figure
+        def progress(label: str) -> None:
+            if not args.quiet:
+                print(f"crosscheck: {label}", file=sys.stderr, flush=True)
 
+        result = crosscheck(scenario, gains, open_duration=args.open_duration,
+                            closed_duration=args.closed_duration, integrator=args.integrator,
+                            cases=cases, progress=progress)
+        write_json(inside(stage, stage / "crosscheck.json"), result.report)
+        arrays = {}
         for case, runs in result.runs.items():
-            head = (f"{case} — {scenario.name}: plant {scenario.plant.variant}, dt "
-                    f"{scenario.simulation.dt:g} s, integrator {args.integrator}")
-            for stem, series, what in ((f"crosscheck-{case}", overlay_series(runs), "engines"),
-                                       (f"crosscheck-{case}-diff", difference_series(runs),
-                                        "differences")):
-                fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}")
-                write_with(inside(out, out / f"{stem}.png"),
-                           lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
+            for engine, run in runs.items():
+                for name in ("t", "x", "u", "applied"):
+                    arrays[f"{case}/{engine}/{name}"] = getattr(run, name)
+        write_npz(inside(stage, stage / "crosscheck.npz"), arrays)
+        if not args.no_plots:
+            from twin.io.figures import overlay_figure
+
+            for case, runs in result.runs.items():
+                head = (f"{case} — {scenario.name}: plant {scenario.plant.variant}, dt "
+                        f"{scenario.simulation.dt:g} s, integrator {args.integrator}")
+                for stem, series, what in ((f"crosscheck-{case}", overlay_series(runs), "engines"),
+                                           (f"crosscheck-{case}-diff", difference_series(runs),
+                                            "differences")):
+                    fig = overlay_figure(series, labels=CHANNEL_LABELS, title=f"{what}: {head}")
+                    write_with(inside(stage, stage / f"{stem}.png"),
+                               lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
     if not args.quiet:
         print(_format_crosscheck(result.report))
     print(f"results written to {out}")
@@ -121,7 +123,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="MuJoCo integrator of the MuJoCo engines [euler]")
     g.add_argument("--cases", help="comma-separated subset of open-chirp, open-step, closed, "
                                    "closed-regulation [all]")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/crosscheck/<scenario>]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/crosscheck/<scenario>/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or table")
     p.set_defaults(handler=_cmd_crosscheck)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from twin.cli.common import EXIT_OK, add_scenario_options, float_arg, scenario_from_args
 from twin.errors import ConfigError
@@ -23,12 +22,16 @@ def _cmd_limits(args: argparse.Namespace) -> int:
 
     if not args.plan_dt > 0.0:
         raise ConfigError(f"twin limits: --plan-dt must be positive; got {args.plan_dt} s")
+    import contextlib
+
+    from twin.io.outputs import staged_folder
+
     scenario = scenario_from_args(args)
-    report = limits(scenario, dt=args.plan_dt)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "limits.json", report.to_dict())
+    with (staged_folder(args.out, force=args.force, known=("limits.json",)) if args.out
+          else contextlib.nullcontext()) as folder:
+        report = limits(scenario, dt=args.plan_dt)
+        if folder is not None:
+            write_json(folder.path / "limits.json", report.to_dict())
     if not args.quiet:
         print(f"{scenario.name}: minimum-time move from x0 = {list(scenario.simulation.x0)} "
               f"to rest at y_d = {scenario.reference.y_d:g} rad, |v| <= "
@@ -54,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("limits")
     g.add_argument("--plan-dt", type=float_arg, default=0.02,
                    help="planning step; the voltage is held over each [s] [0.02]")
-    p.add_argument("--out", metavar="DIR", help="also write DIR/limits.json")
+    p.add_argument("--out", metavar="DIR",
+                   help="also write DIR/limits.json (DIR new or empty; see --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(handler=_cmd_limits)

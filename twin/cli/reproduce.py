@@ -27,10 +27,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from twin.io import write_json, write_text, write_with
     from twin.io.figures import figure_set
+    from twin.io.outputs import staged_folder
     from twin.io.progress import Progress
     from twin.studies.reproduce import readme_section, render_html, render_markdown, reproduce
 
-    out = Path(args.out) if args.out else Path("twin-runs") / "reproduce"
     bar = Progress("reproduce", quiet=args.quiet)
     engines = tuple(e for e in args.engines.split(",") if e)
     from twin.config import ENGINES
@@ -39,30 +39,36 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if unknown:
         raise ConfigError(f"twin reproduce: --engines must be a comma-separated subset of "
                           f"{', '.join(ENGINES)}; got {unknown[0]!r}")
-    rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
-    md_figs: dict[str, list[str]] = {}
-    html_figs: dict[str, list[tuple[str, str]]] = {}
-    if not args.no_plots:
-        fig_bar = Progress("figures", quiet=args.quiet)
-        runs = [r for r in rep.runs if r.trajectory is not None and r.trajectory.t.size > 1]
-        for i, r in enumerate(runs):
-            for name, fig in figure_set(r.trajectory).items():
-                rel = f"figures/{r.spec.key}/{name}.png"
-                path = write_with(out / rel, lambda p, fig=fig: fig.savefig(
-                    p, format="png", dpi=80 if args.quick else 100))
-                md_figs.setdefault(r.spec.key, []).append(rel)
-                html_figs.setdefault(r.spec.key, []).append(
-                    (name, base64.b64encode(path.read_bytes()).decode("ascii")))
-            fig_bar((i + 1) / len(runs))
-    write_json(out / "verdicts.json", rep.verdicts())
-    write_text(out / "report.md", render_markdown(rep, md_figs))
-    write_text(out / "report.html", render_html(rep, html_figs))
-    if args.readme:
+    text = ""
+    if args.readme:  # checked before the runs, written after the report folder
         readme = Path(args.readme)
         text = readme.read_text(encoding="utf-8") if readme.exists() else ""
         if README_START not in text or README_END not in text:
             raise ConfigError(f"--readme file must contain the markers {README_START!r} and "
                               f"{README_END!r}; got {str(readme)!r} without them")
+    with staged_folder(args.out, default=Path("twin-runs") / "reproduce", force=args.force,
+                       known=("verdicts.json", "report.md", "report.html",
+                              "figures/*")) as folder:
+        out, stage = folder.final, folder.path
+        rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
+        md_figs: dict[str, list[str]] = {}
+        html_figs: dict[str, list[tuple[str, str]]] = {}
+        if not args.no_plots:
+            fig_bar = Progress("figures", quiet=args.quiet)
+            runs = [r for r in rep.runs if r.trajectory is not None and r.trajectory.t.size > 1]
+            for i, r in enumerate(runs):
+                for name, fig in figure_set(r.trajectory).items():
+                    rel = f"figures/{r.spec.key}/{name}.png"
+                    path = write_with(stage / rel, lambda p, fig=fig: fig.savefig(
+                        p, format="png", dpi=80 if args.quick else 100))
+                    md_figs.setdefault(r.spec.key, []).append(rel)
+                    html_figs.setdefault(r.spec.key, []).append(
+                        (name, base64.b64encode(path.read_bytes()).decode("ascii")))
+                fig_bar((i + 1) / len(runs))
+        write_json(stage / "verdicts.json", rep.verdicts())
+        write_text(stage / "report.md", render_markdown(rep, md_figs))
+        write_text(stage / "report.html", render_html(rep, html_figs))
+    if args.readme:
         head, rest = text.split(README_START, 1)
         _, tail = rest.split(README_END, 1)
         write_text(readme, head + README_START + "\n" + readme_section(rep.verdicts())
@@ -77,7 +83,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="audit every printed claim of the paper (report)")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/reproduce]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/reproduce/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--quick", action="store_true",
                    help="shortened runs (printed gains 5 s, synthesized 30 s)")
     p.add_argument("--engines", default="reference,mujoco",

@@ -11,9 +11,9 @@ from typing import Any
 
 from twin.cli.common import (
     EXIT_OK,
+    RUN_PATTERNS,
     add_scenario_options,
     default_out,
-    prepare_out,
     run_files,
     run_summary,
     scenario_from_args,
@@ -31,13 +31,14 @@ __all__ = [
 # ----------------------------------------------------------------------------------------
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from twin.control.integrity import UNVERIFIED_SUFFIX, load_checked_gains
+    from twin.io.outputs import staged_folder
     from twin.io.progress import Progress
 
     scenario = scenario_from_args(args)
     # refused here (exit 3) before any folder, recording or engine exists
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
-    out = Path(args.out) if args.out else default_out("simulate", scenario)
+    mode = _recording_mode(args)  # a usage error here leaves no folder
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
     # The recording process starts first: it imports Rerun while this one imports the
@@ -46,38 +47,40 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if gains.name.endswith(UNVERIFIED_SUFFIX):
         shown = dataclasses.replace(scenario, controller=dataclasses.replace(
             scenario.controller, gains=scenario.controller.gains + UNVERIFIED_SUFFIX))
-    try:
-        with _rerun_recording(args, shown, out) as recorder:
-            # after the recording options are validated (a usage error leaves no folder),
-            # before the simulation: a file or read-only --out fails now, not after the run
-            prepare_out(out)
-            from twin.sim.simulate import simulate
+    # the run's folder: new per run without --out, staged and renamed into place when the
+    # run's files are all written (twin.io.outputs); checked and locked before the run
+    with staged_folder(args.out, default=default_out("simulate", scenario), force=args.force,
+                       known=RUN_PATTERNS) as folder:
+        out = folder.final
+        try:
+            with _rerun_recording(args, mode, shown, folder) as recorder:
+                from twin.sim.simulate import simulate
 
-            try:
-                traj = simulate(scenario, gains=gains, progress=progress, on_chunk=recorder,
-                                fast=args.fast)
-            except SimulationError as e:
-                failure = e
-                if recorder is not None and e.trajectory is not None:
-                    recorder.send_rest(e.trajectory)
-            if recorder is not None:
-                recorder.end()  # the recording closes while the other files are written
-            if failure is not None:
-                e = failure
-                if e.trajectory is not None and e.trajectory.t.size:
-                    write_run(out, e.trajectory, run_summary(e.trajectory, diverged=True,
-                                                             error=str(e)),
-                              plots=not args.no_plots)
-                    print(f"partial results of the diverged run written to {out}",
-                          file=sys.stderr)
-            else:
-                summary = run_summary(traj, diverged=False)
-                write_run(out, traj, summary, plots=not args.no_plots)
-    except RecordingError as e:
-        if failure is None:
-            raise
-        # The divergence is the error to report (exit 4); the lost recording is a note.
-        print(f"twin: recording not written: {e}", file=sys.stderr)
+                try:
+                    traj = simulate(scenario, gains=gains, progress=progress,
+                                    on_chunk=recorder, fast=args.fast)
+                except SimulationError as e:
+                    failure = e
+                    if recorder is not None and e.trajectory is not None:
+                        recorder.send_rest(e.trajectory)
+                if recorder is not None:
+                    recorder.end()  # the recording closes while the other files are written
+                if failure is not None:
+                    e = failure
+                    if e.trajectory is not None and e.trajectory.t.size:
+                        write_run(folder.path, e.trajectory,
+                                  run_summary(e.trajectory, diverged=True, error=str(e)),
+                                  plots=not args.no_plots)
+                        print(f"partial results of the diverged run written to {out}",
+                              file=sys.stderr)
+                else:
+                    summary = run_summary(traj, diverged=False)
+                    write_run(folder.path, traj, summary, plots=not args.no_plots)
+        except RecordingError as e:
+            if failure is None:
+                raise
+            # The divergence is the error to report (exit 4); the lost recording is a note.
+            print(f"twin: recording not written: {e}", file=sys.stderr)
     if failure is not None:
         raise failure
     if not args.quiet:
@@ -125,27 +128,36 @@ def _add_rerun_options(p: argparse.ArgumentParser) -> None:
                         f"URL's port [{DEFAULT_ADDRESS}]")
 
 
-def _rerun_recording(args: argparse.Namespace, scenario, out: Path):
+def _recording_mode(args: argparse.Namespace) -> str:
+    """The ``--rerun`` mode asked for; a usage error (``--rrd`` without a mode) raises."""
+    mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
+    if mode == "off" and args.rrd:
+        raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
+                          f"with --rrd {args.rrd}")
+    return mode
+
+
+def _rerun_recording(args: argparse.Namespace, mode: str, scenario, folder):
     """Context manager yielding the recorder asked for on the command line, or None.
 
     The recording runs in a separate process (:func:`twin.io.sidecar.sidecar_recording`), so
-    that importing Rerun and encoding cost the simulation loop almost nothing.
+    that importing Rerun and encoding cost the simulation loop almost nothing. Its file goes
+    into the run's staging folder (``folder``, a :class:`twin.io.outputs.StagedFolder`) when
+    it is ``<out>/run.rrd`` or another path inside the run's folder.
     """
     import contextlib
 
-    mode = args.rerun if args.rerun is not None else ("save" if args.rrd else "off")
     if mode == "off":
-        if args.rrd:
-            raise ConfigError(f"--rrd needs --rerun save, spawn or connect; got --rerun off "
-                              f"with --rrd {args.rrd}")
         return contextlib.nullcontext(None)
     from twin.io.recording import RRD_NAME, RecordingTarget
     from twin.io.sidecar import sidecar_recording
 
+    out = folder.final
     path = Path(args.rrd) if args.rrd else (out / RRD_NAME if mode == "save" else None)
     if args.rrd:
         _check_rrd(path, out)
-    target = RecordingTarget(mode=mode, path=path, address=args.rerun_address)
+    target = RecordingTarget(mode=mode, path=None if path is None else folder.at(path),
+                             address=args.rerun_address)
     return sidecar_recording(scenario, target)
 
 
@@ -164,7 +176,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``twin simulate`` to the subcommands."""
     p = sub.add_parser("simulate", help="run one closed-loop scenario")
     add_scenario_options(p)
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/simulate/<scenario>]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/simulate/<scenario>/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress or summary table")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,

@@ -22,6 +22,7 @@ from twin.studies.campaign.executors import LocalExecutor, execute_run
 from twin.studies.campaign.expansion import expand
 from twin.studies.campaign.spec import (
     CAMPAIGN_FORMAT,
+    COLUMNS,
     MANIFEST,
     PARTS_DIR,
     RUN_ID_LENGTH,
@@ -29,6 +30,9 @@ from twin.studies.campaign.spec import (
     CampaignSpec,
     RunSpec,
 )
+
+#: Column name -> type name of :data:`COLUMNS`.
+COLUMN_KINDS = {name: kind for name, kind, _ in COLUMNS}
 
 __all__ = [
     "CampaignResult",
@@ -101,8 +105,33 @@ def load_rows(parts: Path) -> dict[str, dict[str, Any]]:
             if not isinstance(row, dict) or not isinstance(row.get("run_id"), str):
                 raise ConfigError(f"part file {path} line {n} must be a row object with a "
                                   f"run_id; got {line[:60]!r}")
+            _check_row(row, f"part file {path} line {n}")
             rows.setdefault(row["run_id"], row)
     return rows
+
+
+_KINDS = {"str": (str,), "int": (int,), "float": (int, float), "bool": (bool,)}
+
+
+def _check_row(row: Mapping[str, Any], where: str) -> None:
+    """Every column of :data:`COLUMNS` present with its type (or null); no other key."""
+    import math
+
+    extra = sorted(set(row) - set(COLUMN_KINDS))
+    if extra:
+        raise ConfigError(f"{where} must hold only result columns; got {extra[0]!r}")
+    for name, kind in COLUMN_KINDS.items():
+        if name not in row:
+            raise ConfigError(f"{where} must have the column {name!r} (an edited or foreign "
+                              "row)")
+        v = row[name]
+        if v is None:
+            continue
+        ok = isinstance(v, _KINDS[kind]) and (kind == "bool" or not isinstance(v, bool))
+        if ok and kind == "float":
+            ok = math.isfinite(v)
+        if not ok:
+            raise ConfigError(f"{where} column {name!r} must be a {kind} or null; got {v!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

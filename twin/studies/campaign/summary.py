@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from twin.io import write_text, write_with
 from twin.studies.campaign.spec import (
     COLUMN_NAMES,
     COLUMNS,
@@ -263,16 +262,34 @@ def _write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path | None
     schema = pa.schema([(name, types[kind]) for name, kind, _ in COLUMNS])
     table = pa.Table.from_pylist([{c: r.get(c) for c in COLUMN_NAMES} for r in rows],
                                  schema=schema)
-    return write_with(path, lambda p: pq.write_table(table, p))
+    pq.write_table(table, path)
+    return path
 
 
 def write_results(out: str | Path, result: CampaignResult) -> list[Path]:
     """Write ``results.csv``, ``results.parquet`` (when pyarrow is installed) and
-    ``summary.md`` into ``out``, each atomically."""
+    ``summary.md`` into ``out`` as one set.
+
+    All three are rendered into temporary files first and renamed into place only when each
+    is complete, so the three always describe the same rows (never a new CSV beside a stale
+    summary).
+    """
+    import contextlib
+
+    from twin.io.files import atomic_path
+
     out = Path(out)
-    written = [write_text(out / "results.csv", _csv_text(result.rows))]
-    pq_path = _write_parquet(out / "results.parquet", result.rows)
-    if pq_path is not None:
-        written.append(pq_path)
-    written.append(write_text(out / "summary.md", render_summary(result)))
+    written: list[Path] = []
+    with contextlib.ExitStack() as stack:  # renames happen at exit, after every render
+        csv = stack.enter_context(atomic_path(out / "results.csv"))
+        csv.write_text(_csv_text(result.rows), encoding="utf-8")
+        written.append(out / "results.csv")
+        pq_tmp = stack.enter_context(atomic_path(out / "results.parquet"))
+        if _write_parquet(pq_tmp, result.rows) is not None:
+            written.append(out / "results.parquet")
+        md = stack.enter_context(atomic_path(out / "summary.md"))
+        md.write_text(render_summary(result), encoding="utf-8")
+        written.append(out / "summary.md")
+    if out / "results.parquet" not in written:  # no pyarrow: the empty temporary was renamed
+        (out / "results.parquet").unlink(missing_ok=True)
     return written
