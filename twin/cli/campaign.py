@@ -25,6 +25,7 @@ __all__ = [
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from twin.io import write_with
+    from twin.io.outputs import folder_lock
     from twin.io.progress import Progress
     from twin.studies.campaign import (
         DaskExecutor,
@@ -36,6 +37,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         success_by_error_set,
         write_results,
     )
+    from twin.studies.campaign.executors import tls_security
 
     if args.address is not None and args.executor != "dask":
         raise ConfigError(f"twin campaign: --address needs --executor dask; got --executor "
@@ -45,24 +47,44 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified,
                          limits=limits_from_args(args))
     out = prepare_out(Path(args.out))
-    executor = (DaskExecutor(args.address, args.workers) if args.executor == "dask"
-                else LocalExecutor(args.workers))
-    bar = Progress(f"campaign {spec.name}", quiet=args.quiet)
-    result = run_campaign(spec, out, executor=executor, progress=bar)
-    written = write_results(out, result)
-    if not args.no_plots:
-        from twin.io.figures import campaign_box_figure, success_grid_figure, success_rate_figure
+    tls = (args.tls_ca, args.tls_cert, args.tls_key)
+    if any(tls) and args.executor != "dask":
+        raise ConfigError("twin campaign: --tls-ca/--tls-cert/--tls-key need --executor dask "
+                          "and --address")
+    if (args.insecure or args.dashboard) and args.executor != "dask":
+        raise ConfigError("twin campaign: --insecure and --dashboard need --executor dask")
+    if any(tls) and not (args.tls_ca and args.tls_cert):
+        raise ConfigError("twin campaign: --tls-ca and --tls-cert must both be given (and "
+                          "--tls-key unless the certificate file holds the key)")
+    if args.executor == "dask":
+        security = (tls_security(ca_file=args.tls_ca, cert=args.tls_cert, key=args.tls_key)
+                    if any(tls) else None)
+        executor = DaskExecutor(args.address, args.workers, security=security,
+                                insecure=args.insecure, dashboard=args.dashboard)
+    else:
+        executor = LocalExecutor(args.workers)
+    # one campaign at a time in a folder: a second one is refused (exit 2) naming the holder
+    with folder_lock(out):
+        bar = Progress(f"campaign {spec.name}", quiet=args.quiet)
+        result = run_campaign(spec, out, executor=executor, progress=bar)
+        written = write_results(out, result)
+        if not args.no_plots:
+            from twin.io.figures import (
+                campaign_box_figure,
+                success_grid_figure,
+                success_rate_figure,
+            )
 
-        title = f"campaign {spec.name}: {len(result.rows)} runs, gains {spec.gains.name}"
-        labels, counts = success_by_error(result.rows)
-        sets, grid = success_by_error_set(result.rows)
-        for stem, fig in (
-                ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
-                                                 title=title)),
-                ("success-vs-error", success_rate_figure(labels, counts, title=title)),
-                ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
-            written.append(write_with(out / f"{stem}.png",
-                                      lambda p, fig=fig: fig.savefig(p, format="png", dpi=100)))
+            title = f"campaign {spec.name}: {len(result.rows)} runs, gains {spec.gains.name}"
+            labels, counts = success_by_error(result.rows)
+            sets, grid = success_by_error_set(result.rows)
+            for stem, fig in (
+                    ("boxplots", campaign_box_figure(result.rows, controllers=spec.controllers,
+                                                     title=title)),
+                    ("success-vs-error", success_rate_figure(labels, counts, title=title)),
+                    ("success-by-error-set", success_grid_figure(sets, grid, title=title))):
+                written.append(write_with(out / f"{stem}.png", lambda p, fig=fig: fig.savefig(
+                    p, format="png", dpi=100)))
     if not args.quiet:
         print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"{len(result.rows)} runs ({result.executed} executed now) in {result.wall_time:.1f} s;"
@@ -88,7 +110,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local process pool, or a Dask distributed cluster [local]")
     p.add_argument("--address", metavar="URL",
-                   help="Dask scheduler address (tcp://host:8786) [a new LocalCluster]")
+                   help="Dask scheduler address (tls://host:8786; needs --tls-* or "
+                        "--insecure) [a new LocalCluster on 127.0.0.1 with temporary TLS "
+                        "certificates]")
+    p.add_argument("--tls-ca", metavar="PEM", help="CA certificate of the remote cluster")
+    p.add_argument("--tls-cert", metavar="PEM", help="client certificate for --address")
+    p.add_argument("--tls-key", metavar="PEM", help="client key for --address")
+    p.add_argument("--insecure", action="store_true",
+                   help="connect to --address without TLS (anyone who reaches the scheduler "
+                        "can run code in its workers)")
+    p.add_argument("--dashboard", action="store_true",
+                   help="serve the LocalCluster's Dask dashboard on 127.0.0.1:8787 [off: its "
+                        "HTTP servers serve nothing]")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the pool or LocalCluster [all cores]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")

@@ -38,6 +38,7 @@ __all__ = [
     "LocalExecutor",
     "controller_for",
     "execute_run",
+    "tls_security",
 ]
 
 
@@ -244,54 +245,127 @@ def _distributed():
     return distributed
 
 
+#: dask config during a LocalCluster without ``--dashboard``: the scheduler's and workers'
+#: HTTP servers (which distributed always starts) serve no route at all.
+_NO_HTTP_ROUTES = {"distributed.scheduler.http.routes": [],
+                   "distributed.worker.http.routes": []}
+
+
+def tls_security(*, ca_file: str, cert: str, key: str | None = None):
+    """A ``distributed.security.Security`` for a remote scheduler: TLS with these files.
+
+    Every file must exist (checked here, exit 2); encryption is required, so a ``tcp://``
+    address is refused by distributed itself.
+    """
+    from pathlib import Path
+
+    for flag, f in (("--tls-ca", ca_file), ("--tls-cert", cert), ("--tls-key", key)):
+        if f is not None and not Path(f).is_file():
+            raise ConfigError(f"{flag} must name a readable PEM file; got {f!r}")
+    return _distributed().security.Security(
+        tls_ca_file=ca_file, tls_client_cert=cert, tls_client_key=key,
+        require_encryption=True)
+
+
 class DaskExecutor:
     """A Dask distributed cluster: the scheduler at ``address``, or a new LocalCluster.
 
     The workers must be able to import this version of `twin`. A LocalCluster gets
     ``workers`` single-threaded worker processes (the runs are pure Python, so threads would
-    share one GIL) and no dashboard.
+    share one GIL), listens on 127.0.0.1 only and is authenticated: every connection is TLS
+    with a temporary certificate authority made for this cluster
+    (``Security.temporary()``, in memory; needs ``cryptography``), so a process without
+    the certificates can neither connect to the scheduler nor run code in the workers. Its
+    HTTP servers serve nothing (no dashboard, no info pages) unless ``dashboard`` is True.
+
+    A remote ``address`` needs ``security`` (:func:`tls_security`) or ``insecure=True``
+    (a plain ``tcp://`` connection, said so in the label).
 
     Parameters
     ----------
     address
-        Scheduler address (``tcp://host:8786``); None starts a LocalCluster.
+        Scheduler address (``tls://host:8786``); None starts a LocalCluster.
     workers
         Worker processes of the LocalCluster; default ``os.cpu_count()``.
+    security
+        ``distributed.security.Security`` for a remote scheduler.
+    insecure
+        Connect to a remote scheduler without TLS.
+    dashboard
+        Serve the LocalCluster's dashboard on 127.0.0.1:8787 (or a free port).
     """
 
     name = "dask"
 
-    def __init__(self, address: str | None = None, workers: int | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, *,
+                 security=None, insecure: bool = False, dashboard: bool = False):
         self.address = address
         self.workers = int(workers) if workers else (os.cpu_count() or 1)
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {workers}")
+        if address is not None and security is None and not insecure:
+            raise ConfigError(f"--address must come with TLS credentials (--tls-ca, "
+                              f"--tls-cert, --tls-key) or an explicit --insecure; got "
+                              f"--address {address} without either")
+        if address is not None and security is not None and insecure:
+            raise ConfigError("--insecure must not be given with TLS credentials; got both")
+        if address is None and (security is not None or insecure):
+            raise ConfigError("--tls-*/--insecure apply to a remote --address only; the "
+                              "LocalCluster makes its own temporary certificates")
+        self.security = security
+        self.insecure = insecure
+        self.dashboard = dashboard
         _distributed()  # fail early, with one line, when the extra is missing
 
     @property
     def label(self) -> str:
         """What ran the campaign, for the summary."""
         if self.address is not None:
-            return f"the Dask cluster at {self.address}"
-        return f"a Dask LocalCluster of {self.workers} workers"
+            how = "without TLS (--insecure)" if self.insecure else "over TLS"
+            return f"the Dask cluster at {self.address} ({how})"
+        return f"a Dask LocalCluster of {self.workers} workers (TLS)"
+
+    def local_cluster(self):
+        """The secured LocalCluster (a context manager); see the class docstring."""
+        distributed = _distributed()
+        try:
+            security = distributed.security.Security.temporary()
+        except ImportError as e:
+            raise ConfigError("--executor dask needs the package cryptography for the "
+                              "cluster's temporary TLS certificates (pip install "
+                              "'twin[dask]'); got: it is not installed") from e
+        # distributed starts the scheduler's HTTP server even without a dashboard, on 8787 by
+        # default: without --dashboard it gets a free loopback port and (with
+        # _NO_HTTP_ROUTES) no route
+        http = ({"dashboard": True, "dashboard_address": "127.0.0.1:8787"} if self.dashboard
+                else {"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+        return distributed.LocalCluster(
+            n_workers=self.workers, threads_per_worker=1, processes=True,
+            host="127.0.0.1", protocol="tls://", security=security,
+            dashboard_address=http["dashboard_address"], scheduler_kwargs=http)
 
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes (any order)."""
         if not items:
             return
         distributed = _distributed()
+        import dask
+
         with contextlib.ExitStack() as stack:
             if self.address is None:
-                cluster = stack.enter_context(distributed.LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None))
-                client = stack.enter_context(distributed.Client(cluster))
+                if not self.dashboard:
+                    stack.enter_context(dask.config.set(_NO_HTTP_ROUTES))
+                cluster = stack.enter_context(self.local_cluster())
+                client = stack.enter_context(distributed.Client(cluster,
+                                                                security=cluster.security))
             else:
                 try:
-                    client = stack.enter_context(distributed.Client(self.address))
-                except OSError as e:
-                    raise ConfigError(f"--address must be a reachable Dask scheduler; got "
-                                      f"{self.address!r} ({e})") from e
+                    client = stack.enter_context(distributed.Client(
+                        self.address, security=self.security, timeout="20s"))
+                except (OSError, TypeError, ValueError) as e:  # unreachable; TLS refused
+                    raise ConfigError(f"--address must be a reachable Dask scheduler that "
+                                      f"accepts these credentials; got {self.address!r} "
+                                      f"({type(e).__name__}: {e})") from e
             keys = [f"twin-run-{getattr(item, 'run_id', i)}" for i, item in enumerate(items)]
             futures = client.map(fn, list(items), key=keys, pure=False)
             try:

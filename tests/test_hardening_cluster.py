@@ -1,0 +1,80 @@
+"""Cluster security: the campaign's Dask LocalCluster refuses a client without its keys.
+
+The LocalCluster of ``--executor dask`` speaks TLS with a certificate authority made for it
+(in memory), so a process on the same machine that finds the scheduler's port can neither
+connect nor submit code; its HTTP servers serve nothing. A remote ``--address`` needs TLS
+credentials or an explicit ``--insecure``.
+"""
+
+from __future__ import annotations
+
+import urllib.error
+import urllib.request
+
+import pytest
+
+distributed = pytest.importorskip("distributed")
+pytest.importorskip("cryptography")
+
+import dask  # noqa: E402
+
+from twin.cli import main  # noqa: E402
+from twin.studies.campaign.executors import _NO_HTTP_ROUTES, DaskExecutor  # noqa: E402
+
+# The refused clients' sockets are closed by distributed when they are collected, which
+# pytest reports as an "unraisable" ResourceWarning in whichever test runs next: not a
+# behaviour of twin, and the refusal itself is asserted.
+pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning",
+                                        "ignore::ResourceWarning")
+
+#: How long an uninvited client may try to connect. [s] Long enough for a TLS handshake on a
+#: loaded machine; the refusal itself is immediate.
+CONNECT_TIMEOUT = "5s"
+
+
+def _double(x: int) -> int:
+    return 2 * x
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with dask.config.set(_NO_HTTP_ROUTES), DaskExecutor(workers=1).local_cluster() as c:
+        yield c
+
+
+def test_the_local_cluster_listens_on_loopback_with_tls(cluster):
+    address = cluster.scheduler_address
+    assert address.startswith("tls://127.0.0.1:")
+
+
+def test_a_client_without_the_certificates_is_refused(cluster):
+    port = cluster.scheduler_address.rsplit(":", 1)[1]
+    for address in (cluster.scheduler_address, f"tcp://127.0.0.1:{port}"):
+        with pytest.raises((OSError, TypeError, ValueError)):  # noqa: PT012
+            client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+            client.close()  # pragma: no cover - reached only when the cluster is open
+
+
+def test_the_holder_of_the_certificates_runs_code(cluster):
+    # positive control: the refusal above is the credentials, not a dead cluster
+    with distributed.Client(cluster, security=cluster.security) as client:
+        assert client.submit(_double, 21).result(timeout=60) == 42
+
+
+def test_no_dashboard_or_info_page_is_served(cluster):
+    http = cluster.scheduler.services["dashboard"]  # distributed's name for its HTTP server
+    assert http.port != 8787
+    for route in ("/status", "/info/main/workers.html", "/json/counts.json", "/health"):
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(f"http://127.0.0.1:{http.port}{route}", timeout=10).close()
+        assert e.value.code == 404, route
+
+
+def test_a_remote_address_needs_tls_or_insecure(tmp_path, capsys):
+    code = main(["campaign", "--config", "tiny", "--out", str(tmp_path / "o"), "--executor",
+                 "dask", "--address", "tcp://127.0.0.1:1", "--quiet", "--no-plots"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "--address must come with TLS credentials" in err[0]
+    assert "--insecure" in err[0]
