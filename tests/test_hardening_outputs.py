@@ -165,3 +165,28 @@ def test_tampered_part_rows_are_refused_or_rebuilt_never_stale(tmp_path, capsys)
     assert len(csv_line) == 1
     assert ",123.0," in csv_line[0]
     assert (out / "summary.md").read_bytes() != before["summary.md"]
+
+
+def test_a_log_and_its_side_car_are_written_as_one_set(tmp_path, monkeypatch):
+    import numpy as np
+
+    from twin.io import logs
+
+    t = np.arange(50) * 1e-3
+    path = tmp_path / "run.csv"
+    logs.write_log(path, logs.Log(t=t, v=0 * t, q=t, q_m=t, source={"n": 1}))
+    before = (path.read_bytes(), logs.sidecar_path(path).read_bytes())
+
+    real = Path.write_text
+
+    def write_text(self, *a, **kw):
+        if self.name.startswith(".run.csv.json."):  # the side-car's temporary: a full disk
+            raise OSError(28, "No space left on device")
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(Path, "write_text", write_text)
+    with pytest.raises(OSError, match="No space"):
+        logs.write_log(path, logs.Log(t=t, v=0 * t, q=2 * t, q_m=t, source={"n": 2}))
+    # neither file changed: not a new log beside the old side-car
+    assert (path.read_bytes(), logs.sidecar_path(path).read_bytes()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.csv.json"]

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from twin.errors import ConfigError
-from twin.io.files import write_text, write_with
+from twin.io.files import atomic_path
 
 __all__ = [
     "COLUMNS",
@@ -571,25 +571,32 @@ def _csv_text(log: Log) -> str:
 
 
 def write_log(path: str | Path, log: Log) -> Path:
-    """Write ``log`` as ``*.csv`` or ``*.parquet`` plus its side-car JSON, atomically.
+    """Write ``log`` as ``*.csv`` or ``*.parquet`` plus its side-car JSON, atomically and as
+    one set (both written under temporary names, then renamed one after the other).
 
     Values in SI units; the CSV carries its units in a ``# units:`` line too and the Parquet
     file in its schema metadata, so either file reads back alone.
     """
+    import contextlib
+
     path = Path(path)
     suffix = path.suffix.lower()
     meta = log.metadata()
-    if suffix == ".csv":
-        text = _csv_text(log)
-        write_text(path, text)
-    elif suffix == ".parquet":
-        pa, pq = _import_pyarrow()
-        table = pa.table({c: getattr(log, c) for c in log.columns})
-        table = table.replace_schema_metadata({FORMAT: json.dumps(meta, allow_nan=False)})
-        write_with(path, lambda p: pq.write_table(table, p))
-    else:
+    if suffix not in (".csv", ".parquet"):
         raise ConfigError(f"log path must end in .csv or .parquet; got {path.name!r}")
-    write_text(sidecar_path(path), json.dumps(meta, indent=2, allow_nan=False) + "\n")
+    side_text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
+    # one set: both files are complete under temporary names before either is renamed
+    with contextlib.ExitStack() as stack:
+        side_tmp = stack.enter_context(atomic_path(sidecar_path(path)))
+        tmp = stack.enter_context(atomic_path(path))  # renamed first (stack order)
+        if suffix == ".csv":
+            tmp.write_text(_csv_text(log), encoding="utf-8")
+        else:
+            pa, pq = _import_pyarrow()
+            table = pa.table({c: getattr(log, c) for c in log.columns})
+            table = table.replace_schema_metadata({FORMAT: json.dumps(meta, allow_nan=False)})
+            pq.write_table(table, tmp)
+        side_tmp.write_text(side_text, encoding="utf-8")
     return path
 
 
