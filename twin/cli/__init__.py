@@ -18,7 +18,10 @@ code  meaning
       verification, or a gains file failing the re-check on load (without --unverified)
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance
-6     recording failed: the Rerun recording process failed, died or did not finish
+6     the environment failed: the Rerun recording process failed, died or did not finish;
+      a write failed for want of space, on a read-only filesystem, without permission or
+      with an I/O error (ENOSPC, EDQUOT, EROFS, EACCES, EPERM, EIO) after the run started;
+      the output folder then holds no partial set
 130   interrupted (Ctrl-C); no partial file is left under a final name
 143   terminated (SIGTERM), handled as Ctrl-C: finished campaign rows written, no partial
       file, pool workers stopped
@@ -36,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import signal
 import sys
 import threading
@@ -44,6 +48,7 @@ from collections.abc import Iterator, Sequence
 from twin.cli import bench, campaign, crosscheck, limits, reproduce, simulate, synthesize
 from twin.cli.common import (
     EXIT_CHECK_FAILED,
+    EXIT_ENVIRONMENT,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -65,6 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits):
         command.register(sub)
     return parser
+
+
+#: errno values of a write that failed because of the machine, not the input or a bug.
+ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                                errno.EPERM, errno.EIO})
 
 
 def _raise_terminated(signum, frame) -> None:
@@ -112,10 +122,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as e:
+        if debug:
+            raise
+        if e.errno not in ENVIRONMENT_ERRNOS:
+            return _internal(e)
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"twin: error: the environment failed: {e.strerror or e}{where}; no partial "
+              f"output was left under a final name", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     except Exception as e:  # the CLI never shows a traceback unless --debug
         if debug:
             raise
-        print(f"twin: internal error: {type(e).__name__}: {e} (rerun with --debug)",
-              file=sys.stderr)
-        return EXIT_INTERNAL
+        return _internal(e)
 
+
+def _internal(e: BaseException) -> int:
+    print(f"twin: internal error: {type(e).__name__}: {e} (rerun with --debug)",
+          file=sys.stderr)
+    return EXIT_INTERNAL

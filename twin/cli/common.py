@@ -12,6 +12,7 @@ from twin.errors import ConfigError
 
 __all__ = [
     "EXIT_CHECK_FAILED",
+    "EXIT_ENVIRONMENT",
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
@@ -36,6 +37,7 @@ __all__ = [
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_CHECK_FAILED = 5
+EXIT_ENVIRONMENT = 6  # the machine failed (full disk, read-only, recording process)
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143  # 128 + SIGTERM, the shell's convention
 

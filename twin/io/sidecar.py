@@ -351,6 +351,9 @@ def _child_main(data, results, scenario, target, file, recording_id, inherited) 
     """Entry point of the recording process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent decides
     signal.signal(signal.SIGTERM, _terminated)  # SIGTERM: remove the temporary file, end
+    # The SDK's own log lines (e.g. three for a full disk) would precede the one line the
+    # parent prints for the same failure; RUST_LOG set by the user still wins.
+    os.environ.setdefault("RUST_LOG", "off")
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     for conn in inherited:
