@@ -419,6 +419,9 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
         status = out[kernels.OUT_STATUS]
         count = int(out[kernels.OUT_REC_COUNT])
         if status == kernels.STATUS_DIVERGED:
+            # a MuJoCo warning before the divergence is the first failure, as on the Python
+            # path (PhysicsError; twin.sim.simulate replays the run for its exact time)
+            engine.check_warnings()
             partial = _trajectory(s, rec[:count], "mujoco", wall, extras)
             raise divergence_error(int(out[kernels.OUT_K]), sim.dt, sim.divergence_limit,
                                    out[kernels.OUT_X:kernels.OUT_X + 5].tolist(), partial)

@@ -15,6 +15,7 @@ from itertools import chain
 
 import numpy as np
 
+from twin.errors import PhysicsError
 from twin.sim.trajectory import _FIXED, Trajectory, columns_from_array, divergence_error
 
 __all__ = [
@@ -54,47 +55,56 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
     c_count = 0
     r_count = 0
     start = time.perf_counter()
-    for k in range(n_steps + 1):
-        if c_count == 0:
-            x = state()
-            if measure is None:
-                u = sample(x)
-            else:
-                # Departs from (9), (10) and (17) as printed (they read the exact state): with
-                # sensors on the controller sees only what the drive measures
-                y = measure(x, k * dt)
-                u = sample(y)
-            c_count = c_steps
-        c_count -= 1
-        v = u + sig[k]
-        if v > limit:
-            v = limit
-        elif v < -limit:
-            v = -limit
-        if r_count == 0:
-            if c_count != c_steps - 1:
+    try:
+        for k in range(n_steps + 1):
+            if c_count == 0:
                 x = state()
-            if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
-                    and abs(x[3]) < bound and abs(x[4]) < bound):
-                wall = time.perf_counter() - start
-                partial = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
-                                    engine, ctl, wall, measured)
-                partial.extras.update(path="python")
-                raise divergence_error(k, dt, bound, x, partial)
-            rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
-                        ctl.reference, *ctl.eps_hat, *flatten(ctl.aleph_hat)))
-            if measured is not None:
-                measured.append(y)
-            r_count = r_steps
-            if on_chunk is not None and len(rec) - sent >= chunk_size:
-                chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
-                on_chunk(chunks[-1])
-                sent = len(rec)
-        r_count -= 1
-        if k < n_steps:
-            step(v)
-        if progress is not None and k % every == 0:
-            progress(k / n_steps)
+                if measure is None:
+                    u = sample(x)
+                else:
+                    # Departs from (9), (10) and (17) as printed (they read the exact state): with
+                    # sensors on the controller sees only what the drive measures
+                    y = measure(x, k * dt)
+                    u = sample(y)
+                c_count = c_steps
+            c_count -= 1
+            v = u + sig[k]
+            if v > limit:
+                v = limit
+            elif v < -limit:
+                v = -limit
+            if r_count == 0:
+                if c_count != c_steps - 1:
+                    x = state()
+                if not (abs(x[0]) < bound and abs(x[1]) < bound and abs(x[2]) < bound
+                        and abs(x[3]) < bound and abs(x[4]) < bound):
+                    wall = time.perf_counter() - start
+                    partial = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
+                                        engine, ctl, wall, measured)
+                    partial.extras.update(path="python")
+                    raise divergence_error(k, dt, bound, x, partial)
+                rec.append((k * dt, *x, ctl.integral, u, v, sig[k], ctl.sigma_hat,
+                            ctl.reference, *ctl.eps_hat, *flatten(ctl.aleph_hat)))
+                if measured is not None:
+                    measured.append(y)
+                r_count = r_steps
+                if on_chunk is not None and len(rec) - sent >= chunk_size:
+                    chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))
+                    on_chunk(chunks[-1])
+                    sent = len(rec)
+            r_count -= 1
+            if k < n_steps:
+                step(v)
+            if progress is not None and k % every == 0:
+                progress(k / n_steps)
+    except PhysicsError as e:
+        # MuJoCo warned (in state()): the rows recorded before are the run's partial outputs,
+        # as for a divergence (the compiled path replays here for the same time and rows)
+        if e.trajectory is None:
+            e.trajectory = _assemble(rec, chunks, sent, eps_true, r_steps, scenario, gains,
+                                     engine, ctl, time.perf_counter() - start, measured)
+            e.trajectory.extras.update(path="python")
+        raise
     wall = time.perf_counter() - start
     if on_chunk is not None and len(rec) > sent:
         chunks.append(_chunk(rec, eps_true, r_steps, scenario, ctl.n_eps, sent))

@@ -16,7 +16,7 @@ from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
-from twin.errors import ConfigError
+from twin.errors import ConfigError, PhysicsError
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
@@ -96,12 +96,25 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
     dist = realize_disturbance(scenario)
+    replay = None
     if choice.compiled:
         if controller is not None:
             controller.reset()
-        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
-                            controller=controller, progress=progress, on_chunk=on_chunk,
-                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+        try:
+            return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist,
+                                engine=engine, controller=controller, progress=progress,
+                                on_chunk=on_chunk, chunk_size=max(1, int(chunk_size)),
+                                reason=choice.reason)
+        except PhysicsError as e:
+            if e.trajectory is not None:
+                raise
+            # The compiled MuJoCo path sees a warning only at the end of a segment (MuJoCo
+            # has reset its data by then). Replayed on the Python loop, the same run stops at
+            # the warning itself with the rows before it: the same time and partial outputs
+            # as a Python run. The chunks already streamed were all before the warning.
+            replay = ("replayed on the Python loop after MuJoCo warned in the compiled run "
+                      "(for the warning's exact time and the rows before it)")
+            on_chunk = None
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
@@ -114,6 +127,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     try:
         traj = loop.run_loop(scenario, gains, plant.voltage_limit, engine, controller, dist,
                              progress, on_chunk, max(1, int(chunk_size)), sensor)
+    except PhysicsError as e:
+        if replay is not None and e.trajectory is not None:
+            e.trajectory.extras.update(path_reason=replay)
+        raise
     finally:
         if own_engine:
             engine.close()
