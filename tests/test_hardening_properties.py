@@ -44,8 +44,11 @@ _numbers = st.one_of(
                      -1.0, -1e-4]),
     st.integers(min_value=-(2**70), max_value=2**70),
 )
-_values = st.one_of(_numbers, st.booleans(), st.text(max_size=12),
-                    st.lists(_numbers, max_size=6))
+#: Values a user would write (repeated: one_of picks each branch alike, so most drawn files
+#: reach the simulation rather than stopping at the first hostile value).
+_plausible = st.floats(min_value=1e-3, max_value=50.0)
+_values = st.one_of(_plausible, _plausible, _plausible, _plausible, _numbers, st.booleans(),
+                    st.text(max_size=12), st.lists(_numbers, max_size=6))
 
 #: (table, key) pairs of the schema (docs/scenario-schema.md), plus an unknown one.
 KEYS = [
@@ -115,6 +118,7 @@ def _check_one(data: bytes) -> None:
         finally:
             os.chdir(cwd)
         text = err.getvalue()
+        hypothesis.event(f"exit {code}")  # the mix of outcomes: --hypothesis-show-statistics
         assert code in ALLOWED, (code, text, data)
         assert "Traceback" not in text, text
         assert text.count("\n") <= 2, text  # the error line (+ a "partial results" note)
