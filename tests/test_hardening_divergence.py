@@ -78,7 +78,7 @@ def test_both_paths_stop_at_the_warning_with_the_same_rows(tmp_path, unstable_ga
     assert "replayed on the Python loop" in comp.trajectory.extras["path_reason"]
 
 
-def test_the_cli_writes_the_same_partial_set_on_both_paths(tmp_path, unstable_gains, capsys):
+def test_the_cli_writes_the_same_partial_set_on_both_paths(tmp_path, unstable_gains, capfd):
     _, cfg = _scenario(tmp_path)
     summaries = {}
     for flag in ("--fast", "--no-fast"):
@@ -86,6 +86,10 @@ def test_the_cli_writes_the_same_partial_set_on_both_paths(tmp_path, unstable_ga
         code = main(["simulate", "--config", str(cfg), "--gains", str(unstable_gains),
                      "--unverified", "--no-plots", "--quiet", flag, "--out", str(out)])
         assert code == 4
+        err = capfd.readouterr().err.strip().splitlines()  # fd level: MuJoCo's own prints too
+        assert len(err) == 2, err  # "partial results ... written to" and the error line
+        assert err[0].startswith("partial results of the diverged run written to")
+        assert err[1].startswith("twin: error: MuJoCo warned BADCTRL")
         summaries[flag] = json.loads((out / "summary.json").read_text())
         assert sorted(p.name for p in out.iterdir()) == [
             ".twin-outputs.json", "gains.json", "scenario.json", "summary.json",

@@ -68,20 +68,23 @@ from twin.plant.model import Plant
 
 
 def _no_log_file() -> None:
-    """Switch off MuJoCo's log file (``MUJOCO_LOG.TXT`` in the working directory).
+    """Switch off MuJoCo's log file (``MUJOCO_LOG.TXT`` in the working directory) and its
+    console copy.
 
     MuJoCo's default log handler appends every warning to that file wherever the process
-    runs. `twin` raises each warning as a :class:`PhysicsError` whose
-    message names it, and the console copy stays on, so the file adds nothing: file logging
-    is disabled once, process-wide, when this module is imported (``mjLogConfig.logto_file``,
-    see MuJoCo's ``mju_setLogConfig``). MuJoCo builds without ``MjLogConfig`` keep the file.
+    runs and prints it (``WARNING: Nan, Inf or huge value in QACC ...``, once per step it
+    recurs). `twin` raises each warning as a :class:`PhysicsError` whose one-line message
+    names it and its time, so both copies add nothing: they are disabled once, process-wide,
+    when this module is imported (``mjLogConfig.logto_file``/``logto_console``, see MuJoCo's
+    ``mju_setLogConfig``). MuJoCo builds without ``MjLogConfig`` keep both.
     """
     config_type = getattr(mujoco, "MjLogConfig", None)
     if config_type is None:
         return
     config = config_type.get()
-    if config.logto_file:
+    if config.logto_file or config.logto_console:
         config.logto_file = False
+        config.logto_console = False
         config.set()
 
 
