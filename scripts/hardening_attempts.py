@@ -424,15 +424,20 @@ def _a_rrd(work):
 def _a_lock(work):
     out = work / "o"
     first = subprocess.Popen([sys.executable, "-m", "twin.cli", "simulate", "--gains", "paper",
-                              "--duration", "3", "--no-fast", "--quiet", "--no-plots", "--out",
+                              "--duration", "60", "--no-fast", "--quiet", "--no-plots", "--out",
                               str(out)], cwd=work, env=_env(), stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (work / ".o.lock").exists():
         time.sleep(0.05)
     second = twin(work, "simulate", *QUICK, "--out", str(out))
-    first.wait(timeout=300)
-    return classify(second, {2}, no_partial(out))
+    running = first.poll() is None
+    first.kill()  # the attempt is the second run; the first is not needed any more
+    first.wait(timeout=60)
+    if not running:
+        return "silent", "the first run ended before the second started (not a lock test)"
+    return classify(second, {2}, "" if "locked by pid" in second.err else
+                    "refused, but not for the lock")
 
 
 @attempt(10, "MUJOCO_LOG.TXT in the working folder")
