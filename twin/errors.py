@@ -15,6 +15,7 @@ __all__ = [
     "RecordingError",
     "SimulationError",
     "SynthesisError",
+    "Terminated",
     "TwinError",
 ]
 
@@ -134,3 +135,12 @@ class CalibrationError(TwinError):
     def __init__(self, message: str, *, status: str = ""):
         super().__init__(message)
         self.status = status
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived; raised in the main thread so that it unwinds like Ctrl-C.
+
+    A KeyboardInterrupt on purpose: every cleanup written for Ctrl-C (temporary files
+    removed, finished campaign rows flushed, pool workers stopped) runs for SIGTERM too. The
+    CLI exits with 143 (128 + SIGTERM).
+    """

@@ -20,8 +20,13 @@ code  meaning
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance, the
       verdict of ``simulate --check``
-6     recording failed: the Rerun recording process failed, died or did not finish
+6     the environment failed: the Rerun recording process failed, died or did not finish;
+      a write failed for want of space, on a read-only filesystem, without permission or
+      with an I/O error (ENOSPC, EDQUOT, EROFS, EACCES, EPERM, EIO) after the run started;
+      the output folder then holds no partial set
 130   interrupted (Ctrl-C); no partial file is left under a final name
+143   terminated (SIGTERM), handled as Ctrl-C: finished campaign rows written, no partial
+      file, pool workers stopped
 ====  ==================================================================
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
@@ -36,8 +41,12 @@ handler).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from twin.cli import (
     bench,
@@ -53,9 +62,17 @@ from twin.cli import (
     simulate,
     synthesize,
 )
-from twin.cli.common import EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Parser
+from twin.cli.common import (
+    EXIT_CHECK_FAILED,
+    EXIT_ENVIRONMENT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    Parser,
+)
 from twin.cli.reproduce import README_END, README_START
-from twin.errors import TwinError
+from twin.errors import Terminated, TwinError
 
 __all__ = ["EXIT_CHECK_FAILED", "README_END", "README_START", "build_parser", "main"]
 
@@ -72,6 +89,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: errno values of a write that failed because of the machine, not the input or a bug.
+ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                                errno.EPERM, errno.EIO})
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`twin.errors.Terminated` (a KeyboardInterrupt) in this process.
+
+    Only from the main thread and only when SIGTERM has its default action (a caller that
+    installed its own handler keeps it); the previous handler comes back afterwards.
+    """
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -79,12 +123,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if debug:  # accepted anywhere on the line, before or after the subcommand
         argv = ["--debug", *(a for a in argv if a != "--debug")]
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if getattr(args, "handler", None) is None:
-            parser.print_help()
-            return EXIT_OK
-        return int(args.handler(args))
+        with _sigterm_as_interrupt():
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if getattr(args, "handler", None) is None:
+                parser.print_help()
+                return EXIT_OK
+            return int(args.handler(args))
+    except Terminated:
+        print("twin: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except TwinError as e:
         if debug:
             raise
@@ -93,10 +141,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as e:
+        if debug:
+            raise
+        if e.errno not in ENVIRONMENT_ERRNOS:
+            return _internal(e)
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"twin: error: the environment failed: {e.strerror or e}{where}; no partial "
+              f"output was left under a final name", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     except Exception as e:  # the CLI never shows a traceback unless --debug
         if debug:
             raise
-        print(f"twin: internal error: {type(e).__name__}: {e} (rerun with --debug)",
-              file=sys.stderr)
-        return EXIT_INTERNAL
+        return _internal(e)
 
+
+def _internal(e: BaseException) -> int:
+    print(f"twin: internal error: {type(e).__name__}: {e} (rerun with --debug)",
+          file=sys.stderr)
+    return EXIT_INTERNAL

@@ -12,10 +12,13 @@ from twin.errors import ConfigError
 
 __all__ = [
     "EXIT_CHECK_FAILED",
+    "EXIT_ENVIRONMENT",
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
+    "EXIT_TERMINATED",
     "RUN_FILES",
+    "RUN_PATTERNS",
     "Parser",
     "add_limit_options",
     "add_scenario_options",
@@ -34,7 +37,9 @@ __all__ = [
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_CHECK_FAILED = 5
+EXIT_ENVIRONMENT = 6  # the machine failed (full disk, read-only, recording process)
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, the shell's convention
 
 
 class Parser(argparse.ArgumentParser):
@@ -182,6 +187,10 @@ def scenario_record(s) -> dict[str, Any]:
 #: Files :func:`write_run` writes into a run's folder (figures: ``<name>.png`` of
 #: :data:`twin.io.figures.FIGURES`, listed by :func:`run_files`).
 RUN_FILES = ("summary.json", "trajectory.npz", "scenario.json", "gains.json")
+#: Everything a run folder of ``twin simulate`` may hold (for ``--force`` on a folder written
+#: before folders carried their list of files, :data:`twin.io.outputs.MANIFEST`).
+RUN_PATTERNS = (*RUN_FILES, "*.png", "run.rrd", "*.csv", "*.parquet", "*.csv.json",
+                "*.parquet.json")
 
 
 def run_files(out: Path) -> tuple[Path, ...]:

@@ -27,6 +27,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from twin.io import write_json, write_text, write_with
     from twin.io.figures import FIGURES
+    from twin.io.outputs import staged_folder
     from twin.io.progress import Progress
     from twin.studies.reproduce import (
         claim_figures,
@@ -37,7 +38,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         reproduce,
     )
 
-    out = Path(args.out) if args.out else Path("twin-runs") / "reproduce"
     bar = Progress("reproduce", quiet=args.quiet)
     engines = tuple(e for e in args.engines.split(",") if e)
     from twin.config import ENGINES
@@ -46,40 +46,46 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if unknown:
         raise ConfigError(f"twin reproduce: --engines must be a comma-separated subset of "
                           f"{', '.join(ENGINES)}; got {unknown[0]!r}")
-    rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
-    # figures: only those a claim rests on, captioned and placed next to it
-    md_figs: dict[str, list[tuple[str, str]]] = {}
-    html_figs: dict[str, list[tuple[str, str, str]]] = {}
-    if not args.no_plots:
-        fig_bar = Progress("figures", quiet=args.quiet)
-        trajectories = {r.spec.key: r.trajectory for r in rep.runs
-                        if r.trajectory is not None and r.trajectory.t.size > 1}
-        wanted = {cl.id: [(run, name) for run, name in claim_figures(cl)
-                          if run in trajectories] for cl in rep.claims}
-        needed = sorted({pair for pairs in wanted.values() for pair in pairs})
-        made: dict[tuple[str, str], tuple[str, str]] = {}
-        for i, (run, name) in enumerate(needed):
-            fig = FIGURES[name](trajectories[run])
-            rel = f"figures/{run}/{name}.png"
-            path = write_with(out / rel, lambda p, fig=fig: fig.savefig(
-                p, format="png", dpi=70 if args.quick else 90))
-            made[(run, name)] = (rel, base64.b64encode(path.read_bytes()).decode("ascii"))
-            fig_bar((i + 1) / len(needed))
-        for cid, pairs in wanted.items():
-            for run, name in pairs:
-                rel, b64 = made[(run, name)]
-                caption = figure_caption(run, name)
-                md_figs.setdefault(cid, []).append((rel, caption))
-                html_figs.setdefault(cid, []).append((name, b64, caption))
-    write_json(out / "verdicts.json", rep.verdicts())
-    write_text(out / "report.md", render_markdown(rep, md_figs))
-    write_text(out / "report.html", render_html(rep, html_figs))
-    if args.readme:
+    text = ""
+    if args.readme:  # checked before the runs, written after the report folder
         readme = Path(args.readme)
         text = readme.read_text(encoding="utf-8") if readme.exists() else ""
         if README_START not in text or README_END not in text:
             raise ConfigError(f"--readme file must contain the markers {README_START!r} and "
                               f"{README_END!r}; got {str(readme)!r} without them")
+    with staged_folder(args.out, default=Path("twin-runs") / "reproduce", force=args.force,
+                       known=("verdicts.json", "report.md", "report.html",
+                              "figures/*")) as folder:
+        out, stage = folder.final, folder.path
+        rep = reproduce(quick=args.quick, engines=engines, progress=lambda _label, f: bar(f))
+        # figures: only those a claim rests on, captioned and placed next to it
+        md_figs: dict[str, list[tuple[str, str]]] = {}
+        html_figs: dict[str, list[tuple[str, str, str]]] = {}
+        if not args.no_plots:
+            fig_bar = Progress("figures", quiet=args.quiet)
+            trajectories = {r.spec.key: r.trajectory for r in rep.runs
+                            if r.trajectory is not None and r.trajectory.t.size > 1}
+            wanted = {cl.id: [(run, name) for run, name in claim_figures(cl)
+                              if run in trajectories] for cl in rep.claims}
+            needed = sorted({pair for pairs in wanted.values() for pair in pairs})
+            made: dict[tuple[str, str], tuple[str, str]] = {}
+            for i, (run, name) in enumerate(needed):
+                fig = FIGURES[name](trajectories[run])
+                rel = f"figures/{run}/{name}.png"
+                path = write_with(stage / rel, lambda p, fig=fig: fig.savefig(
+                    p, format="png", dpi=70 if args.quick else 90))
+                made[(run, name)] = (rel, base64.b64encode(path.read_bytes()).decode("ascii"))
+                fig_bar((i + 1) / len(needed))
+            for cid, pairs in wanted.items():
+                for run, name in pairs:
+                    rel, b64 = made[(run, name)]
+                    caption = figure_caption(run, name)
+                    md_figs.setdefault(cid, []).append((rel, caption))
+                    html_figs.setdefault(cid, []).append((name, b64, caption))
+        write_json(stage / "verdicts.json", rep.verdicts())
+        write_text(stage / "report.md", render_markdown(rep, md_figs))
+        write_text(stage / "report.html", render_html(rep, html_figs))
+    if args.readme:
         head, rest = text.split(README_START, 1)
         _, tail = rest.split(README_END, 1)
         write_text(readme, head + README_START + "\n" + readme_section(rep.verdicts())
@@ -96,7 +102,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="audit every printed claim of the paper (report)")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/reproduce]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/reproduce/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--quick", action="store_true",
                    help="shortened runs (printed gains 5 s, synthesized 30 s)")
     p.add_argument("--engines", default="reference,mujoco",

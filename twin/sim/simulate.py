@@ -18,7 +18,7 @@ from twin.config import Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
-from twin.errors import ConfigError
+from twin.errors import ConfigError, PhysicsError
 from twin.plant.disturbance import DisturbanceTrace
 from twin.plant.engines import Engine, make_engine
 from twin.plant.model import make_plant
@@ -105,6 +105,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         if dist.sigma.shape != (sim.n_steps + 1,):
             raise ConfigError(f"disturbance must be sampled at the {sim.n_steps + 1} physics "
                               f"steps k·dt, k = 0..n_steps; got shape {dist.sigma.shape}")
+    replay = None
     if choice.compiled:
         if controller is not None:
             controller.reset()
@@ -114,9 +115,21 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
             # the first compiled run of a process compiles (or cache-loads) its kernel
             progress.note("compiling the loop with numba (first run of this process: about "
                           "1 s from numba's cache, 5-10 s without it)")
-        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
-                            controller=controller, progress=progress, on_chunk=on_chunk,
-                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+        try:
+            return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist,
+                                engine=engine, controller=controller, progress=progress,
+                                on_chunk=on_chunk, chunk_size=max(1, int(chunk_size)),
+                                reason=choice.reason)
+        except PhysicsError as e:
+            if e.trajectory is not None:
+                raise
+            # The compiled MuJoCo path sees a warning only at the end of a segment (MuJoCo
+            # has reset its data by then). Replayed on the Python loop, the same run stops at
+            # the warning itself with the rows before it: the same time and partial outputs
+            # as a Python run. The chunks already streamed were all before the warning.
+            replay = ("replayed on the Python loop after MuJoCo warned in the compiled run "
+                      "(for the warning's exact time and the rows before it)")
+            on_chunk = None
     sensor = None  # the compiled path packs its own (twin.sim.fast)
     if sensors.enabled:
         n_samples = sim.n_steps // sim.control_steps + 1
@@ -134,6 +147,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     try:
         traj = loop.run_loop(scenario, gains, plant.voltage_limit, engine, controller, dist,
                              progress, on_chunk, max(1, int(chunk_size)), sensor)
+    except PhysicsError as e:
+        if replay is not None and e.trajectory is not None:
+            e.trajectory.extras.update(path_reason=replay)
+        raise
     finally:
         if own_engine:
             engine.close()

@@ -10,6 +10,9 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -37,6 +40,7 @@ __all__ = [
     "execute_run",
     "execute_task",
     "tasks",
+    "tls_security",
 ]
 
 #: Most runs in one task (:func:`tasks`): large enough that a task shares one σ2 realisation
@@ -242,10 +246,82 @@ def _baselines(task: Sequence[RunSpec], dist, rows: dict[int, dict[str, Any]]) -
 # ----------------------------------------------------------------------------------------
 # executors
 # ----------------------------------------------------------------------------------------
+#: Linux prctl option: the signal a process gets when its parent dies (linux/prctl.h).
+_PR_SET_PDEATHSIG = 1
+#: How often a pool worker's watchdog looks for its parent. [s]
+WATCHDOG_PERIOD = 0.5
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this process end when process ``parent`` ends (SIGTERM or SIGKILL of it too).
+
+    Linux: the kernel's parent-death signal (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through
+    ctypes). Everywhere, as well: a daemon thread that polls the parent id every
+    :data:`WATCHDOG_PERIOD` and exits the process once it was re-parented.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCHDOG_PERIOD)
+        os._exit(1)
+
+    if os.getppid() != parent:  # it died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=watch, name="twin-parent-watchdog", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread; a process spawned meanwhile inherits the blocked mask.
+
+    A spawn worker imports this module (numpy, scipy, the engines) before its initializer
+    runs; a Ctrl-C in those seconds would print its KeyboardInterrupt traceback. Blocked, the
+    signal waits until :func:`_worker_init` has set it to be ignored.
+    """
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of a :class:`LocalExecutor` pool worker.
+
+    Ctrl-C reaches the whole process group: the worker ignores it (no KeyboardInterrupt
+    traceback per worker) and the parent stops the pool. SIGTERM keeps its default (the
+    worker ends). The worker dies with its parent (:func:`_die_with_parent`).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see _sigint_blocked
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent)
+
+
+def _stop_workers(pool) -> None:
+    """End the worker processes of a ProcessPoolExecutor now (runs in progress are lost)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            proc.terminate()
+
+
 class LocalExecutor:
     """A process pool on this machine (``spawn`` workers; every core by default).
 
-    With one worker the runs execute in this process, one after the other (no pool).
+    With one worker the runs execute in this process, one after the other (no pool). The
+    workers ignore Ctrl-C (the parent stops them) and die with the parent, also when it is
+    killed (:func:`_worker_init`): no worker outlives a campaign.
 
     Parameters
     ----------
@@ -276,11 +352,18 @@ class LocalExecutor:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=(os.getpid(),))
         try:
-            futures = [pool.submit(fn, item) for item in items]
+            with _sigint_blocked():  # submit spawns the workers: they start with it blocked
+                futures = [pool.submit(fn, item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
+        except BaseException:
+            # Ctrl-C, SIGTERM (twin.errors.Terminated) or an early close: the runs in
+            # progress are not waited for; the caller writes the finished rows.
+            _stop_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -302,54 +385,127 @@ def _distributed():
     return distributed
 
 
+#: dask config during a LocalCluster without ``--dashboard``: the scheduler's and workers'
+#: HTTP servers (which distributed always starts) serve no route at all.
+_NO_HTTP_ROUTES = {"distributed.scheduler.http.routes": [],
+                   "distributed.worker.http.routes": []}
+
+
+def tls_security(*, ca_file: str, cert: str, key: str | None = None):
+    """A ``distributed.security.Security`` for a remote scheduler: TLS with these files.
+
+    Every file must exist (checked here, exit 2); encryption is required, so a ``tcp://``
+    address is refused by distributed itself.
+    """
+    from pathlib import Path
+
+    for flag, f in (("--tls-ca", ca_file), ("--tls-cert", cert), ("--tls-key", key)):
+        if f is not None and not Path(f).is_file():
+            raise ConfigError(f"{flag} must name a readable PEM file; got {f!r}")
+    return _distributed().security.Security(
+        tls_ca_file=ca_file, tls_client_cert=cert, tls_client_key=key,
+        require_encryption=True)
+
+
 class DaskExecutor:
     """A Dask distributed cluster: the scheduler at ``address``, or a new LocalCluster.
 
     The workers must be able to import this version of `twin`. A LocalCluster gets
     ``workers`` single-threaded worker processes (the runs are pure Python, so threads would
-    share one GIL) and no dashboard.
+    share one GIL), listens on 127.0.0.1 only and is authenticated: every connection is TLS
+    with a temporary certificate authority made for this cluster
+    (``Security.temporary()``, in memory; needs ``cryptography``), so a process without
+    the certificates can neither connect to the scheduler nor run code in the workers. Its
+    HTTP servers serve nothing (no dashboard, no info pages) unless ``dashboard`` is True.
+
+    A remote ``address`` needs ``security`` (:func:`tls_security`) or ``insecure=True``
+    (a plain ``tcp://`` connection, said so in the label).
 
     Parameters
     ----------
     address
-        Scheduler address (``tcp://host:8786``); None starts a LocalCluster.
+        Scheduler address (``tls://host:8786``); None starts a LocalCluster.
     workers
         Worker processes of the LocalCluster; default ``os.cpu_count()``.
+    security
+        ``distributed.security.Security`` for a remote scheduler.
+    insecure
+        Connect to a remote scheduler without TLS.
+    dashboard
+        Serve the LocalCluster's dashboard on 127.0.0.1:8787 (or a free port).
     """
 
     name = "dask"
 
-    def __init__(self, address: str | None = None, workers: int | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, *,
+                 security=None, insecure: bool = False, dashboard: bool = False):
         self.address = address
         self.workers = int(workers) if workers else (os.cpu_count() or 1)
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {workers}")
+        if address is not None and security is None and not insecure:
+            raise ConfigError(f"--address must come with TLS credentials (--tls-ca, "
+                              f"--tls-cert, --tls-key) or an explicit --insecure; got "
+                              f"--address {address} without either")
+        if address is not None and security is not None and insecure:
+            raise ConfigError("--insecure must not be given with TLS credentials; got both")
+        if address is None and (security is not None or insecure):
+            raise ConfigError("--tls-*/--insecure apply to a remote --address only; the "
+                              "LocalCluster makes its own temporary certificates")
+        self.security = security
+        self.insecure = insecure
+        self.dashboard = dashboard
         _distributed()  # fail early, with one line, when the extra is missing
 
     @property
     def label(self) -> str:
         """What ran the campaign, for the summary."""
         if self.address is not None:
-            return f"the Dask cluster at {self.address}"
-        return f"a Dask LocalCluster of {self.workers} workers"
+            how = "without TLS (--insecure)" if self.insecure else "over TLS"
+            return f"the Dask cluster at {self.address} ({how})"
+        return f"a Dask LocalCluster of {self.workers} workers (TLS)"
+
+    def local_cluster(self):
+        """The secured LocalCluster (a context manager); see the class docstring."""
+        distributed = _distributed()
+        try:
+            security = distributed.security.Security.temporary()
+        except ImportError as e:
+            raise ConfigError("--executor dask needs the package cryptography for the "
+                              "cluster's temporary TLS certificates (pip install "
+                              "'twin[dask]'); got: it is not installed") from e
+        # distributed starts the scheduler's HTTP server even without a dashboard, on 8787 by
+        # default: without --dashboard it gets a free loopback port and (with
+        # _NO_HTTP_ROUTES) no route
+        http = ({"dashboard": True, "dashboard_address": "127.0.0.1:8787"} if self.dashboard
+                else {"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+        return distributed.LocalCluster(
+            n_workers=self.workers, threads_per_worker=1, processes=True,
+            host="127.0.0.1", protocol="tls://", security=security,
+            dashboard_address=http["dashboard_address"], scheduler_kwargs=http)
 
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes (any order)."""
         if not items:
             return
         distributed = _distributed()
+        import dask
+
         with contextlib.ExitStack() as stack:
             if self.address is None:
-                cluster = stack.enter_context(distributed.LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None))
-                client = stack.enter_context(distributed.Client(cluster))
+                if not self.dashboard:
+                    stack.enter_context(dask.config.set(_NO_HTTP_ROUTES))
+                cluster = stack.enter_context(self.local_cluster())
+                client = stack.enter_context(distributed.Client(cluster,
+                                                                security=cluster.security))
             else:
                 try:
-                    client = stack.enter_context(distributed.Client(self.address))
-                except OSError as e:
-                    raise ConfigError(f"--address must be a reachable Dask scheduler; got "
-                                      f"{self.address!r} ({e})") from e
+                    client = stack.enter_context(distributed.Client(
+                        self.address, security=self.security, timeout="20s"))
+                except (OSError, TypeError, ValueError) as e:  # unreachable; TLS refused
+                    raise ConfigError(f"--address must be a reachable Dask scheduler that "
+                                      f"accepts these credentials; got {self.address!r} "
+                                      f"({type(e).__name__}: {e})") from e
             keys = [f"twin-run-{_task_key(item, i)}" for i, item in enumerate(items)]
             futures = client.map(fn, list(items), key=keys, pure=False)
             try:
