@@ -39,7 +39,8 @@ def check_scenario_bounds(scenario: Any) -> None:
                              f"{MAGNITUDE_LIMIT:g} rad; got {y_d:g} rad")
     d = scenario.disturbance
     peak = (abs(getattr(d, "amplitude", 0.0)) + abs(getattr(d, "offset", 0.0))
-            + NOISE_SIGMAS * abs(getattr(d, "std", 0.0)))
+            + NOISE_SIGMAS * abs(getattr(d, "std", 0.0))
+            + max((abs(v) for v in getattr(d, "value", ())), default=0.0))
     if not peak < MAGNITUDE_LIMIT:
         raise ParameterError(f"disturbance amplitude + offset + {NOISE_SIGMAS:g} std must be "
                              f"smaller than {MAGNITUDE_LIMIT:g} V; got {peak:g} V")

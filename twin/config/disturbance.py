@@ -26,29 +26,49 @@ from twin.config.schema import (
     schema_dataclass,
     spec,
 )
-from twin.errors import ParameterError
+from twin.errors import ConfigError, ParameterError
 
 __all__ = [
     "ACTIVATIONS",
+    "CHANNELS",
+    "CHANNEL_UNITS",
     "DISTURBANCE_KINDS",
     "PAPER_PRESETS",
     "DisturbanceParams",
+    "CsvSignalParams",
     "ExogenousParams",
     "NoDisturbanceParams",
     "NoiseParams",
+    "PayloadParams",
     "SineParams",
     "StepParams",
     "TriangleParams",
     "default_disturbance",
+    "disturbance_channel",
     "paper_exogenous",
 ]
 
 
 #: Names of the exogenous-model presets of Sec. V (Model 1, 2, 3).
 PAPER_PRESETS = ("ah", "itw", "wn")
-DISTURBANCE_KINDS = (*PAPER_PRESETS, "exogenous", "none", "step", "sine", "triangle", "noise")
+DISTURBANCE_KINDS = (*PAPER_PRESETS, "exogenous", "none", "step", "sine", "triangle", "noise",
+                     "csv", "payload")
 Activation = Literal["ah", "itw", "wn", "identity"]
 ACTIVATIONS: tuple[str, ...] = get_args(Activation)
+#: Where a disturbance acts: ``voltage`` is the paper's σ2, added to u before the saturation
+#: (matched); ``link_torque`` and ``rotor_torque`` are torques on the link or the rotor hinge
+#: [N·m] (unmatched: they enter through the spring or beside the motor, not through v).
+Channel = Literal["voltage", "link_torque", "rotor_torque"]
+CHANNELS: tuple[str, ...] = get_args(Channel)
+#: Unit of a disturbance value on each channel.
+CHANNEL_UNITS = {"voltage": "V", "link_torque": "N·m", "rotor_torque": "N·m"}
+
+
+def _channel_field():
+    return spec(description="Where the disturbance acts: voltage (σ2 added to u before the "
+                            "saturation, as in the paper), link_torque or rotor_torque (a "
+                            "torque on that hinge, in N·m; values of this table are then N·m).",
+                toml="optional", preset=True)
 
 
 # ----------------------------------------------------------------------------------------
@@ -77,6 +97,7 @@ class ExogenousParams:
                     "identity Ψ(ε) = ε.")]
     eps0: Annotated[Vector, spec(description="Initial middle state ε(0), length n_ε.",
                                  preset=True)]
+    channel: Annotated[Channel, _channel_field()] = "voltage"
 
     kind = "exogenous"
 
@@ -130,9 +151,10 @@ class StepParams:
     """σ2(t) = amplitude for t >= start_time, else 0. [V]"""
 
     name: Annotated[str, spec(description="Label.", toml="absent")] = "step"
-    amplitude: Annotated[float, finite("V", "Step height.")]
+    amplitude: Annotated[float, finite("V", "Step height (N·m on a torque channel).")]
     start_time: Annotated[float, nonnegative("s", "Time the step starts.",
                                              toml="optional")] = 0.0
+    channel: Annotated[Channel, _channel_field()] = "voltage"
     kind = "step"
 
 
@@ -141,10 +163,11 @@ class SineParams:
     """σ2(t) = offset + amplitude·sin(2π f t + phase). [V]"""
 
     name: Annotated[str, spec(description="Label.", toml="absent")] = "sine"
-    amplitude: Annotated[float, finite("V", "Amplitude of the sine.")]
+    amplitude: Annotated[float, finite("V", "Amplitude of the sine (N·m on a torque channel).")]
     frequency_hz: Annotated[float, positive("Hz", "Frequency f.")]
     phase: Annotated[float, finite("rad", "Phase at t = 0.", toml="optional")] = 0.0
     offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
+    channel: Annotated[Channel, _channel_field()] = "voltage"
     kind = "sine"
 
 
@@ -153,9 +176,10 @@ class TriangleParams:
     """A literal symmetric triangle wave of peak ``amplitude`` around ``offset``. [V]"""
 
     name: Annotated[str, spec(description="Label.", toml="absent")] = "triangle"
-    amplitude: Annotated[float, finite("V", "Peak of the triangle around the offset.")]
+    amplitude: Annotated[float, finite("V", "Peak of the triangle around the offset (N·m on a torque channel).")]
     frequency_hz: Annotated[float, positive("Hz", "Frequency of the wave.")]
     offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
+    channel: Annotated[Channel, _channel_field()] = "voltage"
     kind = "triangle"
 
 
@@ -164,15 +188,68 @@ class NoiseParams:
     """Band-limited Gaussian white noise, seeded (the simulation's ``seed``)."""
 
     name: Annotated[str, spec(description="Label.", toml="absent")] = "noise"
-    std: Annotated[float, nonnegative("V", "Standard deviation of σ2.")]
+    std: Annotated[float, nonnegative("V", "Standard deviation of σ2 (N·m on a torque channel).")]
     bandwidth_hz: Annotated[float, positive(
         "Hz", "Cut-off of the fourth-order Butterworth filter shaping the noise.")]
     offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
+    channel: Annotated[Channel, _channel_field()] = "voltage"
     kind = "noise"
+
+
+@schema_dataclass("disturbance")
+class CsvSignalParams:
+    """A user signal d(t) from a CSV file of columns t [s], value, linearly interpolated.
+
+    Before the first and after the last row the signal holds the first and the last value.
+    The loader (:func:`twin.config.signals.read_signal_csv`) checks the file (header ``t,
+    value``, numbers, finite, strictly increasing time) and stores the samples here, so the
+    scenario value (and a campaign's run id) carries the data, not only the path.
+    """
+
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "csv"
+    path: Annotated[str, spec(description="CSV file of columns t, value (relative to the "
+                                          "scenario file's folder).", min_length=1)]
+    channel: Annotated[Channel, _channel_field()] = "voltage"
+    t: Annotated[Vector, spec(description="Sample times, strictly increasing (read from the "
+                                          "file).", unit="s", toml="absent")] = ()
+    value: Annotated[Vector, spec(description="Signal values (read from the file).",
+                                  unit="V or N·m", toml="absent")] = ()
+    kind = "csv"
+
+    def __post_init__(self) -> None:
+        if len(self.t) != len(self.value) or len(self.t) < 1:
+            raise ParameterError(f"disturbance.t and disturbance.value must have the same "
+                                 f"length >= 1; got {len(self.t)} and {len(self.value)}")
+        for i in range(1, len(self.t)):
+            if not self.t[i] > self.t[i - 1]:
+                raise ParameterError(f"disturbance.t must increase strictly; got row {i + 1} "
+                                     f"t = {self.t[i]!r} after {self.t[i - 1]!r} [s]")
+
+
+@schema_dataclass("disturbance")
+class PayloadParams:
+    """A point mass picked up at the link tip at ``start_time``: F and M g l change together.
+
+    From t >= start_time the link carries an extra point mass m at distance d from the joint:
+    F -> F + m d², M l -> M l + m d (the gravity torque (M l + m d) g), everything else kept
+    (:func:`twin.plant.model.payload_params`). The controller keeps its nominal model, so the
+    payload is a disturbance it must reject. Not for the ``paper`` plant (its printed
+    matrices have no F to change).
+    """
+
+    name: Annotated[str, spec(description="Label.", toml="absent")] = "payload"
+    mass: Annotated[float, positive("kg", "Mass m of the payload.")]
+    start_time: Annotated[float, nonnegative("s", "Time the payload is picked up.",
+                                             toml="optional")] = 0.0
+    distance: Annotated[float, nonnegative(
+        "m", "Distance d of the point mass from the joint; 0 means the tip of the uniform rod "
+             "the plant's COM describes, 2·link_com.", toml="optional")] = 0.0
+    kind = "payload"
 
 
 DisturbanceParams = (
     ExogenousParams | NoDisturbanceParams | StepParams | SineParams | TriangleParams | NoiseParams
+    | CsvSignalParams | PayloadParams
 )
 
 def default_disturbance(kind: str) -> DisturbanceParams:
@@ -180,11 +257,15 @@ def default_disturbance(kind: str) -> DisturbanceParams:
 
     Presets ``ah``/``itw``/``wn`` as printed; signals with documented magnitudes of the
     order of the voltage limit: step 0.5 V at 1 s, sine 0.5 V at 0.5 Hz, triangle 0.5 V at
-    0.5 Hz, noise 0.2 V RMS band-limited to 5 Hz.
+    0.5 Hz, noise 0.2 V RMS band-limited to 5 Hz; payload 0.02 kg (20 % of the consistent
+    link) at the tip from 1 s. ``csv`` needs a file and is refused here.
     """
     _choice("disturbance.kind", kind, DISTURBANCE_KINDS)
     if kind in PAPER_PRESETS:
         return paper_exogenous(kind)
+    if kind == "csv":
+        raise ConfigError("disturbance.kind csv must be given in a scenario file, with its "
+                          "path; got it without a file")
     return {
         "none": lambda: NoDisturbanceParams(),
         "step": lambda: StepParams(amplitude=0.5, start_time=1.0),
@@ -192,9 +273,16 @@ def default_disturbance(kind: str) -> DisturbanceParams:
         "triangle": lambda: TriangleParams(amplitude=0.5, frequency_hz=0.5),
         "noise": lambda: NoiseParams(std=0.2, bandwidth_hz=5.0),
         "exogenous": lambda: paper_exogenous("ah"),
+        "payload": lambda: PayloadParams(mass=0.02, start_time=1.0),
     }[kind]()
 
 
 #: The plain signals by ``kind`` (the TOML reader dispatches on it).
 SIGNAL_TYPES = {cls.kind: cls for cls in (NoDisturbanceParams, StepParams, SineParams,
-                                         TriangleParams, NoiseParams)}
+                                         TriangleParams, NoiseParams, CsvSignalParams,
+                                         PayloadParams)}
+
+
+def disturbance_channel(p: DisturbanceParams) -> str:
+    """The channel a disturbance acts on (``voltage`` for kinds without one, e.g. payload)."""
+    return getattr(p, "channel", "voltage")

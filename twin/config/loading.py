@@ -20,6 +20,7 @@ from typing import Any
 
 from twin.config.disturbance import (
     DISTURBANCE_KINDS,
+    CsvSignalParams,
     PAPER_PRESETS,
     SIGNAL_TYPES,
     DisturbanceParams,
@@ -30,6 +31,7 @@ from twin.config.limits import DEFAULT_LIMITS, read_config_text
 from twin.config.plant import PlantParams
 from twin.config.scenario import Scenario
 from twin.config.schema import _choice, field_specs, is_schema_class
+from twin.config.signals import read_signal_csv, resolve_relative
 from twin.errors import ConfigError
 
 __all__ = [
@@ -193,7 +195,21 @@ def read_disturbance(t: _Table) -> DisturbanceParams:
         t.finish()
         return dataclasses.replace(base, **changes) if changes else base
     cls = ExogenousParams if kind == "exogenous" else SIGNAL_TYPES[kind]
+    if kind == "csv":
+        return _read_csv_signal(t)
     return read_table(cls, t)
+
+
+def _read_csv_signal(t: _Table) -> CsvSignalParams:
+    """``kind = "csv"``: the file named by ``path`` (relative to the config file) is read now."""
+    values = _values(CsvSignalParams, t)
+    t.finish()
+    path = values["path"]
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"{t.key('path')} must be a non-empty string; got {path!r}")
+    cols = read_signal_csv(resolve_relative(path, t.label), required=("t", "value"),
+                           units={"value": "V or N·m"})
+    return CsvSignalParams(**values, t=cols["t"], value=cols["value"])
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, label: str = "<mapping>") -> Scenario:

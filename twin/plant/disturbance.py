@@ -18,13 +18,17 @@ from scipy.integrate import solve_ivp
 from scipy.signal import butter, sosfilt
 
 from twin.config import (
+    CsvSignalParams,
     DisturbanceParams,
     ExogenousParams,
     NoDisturbanceParams,
     NoiseParams,
+    PayloadParams,
+    PlantParams,
     SineParams,
     StepParams,
     TriangleParams,
+    disturbance_channel,
 )
 from twin.errors import SimulationError
 
@@ -190,11 +194,31 @@ class DisturbanceTrace:
         σ2(t). [V]
     eps : ndarray, shape (n, n_ε)
         Middle state ε(t) of the exogenous model (n_ε = 0 for plain signals).
+    channel
+        Where the signal acts (:data:`twin.config.CHANNELS`): ``voltage`` (σ2 above) or a
+        torque channel, whose samples are in ``torque`` (``sigma`` is then zero).
+    torque : ndarray, shape (n,)
+        The torque disturbance τ_d(t) on ``channel``; zeros on the voltage channel. [N·m]
+    payload : PlantParams or None
+        The plant parameters once the payload is on (:func:`twin.plant.model.payload_params`),
+        or None without a payload.
+    payload_step
+        First grid index k with t_k >= the payload's start time (the engine switches to
+        ``payload`` before step k); -1 without a payload.
     """
 
     t: np.ndarray
     sigma: np.ndarray
     eps: np.ndarray
+    channel: str = "voltage"
+    torque: np.ndarray | None = None
+    payload: PlantParams | None = None
+    payload_step: int = -1
+
+    @property
+    def torque_samples(self) -> np.ndarray:
+        """``torque``, or zeros when none was realised. [N·m]"""
+        return self.torque if self.torque is not None else np.zeros(self.t.size)
 
 
 #: Samples of the noise generator per cut-off period, and of its discarded warm-up.
@@ -230,7 +254,8 @@ def _noise(p: NoiseParams, t: np.ndarray, rng: np.random.Generator) -> np.ndarra
     return p.offset + np.interp(t, grid, y)
 
 
-def realize(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator) -> DisturbanceTrace:
+def realize(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator,
+            plant: PlantParams | None = None) -> DisturbanceTrace:
     """Sample the disturbance ``p`` on the grid ``t``.
 
     Parameters
@@ -241,13 +266,42 @@ def realize(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator) -> Di
         Increasing sample times, usually the physics grid k·dt. [s]
     rng
         Random generator (used only by the noise disturbance).
+    plant
+        The nominal plant (needed only by the payload, which changes it).
+
+    The signal goes to ``sigma`` [V] on the voltage channel and to ``torque`` [N·m] on a
+    torque channel (``sigma`` is then zero, so the loops add nothing to u).
     """
     t = np.asarray(t, dtype=float)
+    trace = _realize_signal(p, t, rng, plant)
+    channel = disturbance_channel(p)
+    if channel == "voltage":
+        return trace
+    return DisturbanceTrace(t=t, sigma=np.zeros(t.size), eps=trace.eps, channel=channel,
+                            torque=trace.sigma)
+
+
+def _realize_signal(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator,
+                    plant: PlantParams | None) -> DisturbanceTrace:
+    """The signal of ``p`` in ``sigma`` whatever its channel (see :func:`realize`)."""
     empty = np.zeros((t.size, 0))
     if isinstance(p, ExogenousParams):
         eps = simulate_exogenous(p, t)
         sigma = eps @ np.asarray(p.M2)  # eq. (5): σ2 = M2 ε
         return DisturbanceTrace(t=t, sigma=sigma, eps=eps)
+    if isinstance(p, PayloadParams):
+        from twin.plant.model import payload_params
+
+        if plant is None:
+            raise ValueError("realize must be given the plant for a payload disturbance")
+        k = int(np.searchsorted(t, p.start_time, side="left"))  # first t_k >= start_time
+        return DisturbanceTrace(t=t, sigma=np.zeros(t.size), eps=empty,
+                                payload=payload_params(plant, p),
+                                payload_step=k if k < t.size else -1)
+    if isinstance(p, CsvSignalParams):
+        # linear between the rows, the first / last value held outside them
+        sigma = np.interp(t, np.asarray(p.t), np.asarray(p.value))
+        return DisturbanceTrace(t=t, sigma=sigma, eps=empty)
     if isinstance(p, NoDisturbanceParams):
         sigma = np.zeros(t.size)
     elif isinstance(p, StepParams):

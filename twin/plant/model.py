@@ -14,13 +14,14 @@ so that one integrator serves all of them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
-from twin.config import PlantParams
+from twin.config import PayloadParams, PlantParams
 from twin.errors import ConfigError
 
 __all__ = [
@@ -30,8 +31,11 @@ __all__ = [
     "StepMatrices",
     "derived_matrices",
     "extended_system",
+    "channel_column",
+    "channel_gamma",
     "make_plant",
     "paper_matrices",
+    "payload_params",
     "saturate",
     "state_derivative",
     "step_matrices",
@@ -239,3 +243,67 @@ def step_matrices(plant: Plant, dt: float) -> StepMatrices:
     E = expm(M * dt)
     return StepMatrices(dt=dt, Phi=_frozen(E[:n, :n]), Gamma_B=_frozen(E[:n, n]),
                         Gamma_C=_frozen(E[:n, n + 1]))
+
+
+# ----------------------------------------------------------------------------------------
+# disturbance channels and payloads
+# ----------------------------------------------------------------------------------------
+def channel_column(plant: Plant, channel: str) -> np.ndarray:
+    """The input column E of a torque disturbance τ_d: ẋ = A x + B v + C h(x) + E τ_d.
+
+    ``link_torque``: E = C, the column of the gravity torque h of (4) (a torque on the link
+    enters exactly where h does: [0, 1/F, 0, 0, 0] for eq. (3), e2 for the printed
+    matrices). ``rotor_torque``: E = e4·A[3, 4]/(l_p ψ), the motor-torque column of A per
+    N·m ([0, 0, 0, 1/J, 0] for eq. (3); 21.504/0.486 = 44.2 for the printed matrices). [1/(kg·m²)]
+    """
+    if channel == "link_torque":
+        return np.array(plant.C, dtype=float)
+    if channel == "rotor_torque":
+        e = np.zeros(N_STATE)
+        e[3] = plant.A[3, 4] / plant.params.torque_constant
+        return e
+    raise ConfigError(f"disturbance.channel must be link_torque or rotor_torque for a torque "
+                      f"column; got {channel!r}")
+
+
+def channel_gamma(plant: Plant, dt: float, column: np.ndarray) -> np.ndarray:
+    """ZOH integral ∫_0^h e^{A s} ds E of an input column over one step ``dt`` [s], shape (5,)."""
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ConfigError(f"dt must be positive and finite; got {dt}")
+    n = N_STATE
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = plant.A
+    M[:n, n] = column
+    return _frozen(expm(M * dt)[:n, n])
+
+
+def payload_params(p: PlantParams, payload: PayloadParams) -> PlantParams:
+    """The plant parameters with the payload's point mass on the link.
+
+    A point mass m at distance d from the joint (d = 2·link_com, the tip of the uniform rod,
+    when ``payload.distance`` is 0) changes the link's inertia about the joint and its first
+    moment together, eq. (3) with
+
+        F' = F + m d²,   M' = M + m,   l' = (M l + m d) / (M + m),
+
+    so the gravity torque becomes (M l + m d) g. Motor, spring and friction are kept.
+
+    Raises
+    ------
+    ConfigError
+        The ``paper`` plant (its printed matrices do not contain F), or no distance (link_com
+        = 0 and distance = 0).
+    ParameterError
+        The loaded plant breaks a rule of :class:`PlantParams` (the motor cannot hold it).
+    """
+    if p.variant == "paper":
+        raise ConfigError("disturbance.kind payload must be given a physical plant (table1 or "
+                          "consistent); got plant 'paper', whose printed Sec. V matrices have "
+                          "no link inertia F to change (docs/errata.md#e5)")
+    d = payload.distance if payload.distance > 0.0 else 2.0 * p.link_com
+    if not d > 0.0:
+        raise ConfigError("disturbance.distance must be > 0 when plant.link_com is 0 (there "
+                          "is no rod tip to put the payload at); got 0 m")
+    m, M, lc, F = payload.mass, p.link_mass, p.link_com, p.link_inertia
+    return dataclasses.replace(p, link_mass=M + m, link_com=(M * lc + m * d) / (M + m),
+                               link_inertia=F + m * d * d)

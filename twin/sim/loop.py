@@ -6,6 +6,8 @@ adaptive law (17). This is the oracle every compiled path is tested against.
 Timing (zero-order hold everywhere): at physics step k (t_k = k·dt) the controller samples
 when k is a multiple of the control period, the plant receives v_k = sat(u + σ2(t_k)) held
 over [t_k, t_k + dt), and every ``record_period`` the state and signals at t_k are recorded.
+A disturbance on a torque channel τ_d(t_k) is held over the same step beside v_k (σ2 is
+then 0); a payload changes the engine's link before the first step with t_k >= its time.
 """
 
 from __future__ import annotations
@@ -35,6 +37,12 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
     bound = sim.divergence_limit
     sig = dist.sigma.tolist()
     eps_true = dist.eps
+    # torque channels and the payload (twin.plant.disturbance.DisturbanceTrace): the engine
+    # gets the torque of step k held over the step, and the payload's plant before step k_p
+    torque = None if dist.channel == "voltage" else dist.torque_samples.tolist()
+    on_link = dist.channel == "link_torque"
+    k_payload = dist.payload_step if dist.payload is not None else -1
+    step_torque = engine.step_torque
     # One flat tuple of floats per sample (the layout of _columns), converted to arrays once
     # per chunk; the chunks already streamed are reused by _assemble.
     rec: list[tuple[float, ...]] = []
@@ -92,7 +100,14 @@ def run_loop(scenario, gains, limit, engine, ctl, dist, progress, on_chunk, chun
                 sent = len(rec)
         r_count -= 1
         if k < n_steps:
-            step(v)
+            if k == k_payload:
+                engine.change_plant(dist.payload)
+            if torque is None:
+                step(v)
+            elif on_link:
+                step_torque(v, torque[k], 0.0)
+            else:
+                step_torque(v, 0.0, torque[k])
         if progress is not None and k % every == 0:
             progress(k / n_steps)
     wall = time.perf_counter() - start

@@ -22,7 +22,13 @@ from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
 from twin.sim import fast as compiled
 from twin.sim import loop
-from twin.sim.trajectory import ChunkFn, ProgressFn, Trajectory, realize_disturbance
+from twin.sim.trajectory import (
+    ChunkFn,
+    ProgressFn,
+    Trajectory,
+    realize_disturbance,
+    with_disturbance_channel,
+)
 
 __all__ = ["simulate"]
 
@@ -99,9 +105,10 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     if choice.compiled:
         if controller is not None:
             controller.reset()
-        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
+        traj = compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
                             chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+        return with_disturbance_channel(traj, dist)
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
@@ -119,7 +126,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
             engine.close()
     reason = choice.reason if sensor is None else "sensors are on (Python loop only so far)"
     traj.extras.update(path="python", path_reason=reason)
-    return traj
+    return with_disturbance_channel(traj, dist)
 
 
 

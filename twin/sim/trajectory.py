@@ -8,6 +8,7 @@ both loops so that neither imports the other.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,6 +22,7 @@ from twin.plant.disturbance import realize
 
 __all__ = [
     "ChunkFn",
+    "with_disturbance_channel",
     "ProgressFn",
     "Trajectory",
     "columns_from_array",
@@ -65,6 +67,12 @@ class Trajectory:
         With sensors on (:mod:`twin.plant.sensors`): the measurement [q, q̇, q_m, q̇_m, i_q]
         the controller saw at its last sample (held between samples); ``x`` stays the true
         state. None with sensors off. [rad, rad/s, rad, rad/s, A]
+    channel
+        Where the disturbance acted (:data:`twin.config.CHANNELS`); ``sigma`` is zero on a
+        torque channel.
+    disturbance_torque : (n,) or None
+        The torque disturbance on ``channel`` at the recorded samples; None on the voltage
+        channel. [N·m]
     """
 
     t: np.ndarray
@@ -86,6 +94,8 @@ class Trajectory:
     wall_time: float = 0.0
     extras: dict = field(default_factory=dict)
     measured: np.ndarray | None = None
+    channel: str = "voltage"
+    disturbance_torque: np.ndarray | None = None
 
     @property
     def y(self) -> np.ndarray:
@@ -114,6 +124,8 @@ class Trajectory:
             "aleph_hat", "y_d", "reference")}
         if self.measured is not None:
             out["measured"] = self.measured
+        if self.disturbance_torque is not None:
+            out["disturbance_torque"] = self.disturbance_torque
         return out
 
 
@@ -128,7 +140,8 @@ def realize_disturbance(scenario: Scenario):
     """σ2 of ``scenario`` on its physics grid k·dt, k = 0..n_steps (seeded by the scenario)."""
     sim = scenario.simulation
     t_grid = np.arange(sim.n_steps + 1) * sim.dt
-    return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+    return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed),
+                   scenario.plant)
 
 
 def divergence_error(k: int, dt: float, bound: float, x, partial) -> SimulationError:
@@ -169,3 +182,16 @@ def columns_from_array(data: np.ndarray, eps_true, r_steps, scenario, n_obs,
         "y_d": np.full(n, scenario.reference.y_d),
         "reference": data[:, 11],
     }
+
+
+def with_disturbance_channel(traj: Trajectory, dist) -> Trajectory:
+    """``traj`` with the channel and, on a torque channel, its torque at the recorded samples.
+
+    ``dist`` is the run's :class:`twin.plant.disturbance.DisturbanceTrace`; on the voltage
+    channel ``traj`` is returned unchanged (the same object).
+    """
+    if dist.channel == "voltage":
+        return traj
+    idx = np.arange(traj.t.size) * traj.scenario.simulation.record_steps
+    return dataclasses.replace(traj, channel=dist.channel,
+                               disturbance_torque=dist.torque_samples[idx])

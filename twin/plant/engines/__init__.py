@@ -46,6 +46,27 @@ class Engine(ABC):
     def state(self) -> list[float]:
         """The current plant state as 5 Python floats."""
 
+    def step_torque(self, v: float, link_torque: float, rotor_torque: float) -> None:
+        """One step as :meth:`step`, with disturbance torques on the link and the rotor held.
+
+        The torque channels of :data:`twin.config.CHANNELS` [N·m]; engines without them raise.
+        """
+        from twin.errors import ConfigError
+
+        raise ConfigError(f"engine {self.name} must support torque disturbances for "
+                          "disturbance.channel link_torque or rotor_torque; it does not")
+
+    def change_plant(self, params) -> None:
+        """Continue from the current state with the link of ``params`` (a payload, F and Mgl).
+
+        ``params`` is a :class:`twin.config.PlantParams` that differs from the engine's in the
+        link's mass properties only; engines without payloads raise.
+        """
+        from twin.errors import ConfigError
+
+        raise ConfigError(f"engine {self.name} must support payload changes for "
+                          "disturbance.kind payload; it does not")
+
     def close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default
         """Release resources (callbacks, native handles)."""
 

@@ -509,10 +509,38 @@ class _MujocoMechanics(Engine):
                                     half=self._half)
         #: Index of the motor in ``ctrl``.
         self.actuator_index = self._act
+        self._link_body = int(m.body(LINK_BODY).id)
+        self._nominal_link = (m.body_mass[self._link_body].copy(),
+                              m.body_ipos[self._link_body].copy(),
+                              m.body_inertia[self._link_body].copy())
+        self._qfrc = d.qfrc_applied
+
+    def _set_link(self, mass, ipos, inertia) -> None:
+        b = self._link_body
+        self.model.body_mass[b] = mass
+        self.model.body_ipos[b] = ipos
+        self.model.body_inertia[b] = inertia
+
+    def change_plant(self, params: PlantParams) -> None:
+        """The payload: the link body's mass, COM and inertia of ``params`` (F and M g l).
+
+        MuJoCo reads ``body_mass``, ``body_ipos`` and ``body_inertia`` at every step, so the
+        change acts from the next step on; :meth:`reset` restores the nominal link.
+        """
+        enc = link_inertial(params)
+        self._set_link(enc.mass, [0.0, 0.0, -enc.com], [enc.inertia] * 3)
+
+    def step_torque(self, v: float, link_torque: float, rotor_torque: float) -> None:
+        """:meth:`step` with the disturbance torques in ``qfrc_applied`` on the two hinges."""
+        q = self._qfrc
+        q[self._link_v] = link_torque
+        q[self._rotor_v] = rotor_torque
+        self.step(v)
 
     def _reset_mechanics(self, x0: Sequence[float]) -> None:
         """Write q, q̇, q_m, q̇_m; ``ctrl``/``act`` must already hold the initial drive."""
         m, d = self.model, self.data
+        self._set_link(*self._nominal_link)
         qpos, qvel, qacc = self._qpos, self._qvel, self._qacc
         qpos[self._link_q] = x0[0]
         qvel[self._link_v] = x0[1]
@@ -557,6 +585,7 @@ class _MujocoMechanics(Engine):
     def close(self) -> None:
         """Nothing native to release (no callbacks are installed); drops the views."""
         self._qpos = self._qvel = self._qacc = self._ctrl = self._actstate = None
+        self._qfrc = None
 
 
 class MujocoEngine(_MujocoMechanics):

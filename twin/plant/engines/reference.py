@@ -24,14 +24,17 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from twin.plant.engines import Engine
-from twin.plant.model import Plant, step_matrices
+from twin.plant.model import Plant, channel_column, channel_gamma, make_plant, step_matrices
 
 __all__ = [
     "ReferenceEngine",
     "ReferenceStepCoefficients",
     "build_reference_step",
+    "build_reference_step_torque",
     "reference_step",
     "reference_step_coefficients",
+    "reference_step_torque",
+    "rotor_gamma",
 ]
 
 
@@ -87,8 +90,38 @@ def build_reference_step(jit=None):
     return reference_step if jit is None else jit(reference_step)
 
 
-#: The plain-Python reference step (the oracle of every compiled path).
+def build_reference_step_torque(jit=None):
+    """Return ``reference_step_torque(x, v, link, rotor, co, gamma_r)``, compiled with ``jit``.
+
+    :func:`build_reference_step`'s step with disturbance torques held over the step: a link
+    torque ``link`` [N·m] enters beside the gravity torque through C (Γ_C (h + τ_link)), a
+    rotor torque ``rotor`` [N·m] through the rotor column E_R (``gamma_r`` = Γ_R, its ZOH
+    integral; :func:`twin.plant.model.channel_column`):
+
+        x <- Φ x + Γ_B v + Γ_C (h(x1 + x2 h/2) + τ_link) + Γ_R τ_rotor.
+    """
+
+    def reference_step_torque(x, v, link, rotor, co, gamma_r):
+        x0, x1, x2, x3, x4 = x[0], x[1], x[2], x[3], x[4]
+        g = -co.gravity_torque * math.sin(x0 + co.half_dt * x1)  # h = -M g l sin(x1), eq. (4)
+        g += link  # a link torque enters where h does, through C
+        Phi, gb, gc = co.Phi, co.Gamma_B, co.Gamma_C
+        for i in range(5):
+            r = Phi[i]
+            x[i] = (r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4
+                    + gb[i] * v + gc[i] * g + gamma_r[i] * rotor)
+
+    return reference_step_torque if jit is None else jit(reference_step_torque)
+
+
+def rotor_gamma(plant: Plant, dt: float) -> list[float]:
+    """Γ_R: the ZOH integral of the rotor-torque column over ``dt`` [s], as a list (5)."""
+    return channel_gamma(plant, float(dt), channel_column(plant, "rotor_torque")).tolist()
+
+
+#: The plain-Python reference steps (the oracles of every compiled path).
 reference_step = build_reference_step()
+reference_step_torque = build_reference_step_torque()
 
 
 class ReferenceEngine(Engine):
@@ -109,13 +142,28 @@ class ReferenceEngine(Engine):
         self.dt = float(dt)
         #: Constants of :func:`reference_step` (shared with the compiled path).
         self.coefficients = reference_step_coefficients(plant, self.dt)
+        #: Γ_R of the rotor-torque channel (:func:`rotor_gamma`).
+        self.gamma_rotor = rotor_gamma(plant, self.dt)
+        self._nominal = (plant, self.coefficients, self.gamma_rotor)
         self._x = [0.0] * 5
 
     def reset(self, x0: Sequence[float]) -> None:
+        self.plant, self.coefficients, self.gamma_rotor = self._nominal
         self._x = [float(v) for v in x0]
 
     def step(self, v: float) -> None:
         reference_step(self._x, v, self.coefficients)
+
+    def step_torque(self, v: float, link_torque: float, rotor_torque: float) -> None:
+        reference_step_torque(self._x, v, link_torque, rotor_torque, self.coefficients,
+                              self.gamma_rotor)
+
+    def change_plant(self, params) -> None:
+        """The payload: Φ, Γ of the plant with the new link (F and M g l), state kept."""
+        plant = make_plant(params)
+        self.plant = plant
+        self.coefficients = reference_step_coefficients(plant, self.dt)
+        self.gamma_rotor = rotor_gamma(plant, self.dt)
 
     def state(self) -> list[float]:
         return list(self._x)
