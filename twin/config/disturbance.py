@@ -34,8 +34,8 @@ __all__ = [
     "CHANNEL_UNITS",
     "DISTURBANCE_KINDS",
     "PAPER_PRESETS",
-    "DisturbanceParams",
     "CsvSignalParams",
+    "DisturbanceParams",
     "ExogenousParams",
     "NoDisturbanceParams",
     "NoiseParams",
@@ -176,7 +176,8 @@ class TriangleParams:
     """A literal symmetric triangle wave of peak ``amplitude`` around ``offset``. [V]"""
 
     name: Annotated[str, spec(description="Label.", toml="absent")] = "triangle"
-    amplitude: Annotated[float, finite("V", "Peak of the triangle around the offset (N·m on a torque channel).")]
+    amplitude: Annotated[float, finite(
+        "V", "Peak of the triangle around the offset (N·m on a torque channel).")]
     frequency_hz: Annotated[float, positive("Hz", "Frequency of the wave.")]
     offset: Annotated[float, finite("V", "Mean value.", toml="optional")] = 0.0
     channel: Annotated[Channel, _channel_field()] = "voltage"

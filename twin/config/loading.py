@@ -20,9 +20,9 @@ from typing import Any
 
 from twin.config.disturbance import (
     DISTURBANCE_KINDS,
-    CsvSignalParams,
     PAPER_PRESETS,
     SIGNAL_TYPES,
+    CsvSignalParams,
     DisturbanceParams,
     ExogenousParams,
     paper_exogenous,

@@ -96,7 +96,7 @@ def read_signal_csv(path: str | Path, *, required: Sequence[str],
                 raise ConfigError(f"{where}: column {name!r} row {r} must be finite; "
                                   f"got {v!r} [{units.get(name, '-')}]")
             columns[name].append(v)
-    t = columns["t"] if "t" in columns else []
+    t = columns.get("t", [])
     if not t:
         raise ConfigError(f"{where}: the signal file must have at least one data row; got none")
     for i in range(1, len(t)):

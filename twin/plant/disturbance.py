@@ -277,8 +277,9 @@ def realize(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator,
     channel = disturbance_channel(p)
     if channel == "voltage":
         return trace
+    # C-contiguous float64: the compiled path reads it by address
     return DisturbanceTrace(t=t, sigma=np.zeros(t.size), eps=trace.eps, channel=channel,
-                            torque=trace.sigma)
+                            torque=np.ascontiguousarray(trace.sigma, dtype=float))
 
 
 def _realize_signal(p: DisturbanceParams, t: np.ndarray, rng: np.random.Generator,

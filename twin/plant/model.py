@@ -22,17 +22,17 @@ import numpy as np
 from scipy.linalg import expm
 
 from twin.config import PayloadParams, PlantParams
-from twin.errors import ConfigError
+from twin.errors import ConfigError, ParameterError
 
 __all__ = [
     "N_STATE",
     "ExtendedSystem",
     "Plant",
     "StepMatrices",
-    "derived_matrices",
-    "extended_system",
     "channel_column",
     "channel_gamma",
+    "derived_matrices",
+    "extended_system",
     "make_plant",
     "paper_matrices",
     "payload_params",
@@ -305,5 +305,9 @@ def payload_params(p: PlantParams, payload: PayloadParams) -> PlantParams:
         raise ConfigError("disturbance.distance must be > 0 when plant.link_com is 0 (there "
                           "is no rod tip to put the payload at); got 0 m")
     m, M, lc, F = payload.mass, p.link_mass, p.link_com, p.link_inertia
-    return dataclasses.replace(p, link_mass=M + m, link_com=(M * lc + m * d) / (M + m),
-                               link_inertia=F + m * d * d)
+    try:
+        return dataclasses.replace(p, link_mass=M + m, link_com=(M * lc + m * d) / (M + m),
+                                   link_inertia=F + m * d * d)
+    except ParameterError as e:
+        raise ParameterError(f"disturbance.mass must leave a plant within the plant's rules "
+                             f"once picked up; got {m:g} kg at {d:g} m: {e}") from e

@@ -278,6 +278,25 @@ def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
                         control_steps=sim.control_steps, record_steps=sim.record_steps,
                         limit=float(s.plant.voltage_limit), bound=sim.divergence_limit,
                         rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0)
+    torque = s.dist.torque  # on a torque channel: C-contiguous, kept alive by the trace
+    kernels.pack_disturbance(buf, channel=s.dist.channel,
+                             torque_addr=0 if torque is None else torque.ctypes.data,
+                             payload_step=s.dist.payload_step if s.dist.payload is not None
+                             else -1)
+
+
+def _pack_reference(buf: np.ndarray, s: PreparedScenario, plant: Plant, dt: float) -> None:
+    """The reference engine's constants (nominal and, with a payload, after the pickup)."""
+    from twin.plant.engines.reference import reference_step_coefficients, rotor_gamma
+    from twin.sim import kernels
+
+    payload = gamma_payload = None
+    if s.dist.payload is not None:
+        loaded = make_plant(s.dist.payload)
+        payload = reference_step_coefficients(loaded, dt)
+        gamma_payload = rotor_gamma(loaded, dt)
+    kernels.pack_reference(buf, reference_step_coefficients(plant, dt), rotor_gamma(plant, dt),
+                           payload, gamma_payload)
 
 
 def _trajectory(s: PreparedScenario, rows: np.ndarray, engine: str, wall: float, extras: dict,
@@ -336,14 +355,13 @@ def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None =
 
 def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_chunk, chunk_size,
                    extras) -> Trajectory:
-    from twin.plant.engines.reference import reference_step_coefficients
     from twin.sim import kernels
 
     kernel = _reference_kernel()
     extras["jit_s"] = _JIT_SECONDS["reference"]
     bufs = np.zeros((1, kernels.buffer_size(s.n)))
     _pack(bufs[0], s)
-    kernels.pack_reference(bufs[0], reference_step_coefficients(plant, dt))
+    _pack_reference(bufs[0], s, plant, dt)
     sigs = np.ascontiguousarray(s.dist.sigma, dtype=float).reshape(1, -1)
     recs = np.zeros((1, s.rec_cap, kernels.row_length(s.n)))
     total = s.n_steps + 1
@@ -401,8 +419,13 @@ def _run_mujoco(s: PreparedScenario, engine, progress, on_chunk, chunk_size, ext
             ud[kernels.H_CALLS] = 0.0
             ud[kernels.H_ARMED] = 1.0
             try:
+                k_payload = s.dist.payload_step if s.dist.payload is not None else -1
                 while done < total and out[kernels.OUT_STATUS] == kernels.STATUS_RUNNING:
                     nstep = min(seg, total - done)
+                    if done < k_payload:  # a segment ends where the payload is picked up
+                        nstep = min(nstep, k_payload - done)
+                    elif done == k_payload:
+                        engine.change_plant(s.dist.payload)  # before step k_p, as the loop
                     native.step(engine, nstep)
                     done += nstep
                     if out[kernels.OUT_STATUS] == kernels.STATUS_DIVERGED:
@@ -524,8 +547,11 @@ class ReferenceBatch:
 
 
 def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatch:
-    """Pack prepared scenarios for the reference kernel (σ2 and records preallocated)."""
-    from twin.plant.engines.reference import reference_step_coefficients
+    """Pack prepared scenarios for the reference kernel (σ2 and records preallocated).
+
+    τ_d of a torque channel stays in each setup's trace (its address is in the buffer), so
+    the setups must outlive the batch's runs (:class:`ReferenceBatch` holds them).
+    """
     from twin.sim import kernels
 
     n_max = max(s.n for s in setups)
@@ -534,8 +560,7 @@ def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatc
     recs = np.zeros((len(setups), max(s.rec_cap for s in setups), kernels.row_length(n_max)))
     for i, s in enumerate(setups):
         _pack(bufs[i], s)
-        kernels.pack_reference(bufs[i], reference_step_coefficients(s.plant,
-                                                                    s.scenario.simulation.dt))
+        _pack_reference(bufs[i], s, s.plant, s.scenario.simulation.dt)
         sigs[i, :s.n_steps + 1] = s.dist.sigma
     return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, recs=recs)
 
@@ -567,6 +592,10 @@ def _mujoco_results(setups: Sequence[PreparedScenario], threads: int, progress) 
     engines: dict[Any, Any] = {}
     per_sim = []
     for s in setups:
+        if s.dist.payload is not None:
+            raise ConfigError(f"simulate_batch must be given MuJoCo scenarios without a "
+                              f"payload (its batch shares models); got disturbance.kind "
+                              f"payload in scenario {s.scenario.name!r} (run it alone)")
         key = (s.scenario.plant, s.scenario.simulation.dt)
         if key not in engines:
             engines[key] = mujoco_engine(s.plant, s.scenario.simulation.dt, n_max)

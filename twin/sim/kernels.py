@@ -64,7 +64,11 @@ from twin.control.controller import (
     DobcCoefficients,
     build_dobc_sample,
 )
-from twin.plant.engines.reference import ReferenceStepCoefficients, build_reference_step
+from twin.plant.engines.reference import (
+    ReferenceStepCoefficients,
+    build_reference_step,
+    build_reference_step_torque,
+)
 
 __all__ = [
     "MAGIC",
@@ -73,6 +77,7 @@ __all__ = [
     "control_callback",
     "jit",
     "pack_common",
+    "pack_disturbance",
     "pack_mujoco",
     "pack_reference",
     "reference_kernel",
@@ -228,8 +233,17 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
-H_DOBC = 84  # start of the DOBC state and coefficients
+# disturbance channels and payload (appended; a zero block is the voltage channel, no payload)
+H_CHANNEL = 84  # CHANNEL_CODES: 0 voltage, 1 link torque, 2 rotor torque
+H_TAU_ADDR = 85  # address of τ_d (n_steps + 1 doubles) on a torque channel
+H_GAMMA_R = 86  # reference engine: Γ_R of the rotor-torque column (5)
+H_PAYLOAD_K = 91  # step k before which the payload's plant takes over; -1 none
+H_REF_PAYLOAD = 92  # reference engine: ReferenceStepCoefficients with the payload (37)
+H_GAMMA_R_PAYLOAD = 129  # reference engine: Γ_R with the payload (5)
+H_DOBC = 134  # start of the DOBC state and coefficients
 HEADER = H_DOBC
+#: Codes of :data:`twin.config.CHANNELS` in ``H_CHANNEL``.
+CHANNEL_CODES = {"voltage": 0.0, "link_torque": 1.0, "rotor_torque": 2.0}
 
 STATUS_RUNNING = 0.0
 STATUS_DONE = 1.0
@@ -304,10 +318,36 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[o:o + len(flat)] = flat
 
 
-def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients) -> None:
-    """Write the reference engine's step constants into the header."""
-    buf[H_REF:H_REF + 37] = (_flat(rco.Phi) + _flat(rco.Gamma_B) + _flat(rco.Gamma_C)
-                             + [rco.gravity_torque, rco.half_dt])
+def _reference_words(rco: ReferenceStepCoefficients) -> list[float]:
+    return (_flat(rco.Phi) + _flat(rco.Gamma_B) + _flat(rco.Gamma_C)
+            + [rco.gravity_torque, rco.half_dt])
+
+
+def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients, gamma_rotor=None,
+                   payload: ReferenceStepCoefficients | None = None,
+                   payload_gamma_rotor=None) -> None:
+    """Write the reference engine's step constants into the header.
+
+    ``gamma_rotor`` is Γ_R of the rotor-torque channel (zeros if None); ``payload`` and
+    ``payload_gamma_rotor`` the constants once a payload is on (:func:`pack_disturbance`
+    says from which step).
+    """
+    buf[H_REF:H_REF + 37] = _reference_words(rco)
+    buf[H_GAMMA_R:H_GAMMA_R + 5] = [0.0] * 5 if gamma_rotor is None else _flat(gamma_rotor)
+    if payload is not None:
+        buf[H_REF_PAYLOAD:H_REF_PAYLOAD + 37] = _reference_words(payload)
+        buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5] = _flat(payload_gamma_rotor)
+
+
+def pack_disturbance(buf: np.ndarray, *, channel: str, torque_addr: int = 0,
+                     payload_step: int = -1) -> None:
+    """Write the disturbance channel, the address of τ_d and the payload step."""
+    buf[H_CHANNEL] = CHANNEL_CODES[channel]
+    if channel != "voltage":
+        if not 0 < torque_addr < 2**53:  # held exactly by a double
+            raise ValueError(f"array address must be in (0, 2^53); got {torque_addr:#x}")
+        buf[H_TAU_ADDR] = float(torque_addr)
+    buf[H_PAYLOAD_K] = float(payload_step)
 
 
 def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq: int,
@@ -443,27 +483,49 @@ def _build_reference_kernel(jit_fn):
     tick = build_tick(jit_fn)
     views = build_views(jit_fn)
     step = build_reference_step(jit_fn)
+    step_torque = build_reference_step_torque(jit_fn)
+
+    def coefficients(buf, at):
+        return ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * at),
+                                                      (5, 5)),
+                                         buf[at + 25:at + 30], buf[at + 30:at + 35],
+                                         buf[at + 35], buf[at + 36])
+
+    coefficients = jit_fn(coefficients)
 
     def run_one(buf, sig, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        rco = ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * H_REF),
-                                                     (5, 5)),
-                                        buf[H_REF + 25:H_REF + 30], buf[H_REF + 30:H_REF + 35],
-                                        buf[H_REF + 35], buf[H_REF + 36])
         x = buf[H_X:H_X + 5]
         n_steps = int(buf[H_N])
         k = int(buf[H_K])
         stop = min(k_stop, n_steps + 1)
+        # the payload's constants from step k_p on (the engine's change_plant)
+        k_payload = int(buf[H_PAYLOAD_K])
+        after = k_payload >= 0 and k > k_payload
+        rco = coefficients(buf, H_REF_PAYLOAD if after else H_REF)
+        gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5] if after else \
+            buf[H_GAMMA_R:H_GAMMA_R + 5]
+        channel = buf[H_CHANNEL]
+        tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
+            if channel != 0.0 else sig
         while k < stop:
             v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
             if buf[H_STATUS] != STATUS_RUNNING:
                 buf[H_K] = k
                 return
             if k < n_steps:
-                step(x, v, rco)  # the engine's step, eq. (4)
+                if k == k_payload:
+                    rco = coefficients(buf, H_REF_PAYLOAD)
+                    gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5]
+                if channel == 0.0:
+                    step(x, v, rco)  # the engine's step, eq. (4)
+                elif channel == 1.0:
+                    step_torque(x, v, tau[k], 0.0, rco, gamma_r)  # link torque through C
+                else:
+                    step_torque(x, v, 0.0, tau[k], rco, gamma_r)  # rotor torque through E_R
             k += 1
         buf[H_K] = k
         if k > n_steps:
@@ -492,7 +554,7 @@ def reference_kernel():
 
 
 def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc: int,
-                   off_ctrl: int, off_userdata: int, off_nuserdata: int):
+                   off_ctrl: int, off_userdata: int, off_nuserdata: int, off_qfrc: int):
     from twin.plant.engines.mujoco import (
         PmsmCoefficients,
         StateReadout,
@@ -560,6 +622,16 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
             return
         if k < n_steps:
             ctrl[int(buf[H_ACT])] = pmsm_step(pm, qvel[ro.rotor_v], v, pco)  # engine's step(v)
+            channel = buf[H_CHANNEL]
+            if channel != 0.0:  # the engine's step_torque: τ_d in qfrc_applied
+                qfrc = numba.carray(_load_f64_ptr(d, off_qfrc), (int(buf[H_NV]),))
+                tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,))
+                if channel == 1.0:
+                    qfrc[ro.link_v] = tau[k]
+                    qfrc[ro.rotor_v] = 0.0
+                else:
+                    qfrc[ro.link_v] = 0.0
+                    qfrc[ro.rotor_v] = tau[k]
         k += 1
         buf[H_K] = k
         out[OUT_K] = k
@@ -580,4 +652,4 @@ def control_callback(layout):
     loads from the cache) on the first call for a layout.
     """
     return _build_control(jit, layout.time, layout.qpos, layout.qvel, layout.qacc, layout.ctrl,
-                          layout.userdata, layout.nuserdata)
+                          layout.userdata, layout.nuserdata, layout.qfrc_applied)

@@ -22,12 +22,12 @@ from twin.plant.disturbance import realize
 
 __all__ = [
     "ChunkFn",
-    "with_disturbance_channel",
     "ProgressFn",
     "Trajectory",
     "columns_from_array",
     "divergence_error",
     "realize_disturbance",
+    "with_disturbance_channel",
 ]
 
 
@@ -68,8 +68,8 @@ class Trajectory:
         the controller saw at its last sample (held between samples); ``x`` stays the true
         state. None with sensors off. [rad, rad/s, rad, rad/s, A]
     channel
-        Where the disturbance acted (:data:`twin.config.CHANNELS`); ``sigma`` is zero on a
-        torque channel.
+        Where the disturbance acted: one of :data:`twin.config.CHANNELS` (``sigma`` is zero
+        on a torque channel), or ``payload`` (the link's F and M g l changed).
     disturbance_torque : (n,) or None
         The torque disturbance on ``channel`` at the recorded samples; None on the voltage
         channel. [N·m]
@@ -185,11 +185,13 @@ def columns_from_array(data: np.ndarray, eps_true, r_steps, scenario, n_obs,
 
 
 def with_disturbance_channel(traj: Trajectory, dist) -> Trajectory:
-    """``traj`` with the channel and, on a torque channel, its torque at the recorded samples.
+    """``traj`` with the channel (or ``payload``) and a torque channel's recorded torque.
 
     ``dist`` is the run's :class:`twin.plant.disturbance.DisturbanceTrace`; on the voltage
     channel ``traj`` is returned unchanged (the same object).
     """
+    if dist.payload is not None:
+        return dataclasses.replace(traj, channel="payload")
     if dist.channel == "voltage":
         return traj
     idx = np.arange(traj.t.size) * traj.scenario.simulation.record_steps

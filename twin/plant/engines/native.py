@@ -6,9 +6,9 @@ holds the MuJoCo-specific parts it needs, and nothing of the controller:
 
 - :func:`native_layout`: the byte offsets, inside the ``mjData`` / ``mjModel`` structs, of the
   fields a native callback reads (``time``, ``qpos``, ``qvel``, ``qacc``, ``ctrl``,
-  ``userdata``, ``nuserdata``). They are derived from the fields' order in MuJoCo's own
-  introspection tables (``mujoco.introspect``, generated from the headers of the installed
-  build) and *verified* on the live structs against the arrays the bindings expose; any
+  ``userdata``, ``nuserdata``, ``qfrc_applied``). They are derived from the fields' order in
+  MuJoCo's own introspection tables (``mujoco.introspect``, generated from the headers of the
+  installed build) and *verified* on the live structs against the arrays the bindings expose; any
   mismatch raises, so a changed layout can never be read silently.
 - :func:`control_callback`: install a native ``mjcb_control`` for the duration of a block.
   The callback is process-global (MuJoCo calls it for every model in the process); the
@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 #: mjData pointer fields the compiled callback reads (all ``mjtNum*``).
-_DATA_POINTERS = ("qpos", "qvel", "qacc", "ctrl", "userdata")
+_DATA_POINTERS = ("qpos", "qvel", "qacc", "ctrl", "userdata", "qfrc_applied")
 # Bytes scanned after the ``warning`` field to find ``time``: the header fields between them
 # (timers, a few dozen ints) take a few hundred bytes; the struct goes on for kilobytes of
 # pointers after ``time``, so the scan never leaves it.
@@ -62,6 +62,8 @@ class NativeLayout(NamedTuple):
         Offsets in ``mjData`` (``time`` is an ``mjtNum``, the others ``mjtNum*``).
     nuserdata
         Offset of ``nuserdata`` (an ``mjtSize``, int64) in ``mjModel``.
+    qfrc_applied
+        Offset of ``qfrc_applied`` (``mjtNum*``) in ``mjData``: the torque channels.
     """
 
     time: int
@@ -71,6 +73,7 @@ class NativeLayout(NamedTuple):
     ctrl: int
     userdata: int
     nuserdata: int
+    qfrc_applied: int
 
 
 def _field_names(struct: str) -> list[tuple[str, str]]:
