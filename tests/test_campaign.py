@@ -320,8 +320,8 @@ levels = [-0.2, 0.2]
                (out / "results.csv").read_text().splitlines()[1:]]
     assert csv_ids == [r["run_id"] for r in table]
     summary = (out / "summary.md").read_text(encoding="utf-8")
-    assert "| dobc | ah | 6 |" in summary  # 3 plants x 2 seeds
-    assert "| pid | noise | 6 |" in summary
+    assert "| dobc | ah | voltage | 6 |" in summary  # 3 plants x 2 seeds
+    assert "| pid | noise | voltage | 6 |" in summary
     assert "runs: 24 (ok 24" in summary
 
 

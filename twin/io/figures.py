@@ -29,10 +29,20 @@ _STATE_LABELS = ("q = x1 [rad]", "q̇ = x2 [rad/s]", "q_m = x3 [rad]", "q̇_m = 
                  "i_q = x5 [A]")
 
 
+#: How the figures name a disturbance channel (Trajectory.channel).
+_CHANNEL_NAMES = {"voltage": "voltage σ2", "link_torque": "link torque",
+                  "rotor_torque": "rotor torque", "payload": "payload (F, M g l)"}
+
+
+def _channel(traj) -> str:
+    channel = getattr(traj, "channel", "voltage")
+    return _CHANNEL_NAMES.get(channel, channel)
+
+
 def _title(traj, what: str) -> str:
     s = traj.scenario
-    return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name}, "
-            f"controller {traj.controller}, engine {traj.engine}")
+    return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name} "
+            f"on {_channel(traj)}, controller {traj.controller}, engine {traj.engine}")
 
 
 def states_figure(traj) -> Figure:
@@ -56,12 +66,23 @@ def disturbance_figure(traj) -> Figure:
     """Disturbance σ2, its estimate σ̂2 and the estimation error (cf. Figs. 3, 8, 13)."""
     fig = Figure(figsize=(10, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(traj.t, traj.sigma, lw=1.0, label="σ2")
-    top.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", label="σ̂2")
-    top.set_ylabel("[V]")
-    top.legend(loc="upper right")
-    bottom.plot(traj.t, traj.sigma - traj.sigma_hat, lw=1.0, color="C3")
-    bottom.set_ylabel("σ2 - σ̂2 [V]")
+    torque = getattr(traj, "disturbance_torque", None)
+    if torque is not None:
+        # an unmatched torque: σ̂2 is the observer's voltage estimate, no error to σ2 exists
+        top.plot(traj.t, torque, lw=1.0, label=f"τ_d on the {_channel(traj)}")
+        top.set_ylabel("[N·m]")
+        top.legend(loc="upper right")
+        bottom.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", color="C1",
+                    label="σ̂2 (the observer's voltage estimate)")
+        bottom.set_ylabel("σ̂2 [V]")
+        bottom.legend(loc="upper right")
+    else:
+        top.plot(traj.t, traj.sigma, lw=1.0, label="σ2")
+        top.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", label="σ̂2")
+        top.set_ylabel("[V]")
+        top.legend(loc="upper right")
+        bottom.plot(traj.t, traj.sigma - traj.sigma_hat, lw=1.0, color="C3")
+        bottom.set_ylabel("σ2 - σ̂2 [V]")
     bottom.set_xlabel("t [s]")
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)

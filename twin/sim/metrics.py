@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time", "summarize"]
+__all__ = ["SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time", "sine_response",
+           "summarize", "tracking_metrics"]
 
 #: Settling band, fraction of |y_d| (the 2 % criterion).
 SETTLING_BAND = 0.02
@@ -42,6 +43,46 @@ def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else math.nan
 
 
+def _tail(t: np.ndarray) -> np.ndarray:
+    return t >= t[0] + (1.0 - TAIL_FRACTION) * (t[-1] - t[0])
+
+
+def tracking_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> dict[str, float]:
+    """Errors to the reference r(t) the controller tracks (not to y_d). [rad]
+
+    Keys: ``tracking_rms_error`` (RMS of y - r over the run), ``tail_tracking_rms_error`` and
+    ``tail_max_abs_tracking_error`` (over the last :data:`TAIL_FRACTION`). For a step r = y_d
+    these are the errors to y_d; for a ramp, a sine, a trajectory or steps they measure how
+    well the moving reference is followed.
+    """
+    e = y - r
+    tail = _tail(t)
+    return {"tracking_rms_error": _rms(e), "tail_tracking_rms_error": _rms(e[tail]),
+            "tail_max_abs_tracking_error": float(np.max(np.abs(e[tail])))}
+
+
+def sine_response(t: np.ndarray, y: np.ndarray, r: np.ndarray,
+                  frequency_hz: float) -> dict[str, float]:
+    """Amplitude ratio |Y|/|R| and phase lag of y behind a sinusoidal r, over the tail.
+
+    Both signals are fitted over the last :data:`TAIL_FRACTION` of the run by least squares to
+    c0 + c1 t + a sin(ω t) + b cos(ω t), ω = 2π f (the linear term absorbs an offset and a
+    ramp under the sine); the phasor of each is a + j b. Keys ``amplitude_ratio`` [-] and
+    ``phase_lag`` [rad] (arg R - arg Y wrapped to (-π, π]; positive: y lags r).
+    """
+    tail = _tail(t)
+    tt = t[tail]
+    w = 2.0 * math.pi * frequency_hz
+    basis = np.column_stack([np.ones_like(tt), tt - tt[0], np.sin(w * tt), np.cos(w * tt)])
+    (_, _, ay, by), *_ = np.linalg.lstsq(basis, y[tail], rcond=None)
+    (_, _, ar, br), *_ = np.linalg.lstsq(basis, r[tail], rcond=None)
+    Y, R = complex(ay, by), complex(ar, br)
+    if abs(R) == 0.0:
+        return {"amplitude_ratio": math.nan, "phase_lag": math.nan}
+    lag = math.atan2((R / Y).imag, (R / Y).real) if abs(Y) > 0.0 else math.nan
+    return {"amplitude_ratio": abs(Y) / abs(R), "phase_lag": lag}
+
+
 def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
     """Metrics of a :class:`twin.sim.trajectory.Trajectory` as a JSON-able dict.
 
@@ -50,7 +91,9 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
     ``ise``, ``itae``, ``overshoot`` [rad] (beyond y_d in the direction of travel),
     ``sigma_est_rms_error`` [V] (whole run), ``control_energy`` [V²·s] (∫u_applied²),
     and tail metrics over the last 20 %: ``tail_max_abs_error``, ``tail_sigma_rms``,
-    ``tail_sigma_est_rms_error``, ``tail_saturated_fraction``.
+    ``tail_sigma_est_rms_error``, ``tail_saturated_fraction``; the errors to the tracked
+    reference r of :func:`tracking_metrics`, and ``disturbance_channel`` (where the
+    disturbance acted: voltage, link_torque, rotor_torque or payload).
     """
     t = traj.t
     e = traj.error
@@ -79,4 +122,6 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
         "tail_sigma_rms": _rms(traj.sigma[tail]),
         "tail_sigma_est_rms_error": _rms(est_err[tail]),
         "tail_saturated_fraction": float(np.mean(sat[tail])),
+        **tracking_metrics(t, traj.y, traj.reference),
+        "disturbance_channel": getattr(traj, "channel", "voltage"),
     }

@@ -57,7 +57,8 @@ def _input_columns(run: RunSpec) -> dict[str, Any]:
     row: dict[str, Any] = {
         "run_id": run.run_id, "index": run.index, "campaign": run.campaign,
         "controller": run.controller, "disturbance": run.disturbance,
-        "disturbance_class": run.disturbance_class, "engine": run.engine, "seed": run.seed,
+        "disturbance_class": run.disturbance_class, "disturbance_channel": run.channel,
+        "engine": run.engine, "seed": run.seed,
         "error_set": run.error_set.label,
     }
     for p in PERTURBABLE:

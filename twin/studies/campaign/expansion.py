@@ -98,18 +98,41 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     g = gains_to_dict(gains)
     g.pop("name")
     g.pop("info")
+    # labels (scenario and disturbance names) do not change results
+    design_record = _canonical(dataclasses.replace(
+        design, name="-", description="",
+        disturbance=dataclasses.replace(design.disturbance, name="-")))
+    if design_record["disturbance"].get("channel") == "voltage":
+        # the default channel is left out, so ids of runs from before channels existed stay
+        del design_record["disturbance"]["channel"]
     payload = {
         "format": RUN_ID_FORMAT,
         "controller": controller,
-        # labels (scenario and disturbance names) do not change results
-        "design": _canonical(dataclasses.replace(
-            design, name="-", description="",
-            disturbance=dataclasses.replace(design.disturbance, name="-"))),
+        "design": design_record,
         "errors": sorted([p, d] for p, d in errors.errors if d != 0.0),
         "gains": _canonical(g),
     }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:RUN_ID_LENGTH]
+
+
+def _on_channels(spec: CampaignSpec) -> list[tuple[str, str, Any, str]]:
+    """(label, class, params, channel) of every disturbance on the campaign's channels.
+
+    Without ``channels`` each disturbance keeps its own; with them a disturbance that has a
+    channel runs on each (labelled ``<label>@<channel>`` unless on its own), one without
+    (payload, none) once. A payload's channel is ``payload``.
+    """
+    out = []
+    for dlabel, dclass, dparams in spec.disturbances:
+        own = "payload" if dclass == "payload" else getattr(dparams, "channel", "voltage")
+        if not spec.channels or not hasattr(dparams, "channel"):
+            out.append((dlabel, dclass, dparams, own))
+            continue
+        for ch in spec.channels:
+            label = dlabel if ch == own else f"{dlabel}@{ch}"
+            out.append((label, dclass, dataclasses.replace(dparams, channel=ch), ch))
+    return out
 
 
 def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
@@ -129,7 +152,7 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
             plant, rejection = perturbed_plant(base.plant, es), None
         except ParameterError as e:
             plant, rejection = None, f"perturbed plant rejected: {e}"
-        for dlabel, dclass, dparams in spec.disturbances:
+        for dlabel, dclass, dparams, channel in _on_channels(spec):
             for controller in spec.controllers:
                 for engine in spec.engines:
                     for seed in spec.seeds:
@@ -142,7 +165,8 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
                             campaign=spec.name, controller=controller, disturbance=dlabel,
                             disturbance_class=dclass, engine=engine, seed=seed,
                             error_set=es, design=design, plant=plant, rejection=rejection,
-                            gains=spec.gains, success_band=spec.success_band))
+                            gains=spec.gains, success_band=spec.success_band,
+                            channel=channel))
     if spec.sample is not None and spec.sample < len(runs):
         rng = np.random.default_rng(sample_seq)
         keep = np.sort(rng.choice(len(runs), size=spec.sample, replace=False))

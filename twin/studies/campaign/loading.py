@@ -140,7 +140,9 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     :func:`twin.control.gains.resolve_gains` or a .json path; the ``gains`` argument overrides it;
     re-verified on the base plant by :func:`twin.control.integrity.load_checked_gains`, which
     ``unverified`` relaxes);
-    ``controllers``; ``engines`` [reference]; ``seeds`` [[0]]; ``seed`` [0]; ``sample``;
+    ``controllers``; ``engines`` [reference]; ``seeds`` [[0]]; ``channels`` [each
+    disturbance's own: the disturbance channels every disturbance runs on]; ``seed`` [0];
+    ``sample``;
     ``success_band`` [0.01]; ``batch_size`` [8]; tables ``[simulation]`` (overrides of the
     base scenario's simulation, except engine and seed), ``[disturbances.<label>]`` (``kind``
     and that kind's fields, as in a scenario's ``[disturbance]``), ``[parameter_errors]``
@@ -171,6 +173,8 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     engines = tuple(_str("engines[]", e) for e in _list(
         "engines", top.optional("engines", ["reference"])))
     seeds = tuple(_int("seeds[]", s, 0) for s in _list("seeds", top.optional("seeds", [0])))
+    channels = tuple(_str("channels[]", c) for c in _list(
+        "channels", top.optional("channels", [])))
     seed = _int("seed", top.optional("seed", 0), 0)
     sample = top.optional("sample")
     sample = None if sample is None else _int("sample", sample, 1)
@@ -212,12 +216,13 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     spec = CampaignSpec(
         name=name, description=description, base=base, gains=resolved,
         controllers=controllers, disturbances=tuple(disturbances), engines=engines,
-        seeds=seeds, errors=errors, seed=seed, sample=sample, success_band=success_band,
+        seeds=seeds, channels=channels, errors=errors, seed=seed, sample=sample, success_band=success_band,
         min_success_rate=tuple(min_success), batch_size=batch_size, source=label,
     )
     # the size is counted before the expansion allocates (random = 1000000 must not allocate)
     n_sets = int(errors.nominal) + len(errors.parameters) * len(errors.levels) + errors.random
-    n_runs = n_sets * len(disturbances) * len(controllers) * len(engines) * len(seeds)
+    n_runs = n_sets * len(disturbances) * max(1, len(channels)) * len(controllers) \
+        * len(engines) * len(seeds)
     if n_runs > limits.campaign_runs:
         raise ConfigError(f"the campaign must have at most {limits.campaign_runs} runs before "
                           f"sampling (raise the cap with --max-runs); got {n_runs} = {n_sets} "

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from twin.config import (
+    CHANNELS,
     ENGINES,
     DisturbanceParams,
     PlantParams,
@@ -98,6 +99,8 @@ METRICS = (
     ("control_energy", "∫sat(u + σ2)² dt [V²·s]"),
     ("sigma_est_rms_error", "RMS(σ2 - σ̂2) [V] (σ̂2 = 0 without an observer)"),
     ("tail_sigma_est_rms_error", "RMS(σ2 - σ̂2) over the last 20 % [V]"),
+    ("tracking_rms_error", "RMS(y - r) to the tracked reference r [rad]"),
+    ("tail_max_abs_tracking_error", "max |y - r| over the last 20 % [rad]"),
 )
 
 #: Columns of a result row, in order: (name, type, meaning). ``wall_time_s`` is the only
@@ -108,7 +111,10 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("campaign", "str", "campaign name"),
     ("controller", "str", "one of twin.control.baselines.BASELINES"),
     ("disturbance", "str", "disturbance label of the campaign"),
-    ("disturbance_class", "str", "its kind: ah, itw, wn, step, sine, triangle, noise, none"),
+    ("disturbance_class", "str", "its kind: ah, itw, wn, step, sine, triangle, noise, csv, "
+                                 "payload, none"),
+    ("disturbance_channel", "str", "where it acts: voltage, link_torque, rotor_torque, or "
+                                   "payload (F and M g l)"),
     ("engine", "str", "physics engine"),
     ("seed", "int", "simulation seed (noise realisation)"),
     ("error_set", "str", "label of the parameter errors"),
@@ -239,6 +245,10 @@ class CampaignSpec:
         Engine names.
     seeds
         Simulation seeds (realisations of noise disturbances).
+    channels
+        Disturbance channels (:data:`twin.config.CHANNELS`) every disturbance is applied on;
+        empty: each disturbance on its own ``channel``. Kinds without a channel (payload,
+        none) run once.
     errors
         Parameter errors of the simulated plant.
     seed
@@ -263,6 +273,7 @@ class CampaignSpec:
     disturbances: tuple[tuple[str, str, DisturbanceParams], ...]
     engines: tuple[str, ...] = ("reference",)
     seeds: tuple[int, ...] = (0,)
+    channels: tuple[str, ...] = ()
     errors: ParameterErrors = field(default_factory=ParameterErrors)
     seed: int = 0
     sample: int | None = None
@@ -278,6 +289,11 @@ class CampaignSpec:
         for e in self.engines:
             if e not in ENGINES:
                 raise ConfigError(f"engines must be among {', '.join(ENGINES)}; got {e!r}")
+        for c in self.channels:
+            if c not in CHANNELS:
+                raise ConfigError(f"channels must be among {', '.join(CHANNELS)}; got {c!r}")
+        if len(set(self.channels)) != len(self.channels):
+            raise ConfigError(f"channels must not repeat a value; got {list(self.channels)}")
         for axis in ("controllers", "disturbances", "engines", "seeds"):
             if not getattr(self, axis):
                 raise ConfigError(f"{axis} must not be empty; got []")
@@ -317,6 +333,8 @@ class RunSpec:
         Campaign name.
     controller, disturbance, disturbance_class, engine, seed
         The grid coordinates.
+    channel
+        Where the disturbance acts (``payload`` for a payload).
     error_set
         Parameter errors of the simulated plant.
     design
@@ -346,6 +364,7 @@ class RunSpec:
     rejection: str | None = None
     gains: Gains
     success_band: float = DEFAULT_SUCCESS_BAND
+    channel: str = "voltage"
 
     @property
     def simulated(self) -> Scenario:

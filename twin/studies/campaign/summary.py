@@ -51,12 +51,14 @@ SUMMARY_METRICS = (
     ("control_energy", "energy [V²·s]"),
     ("sigma_est_rms_error", "σ est. RMS err. [V]"),
     ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
+    ("tracking_rms_error", "RMS(y - r) [rad]"),
 )
 
 
 def _median(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
     """Median over finished runs; a settling time of None (never settled) counts as +inf."""
-    values = [r[column] for r in rows if r["status"] == STATUS_OK]
+    # .get: rows of part files written before a metric existed have no such column
+    values = [r.get(column) for r in rows if r["status"] == STATUS_OK]
     if column == "settling_time":
         values = [math.inf if v is None else v for v in values]
     values = [v for v in values if v is not None]
@@ -72,7 +74,7 @@ def summary_table(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> list[
     """
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
     for r in rows:
-        groups.setdefault(tuple(r[c] for c in by), []).append(r)
+        groups.setdefault(tuple(r.get(c) for c in by), []).append(r)
     table = []
     for key, group in groups.items():
         n = len(group)
@@ -162,8 +164,8 @@ def _markdown(header: Sequence[str], body: Iterable[Sequence[Any]], *, keys: int
 
 
 def render_summary(result: CampaignResult) -> str:
-    """The campaign summary as markdown: counts, per controller × disturbance class, per
-    controller, and success rate against the parameter error."""
+    """The campaign summary as markdown: counts, per controller × disturbance class ×
+    channel, per controller, and success rate against the parameter error."""
     spec, rows = result.spec, result.rows
     status = {s: sum(r["status"] == s for r in rows)
               for s in (STATUS_OK, STATUS_DIVERGED, STATUS_REJECTED, STATUS_FAILED)}
@@ -202,7 +204,7 @@ def render_summary(result: CampaignResult) -> str:
             yield [*(e[k] for k in keys), e["runs"], f"{100 * e['success_rate']:.0f} %",
                    e["diverged"] + e["failed"], *(e[c] for c, _ in SUMMARY_METRICS)]
 
-    by_class = summary_table(rows, ("controller", "disturbance_class"))
+    by_class = summary_table(rows, ("controller", "disturbance_class", "disturbance_channel"))
     by_ctl = summary_table(rows, ("controller",))
     labels, counts = success_by_error(rows)
     err_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in counts[c])]
@@ -212,11 +214,12 @@ def render_summary(result: CampaignResult) -> str:
                 for c, cells in grid.items()]
     return "\n".join([
         *head,
-        "## Per controller × disturbance class",
+        "## Per controller × disturbance class × channel",
         "",
-        _markdown(["controller", "disturbance", "runs", "success", "diverged/failed",
-                   *metric_headers], body(by_class, ("controller", "disturbance_class")),
-                  keys=2),
+        _markdown(["controller", "disturbance", "channel", "runs", "success",
+                   "diverged/failed", *metric_headers],
+                  body(by_class, ("controller", "disturbance_class", "disturbance_channel")),
+                  keys=3),
         "",
         "## Per controller",
         "",
