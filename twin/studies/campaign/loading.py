@@ -217,7 +217,8 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
         name=name, description=description, base=base, gains=resolved,
         controllers=controllers, disturbances=tuple(disturbances), engines=engines,
         seeds=seeds, channels=channels, errors=errors, seed=seed, sample=sample,
-        success_band=success_band, min_success_rate=tuple(min_success), batch_size=batch_size, source=label,
+        success_band=success_band, min_success_rate=tuple(min_success),
+        batch_size=batch_size, source=label,
     )
     # the size is counted before the expansion allocates (random = 1000000 must not allocate)
     n_sets = int(errors.nominal) + len(errors.parameters) * len(errors.levels) + errors.random
