@@ -69,7 +69,7 @@ def disturbance_figure(traj) -> Figure:
     torque = getattr(traj, "disturbance_torque", None)
     if torque is not None:
         # an unmatched torque: σ̂2 is the observer's voltage estimate, no error to σ2 exists
-        top.plot(traj.t, torque, lw=1.0, label=f"τ_d on the {_channel(traj)}")
+        top.plot(traj.t, torque, lw=1.0, label=f"τ_d ({_channel(traj)})")
         top.set_ylabel("[N·m]")
         top.legend(loc="upper right")
         bottom.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", color="C1",
