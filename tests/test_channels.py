@@ -289,3 +289,33 @@ def test_csv_signal_missing_file_is_one_line(tmp_path):
     with pytest.raises(ConfigError, match="signal file"):
         read_disturbance(_Table({"kind": "csv", "path": str(tmp_path / "nope.csv")},
                                 "disturbance", "<test>"))
+
+
+# ----------------------------------------------------------------------------------------
+# command line
+# ----------------------------------------------------------------------------------------
+def test_cli_channel_option_moves_the_disturbance_and_writes_its_torque(tmp_path):
+    import json
+
+    from twin.cli import main
+
+    assert main(["simulate", "--disturbance", "step", "--channel", "link_torque",
+                 "--gains", "default-ah", "--duration", "1.5", "--quiet", "--out",
+                 str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["disturbance_channel"] == "link_torque"
+    data = np.load(tmp_path / "trajectory.npz")
+    assert np.all(data["sigma"] == 0.0)
+    # the default step: 0.5 (now N·m) from 1 s on
+    assert data["disturbance_torque"][-1] == 0.5
+    assert (tmp_path / "disturbance.png").stat().st_size > 0
+
+
+def test_cli_channel_of_a_payload_is_refused(tmp_path, capsys):
+    from twin.cli import main
+
+    assert main(["simulate", "--disturbance", "payload", "--channel", "link_torque",
+                 "--quiet", "--no-plots", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["twin: error: --channel must be given a disturbance that has one; got "
+                   "disturbance.kind 'payload'"]

@@ -66,8 +66,11 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--disturbance",
                    help="ah (attenuated harmonic), itw (irregular triangular wave), wn (the "
                         "paper's 'white noise': a decaying ~0.2 Hz oscillation), none, "
-                        "step, sine, triangle, noise (signals use the "
-                        "defaults of twin.config.default_disturbance)")
+                        "step, sine, triangle, noise, payload (signals use the "
+                        "defaults of twin.config.default_disturbance; csv needs --config)")
+    g.add_argument("--channel", choices=("voltage", "link_torque", "rotor_torque"),
+                   help="where the disturbance acts: the input voltage σ2 (the paper's), or "
+                        "a torque on the link or the rotor [N·m] (docs/disturbances.md)")
     g.add_argument("--gains",
                    help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")
     g.add_argument("--unverified", action="store_true",
@@ -144,6 +147,12 @@ def scenario_from_args(args: argparse.Namespace):
                 and old in PAPER_PRESETS:
             controller = dataclasses.replace(controller, gains=f"{controller.gains}-{old}")
         s = dataclasses.replace(s, disturbance=new)
+    if getattr(args, "channel", None) is not None:
+        if not hasattr(s.disturbance, "channel"):
+            raise ConfigError(f"--channel must be given a disturbance that has one; got "
+                              f"disturbance.kind {s.disturbance.kind!r}")
+        s = dataclasses.replace(s, disturbance=dataclasses.replace(s.disturbance,
+                                                                   channel=args.channel))
     if args.gains is not None:
         controller = dataclasses.replace(controller, gains=args.gains)
     if args.observer is not None:
