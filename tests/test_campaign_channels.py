@@ -88,3 +88,23 @@ def test_shipped_unmatched_campaign_covers_every_controller_and_channel():
     assert {r.controller for r in runs} == {"dobc", "k-only", "lqr", "pid", "adrc"}
     assert {r.channel for r in runs} == {"voltage", "link_torque", "rotor_torque", "payload"}
     assert len(runs) == 30
+
+
+def test_references_axis_repeats_every_run_per_reference(tmp_path):
+    spec = load_campaign(_write(tmp_path, '[disturbances.none]\nkind = "none"\n'
+                                          '[references.slow]\nramp_rate = 0.5\n'
+                                          '[references.step]\nramp_rate = 0.0\n'))
+    runs = expand(spec)
+    assert [(r.reference, r.reference_kind) for r in runs] == [("slow", "ramp"),
+                                                               ("step", "step")]
+    # keys not given keep the base scenario's reference
+    assert runs[0].design.reference.y_d == spec.base.reference.y_d
+    assert runs[0].design.reference.ramp_rate == 0.5
+
+
+def test_reference_axis_refuses_unknown_keys(tmp_path):
+    from twin.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"references\.r\.speed is not a known field"):
+        load_campaign(_write(tmp_path, '[disturbances.none]\nkind = "none"\n'
+                                       '[references.r]\nspeed = 1.0\n'))

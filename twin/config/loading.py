@@ -38,6 +38,7 @@ __all__ = [
     "available_scenarios",
     "load_scenario",
     "read_disturbance",
+    "read_reference_over",
     "read_table",
     "scenario_from_mapping",
 ]
@@ -210,6 +211,18 @@ def _read_csv_signal(t: _Table) -> CsvSignalParams:
     cols = read_signal_csv(resolve_relative(path, t.label), required=("t", "value"),
                            units={"value": "V or N·m"})
     return CsvSignalParams(**values, t=cols["t"], value=cols["value"])
+
+
+def read_reference_over(base: Any, t: _Table) -> Any:
+    """A ``[reference]``-like table read over ``base`` (a ReferenceParams): keys not given
+    keep ``base``'s values (a campaign's ``[references.<label>]``)."""
+    cls = type(base)
+    given = dict(t.data)
+    for s in field_specs(cls):
+        if s.toml != "absent" and s.key not in given:
+            given[s.key] = getattr(base, s.name)
+    merged = _Table(given, t.path, t.label)
+    return read_table(cls, merged)
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, label: str = "<mapping>") -> Scenario:

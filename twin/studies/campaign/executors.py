@@ -58,6 +58,7 @@ def _input_columns(run: RunSpec) -> dict[str, Any]:
         "run_id": run.run_id, "index": run.index, "campaign": run.campaign,
         "controller": run.controller, "disturbance": run.disturbance,
         "disturbance_class": run.disturbance_class, "disturbance_channel": run.channel,
+        "reference": run.reference, "reference_kind": run.reference_kind,
         "engine": run.engine, "seed": run.seed,
         "error_set": run.error_set.label,
     }
@@ -102,7 +103,11 @@ def execute_run(run: RunSpec) -> dict[str, Any]:
         row["x2_ratio"] = m["max_abs_x2"] / x2d
         row["simulated_s"] = traj.duration
         band = run.success_band * abs(run.design.reference.y_d)
-        row["success"] = bool(m["tail_max_abs_error"] <= band and m["max_abs_x2"] <= x2d)
+        # a moving reference (sine, trajectory, steps) is judged by the error to r; a step or
+        # a ramp (at y_d over the tail) by the error to y_d, as before
+        tail = m["tail_max_abs_error"] if run.reference_kind in ("step", "ramp") else \
+            m["tail_max_abs_tracking_error"]
+        row["success"] = bool(tail <= band and m["max_abs_x2"] <= x2d)
     row["wall_time_s"] = time.perf_counter() - start
     return row
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -116,6 +117,14 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:RUN_ID_LENGTH]
 
 
+def reference_kind(ref: Any) -> str:
+    """The kind of a reference: its ``kind``, or step / ramp by ``ramp_rate``."""
+    kind = getattr(ref, "kind", None)
+    if kind is not None:
+        return kind
+    return "ramp" if ref.ramp_rate > 0.0 else "step"
+
+
 def _on_channels(spec: CampaignSpec) -> list[tuple[str, str, Any, str]]:
     """(label, class, params, channel) of every disturbance on the campaign's channels.
 
@@ -136,7 +145,8 @@ def _on_channels(spec: CampaignSpec) -> list[tuple[str, str, Any, str]]:
 
 
 def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
-    """All runs of ``spec`` in campaign order (see :class:`CampaignSpec`).
+    """All runs of ``spec`` in campaign order (see :class:`CampaignSpec`; the references
+    axis nests inside the disturbances).
 
     Raises
     ------
@@ -152,21 +162,20 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
             plant, rejection = perturbed_plant(base.plant, es), None
         except ParameterError as e:
             plant, rejection = None, f"perturbed plant rejected: {e}"
-        for dlabel, dclass, dparams, channel in _on_channels(spec):
-            for controller in spec.controllers:
-                for engine in spec.engines:
-                    for seed in spec.seeds:
-                        design = dataclasses.replace(
-                            base, disturbance=dparams,
-                            simulation=dataclasses.replace(base.simulation, engine=engine,
-                                                           seed=seed))
-                        runs.append(RunSpec(
-                            run_id=run_id(controller, design, es, spec.gains), index=0,
-                            campaign=spec.name, controller=controller, disturbance=dlabel,
-                            disturbance_class=dclass, engine=engine, seed=seed,
-                            error_set=es, design=design, plant=plant, rejection=rejection,
-                            gains=spec.gains, success_band=spec.success_band,
-                            channel=channel))
+        references = spec.references or (("base", base.reference),)
+        for (dlabel, dclass, dparams, channel), (rlabel, ref), controller, engine, seed in \
+                itertools.product(_on_channels(spec), references, spec.controllers,
+                                  spec.engines, spec.seeds):
+            design = dataclasses.replace(
+                base, disturbance=dparams, reference=ref,
+                simulation=dataclasses.replace(base.simulation, engine=engine, seed=seed))
+            runs.append(RunSpec(
+                run_id=run_id(controller, design, es, spec.gains), index=0,
+                campaign=spec.name, controller=controller, disturbance=dlabel,
+                disturbance_class=dclass, engine=engine, seed=seed,
+                error_set=es, design=design, plant=plant, rejection=rejection,
+                gains=spec.gains, success_band=spec.success_band,
+                channel=channel, reference=rlabel, reference_kind=reference_kind(ref)))
     if spec.sample is not None and spec.sample < len(runs):
         rng = np.random.default_rng(sample_seq)
         keep = np.sort(rng.choice(len(runs), size=spec.sample, replace=False))

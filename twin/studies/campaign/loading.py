@@ -19,7 +19,7 @@ from twin.config import (
     load_scenario,
 )
 from twin.config.limits import DEFAULT_LIMITS, Limits, read_config_text
-from twin.config.loading import _Table, read_disturbance
+from twin.config.loading import _Table, read_disturbance, read_reference_over
 from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError
 from twin.studies.campaign.expansion import expand
@@ -142,7 +142,8 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     ``unverified`` relaxes);
     ``controllers``; ``engines`` [reference]; ``seeds`` [[0]]; ``channels`` [each
     disturbance's own: the disturbance channels every disturbance runs on]; ``seed`` [0];
-    ``sample``;
+    ``sample``; ``[references.<label>]`` (keys of a scenario's ``[reference]`` over the base
+    scenario's reference; every run is repeated per reference);
     ``success_band`` [0.01]; ``batch_size`` [8]; tables ``[simulation]`` (overrides of the
     base scenario's simulation, except engine and seed), ``[disturbances.<label>]`` (``kind``
     and that kind's fields, as in a scenario's ``[disturbance]``), ``[parameter_errors]``
@@ -198,6 +199,17 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
         raise ConfigError(f"disturbances must define at least one [disturbances.<label>] "
                           f"table; got none in {label}")
 
+    references = []
+    if "references" in top.data:
+        rt = top.table("references")
+        for rlabel in rt.data:
+            sub = _Table(rt.optional(rlabel), f"references.{rlabel}", label)
+            references.append((rlabel, read_reference_over(base.reference, sub)))
+        rt.finish()
+        if not references:
+            raise ConfigError(f"references must define at least one [references.<label>] "
+                              f"table when given; got none in {label}")
+
     errors = ParameterErrors(nominal=True)
     if "parameter_errors" in top.data:
         errors = _errors_from(top.table("parameter_errors"))
@@ -216,14 +228,15 @@ def load_campaign(source: str | Path, *, gains: str | None = None,
     spec = CampaignSpec(
         name=name, description=description, base=base, gains=resolved,
         controllers=controllers, disturbances=tuple(disturbances), engines=engines,
-        seeds=seeds, channels=channels, errors=errors, seed=seed, sample=sample,
+        seeds=seeds, channels=channels, references=tuple(references), errors=errors,
+        seed=seed, sample=sample,
         success_band=success_band, min_success_rate=tuple(min_success),
         batch_size=batch_size, source=label,
     )
     # the size is counted before the expansion allocates (random = 1000000 must not allocate)
     n_sets = int(errors.nominal) + len(errors.parameters) * len(errors.levels) + errors.random
-    n_runs = n_sets * len(disturbances) * max(1, len(channels)) * len(controllers) \
-        * len(engines) * len(seeds)
+    n_runs = n_sets * len(disturbances) * max(1, len(channels)) * max(1, len(references)) \
+        * len(controllers) * len(engines) * len(seeds)
     if n_runs > limits.campaign_runs:
         raise ConfigError(f"the campaign must have at most {limits.campaign_runs} runs before "
                           f"sampling (raise the cap with --max-runs); got {n_runs} = {n_sets} "

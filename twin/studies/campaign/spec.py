@@ -16,6 +16,7 @@ from twin.config import (
     ENGINES,
     DisturbanceParams,
     PlantParams,
+    ReferenceParams,
     Scenario,
 )
 from twin.control.baselines import BASELINES
@@ -115,6 +116,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
                                  "payload, none"),
     ("disturbance_channel", "str", "where it acts: voltage, link_torque, rotor_torque, or "
                                    "payload (F and M g l)"),
+    ("reference", "str", "reference label of the campaign (base: the scenario's)"),
+    ("reference_kind", "str", "its kind: step, ramp, sine, trajectory, multi_step, ..."),
     ("engine", "str", "physics engine"),
     ("seed", "int", "simulation seed (noise realisation)"),
     ("error_set", "str", "label of the parameter errors"),
@@ -249,6 +252,9 @@ class CampaignSpec:
         Disturbance channels (:data:`twin.config.CHANNELS`) every disturbance is applied on;
         empty: each disturbance on its own ``channel``. Kinds without a channel (payload,
         none) run once.
+    references
+        (label, reference) pairs every run is repeated with; empty: the base scenario's
+        reference only (label ``base``).
     errors
         Parameter errors of the simulated plant.
     seed
@@ -274,6 +280,7 @@ class CampaignSpec:
     engines: tuple[str, ...] = ("reference",)
     seeds: tuple[int, ...] = (0,)
     channels: tuple[str, ...] = ()
+    references: tuple[tuple[str, ReferenceParams], ...] = ()
     errors: ParameterErrors = field(default_factory=ParameterErrors)
     seed: int = 0
     sample: int | None = None
@@ -300,6 +307,9 @@ class CampaignSpec:
         labels = [d[0] for d in self.disturbances]
         if len(set(labels)) != len(labels):
             raise ConfigError(f"disturbances must have distinct labels; got {labels}")
+        rlabels = [r[0] for r in self.references]
+        if len(set(rlabels)) != len(rlabels):
+            raise ConfigError(f"references must have distinct labels; got {rlabels}")
         for axis in ("controllers", "engines", "seeds"):
             values = getattr(self, axis)
             if len(set(values)) != len(values):
@@ -335,6 +345,8 @@ class RunSpec:
         The grid coordinates.
     channel
         Where the disturbance acts (``payload`` for a payload).
+    reference, reference_kind
+        Label of the reference axis (``base`` without one) and the reference's kind.
     error_set
         Parameter errors of the simulated plant.
     design
@@ -365,6 +377,8 @@ class RunSpec:
     gains: Gains
     success_band: float = DEFAULT_SUCCESS_BAND
     channel: str = "voltage"
+    reference: str = "base"
+    reference_kind: str = "step"
 
     @property
     def simulated(self) -> Scenario:

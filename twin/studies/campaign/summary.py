@@ -180,7 +180,11 @@ def render_summary(result: CampaignResult) -> str:
         f"executed now {result.executed}, resumed {len(rows) - result.executed}",
         f"- controllers: {', '.join(spec.controllers)}; gains `{spec.gains.name}` "
         f"(designed for the nominal plant)",
-        "- disturbances: " + ", ".join(f"{lab} ({cls})" for lab, cls, _ in spec.disturbances),
+        "- disturbances: " + ", ".join(f"{lab} ({cls})" for lab, cls, _ in spec.disturbances)
+        + (f"; on channels {', '.join(spec.channels)}" if spec.channels else ""),
+        *(["- references: " + ", ".join(f"{lab} ({getattr(ref, 'kind', '-')})"
+                                          for lab, ref in spec.references)]
+          if spec.references else []),
         f"- plants: {len(error_labels)} parameter-error "
         f"set{'' if len(error_labels) == 1 else 's'} ({', '.join(error_labels[:6])}"
         f"{', …' if len(error_labels) > 6 else ''}); perturbed: "
@@ -206,6 +210,15 @@ def render_summary(result: CampaignResult) -> str:
 
     by_class = summary_table(rows, ("controller", "disturbance_class", "disturbance_channel"))
     by_ctl = summary_table(rows, ("controller",))
+    by_ref = summary_table(rows, ("controller", "reference", "reference_kind"))
+    ref_section = [] if all(r.get("reference", "base") == "base" for r in rows) else [
+        "## Per controller × reference",
+        "",
+        _markdown(["controller", "reference", "kind", "runs", "success", "diverged/failed",
+                   *metric_headers],
+                  body(by_ref, ("controller", "reference", "reference_kind")), keys=3),
+        "",
+    ]
     labels, counts = success_by_error(rows)
     err_rows = [[c, *(f"{100 * s / n:.0f} % ({n})" if n else "–" for s, n in counts[c])]
                 for c in counts]
@@ -221,6 +234,7 @@ def render_summary(result: CampaignResult) -> str:
                   body(by_class, ("controller", "disturbance_class", "disturbance_channel")),
                   keys=3),
         "",
+        *ref_section,
         "## Per controller",
         "",
         _markdown(["controller", "runs", "success", "diverged/failed", *metric_headers],
