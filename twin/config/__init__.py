@@ -14,6 +14,7 @@ modules (``from twin.config import load_scenario, PlantParams``). Layer 1: it ma
 from twin.config.control import (
     ALEPH_SIGNS,
     OBSERVER_VARIANTS,
+    REFERENCE_KINDS,
     ControllerParams,
     ObserverParams,
     ReferenceParams,
@@ -55,6 +56,7 @@ __all__ = [
     "OBSERVER_VARIANTS",
     "PAPER_PRESETS",
     "PLANT_VARIANTS",
+    "REFERENCE_KINDS",
     "SET_CONDITIONS",
     "SOLVERS",
     "SOLVER_SCALINGS",

@@ -18,6 +18,7 @@ from twin.config.schema import finite, nonnegative, positive, schema_dataclass, 
 __all__ = [
     "ALEPH_SIGNS",
     "OBSERVER_VARIANTS",
+    "REFERENCE_KINDS",
     "ControllerParams",
     "ObserverParams",
     "ReferenceParams",
@@ -25,8 +26,10 @@ __all__ = [
 
 ObserverVariant = Literal["printed", "saturation-aware"]
 AlephSign = Literal["printed", "consistent"]
+ReferenceKind = Literal["step", "ramp"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
+REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
 
 
 # ----------------------------------------------------------------------------------------
@@ -73,7 +76,11 @@ class ControllerParams:
 
 @schema_dataclass("reference")
 class ReferenceParams:
-    """Tracking target y_d and angular-velocity bound x_2d (Sec. V: 25 and 30)."""
+    """Tracking target y_d, velocity bound x_2d (Sec. V: 25 and 30) and the reference kind.
+
+    The controller tracks a reference sampled before the run
+    (:func:`twin.control.reference.sample_reference`).
+    """
 
     y_d: Annotated[float, finite("rad", "Desired link angle.")] = 25.0
     x2d: Annotated[float, positive("rad/s", "Bound on |x2| = |q̇| the design should respect.")] \
@@ -82,3 +89,7 @@ class ReferenceParams:
         "rad/s", "0: the reference is the step y_d, as printed; > 0: the controller tracks a "
                  "ramp from the initial link angle to y_d at this rate (departure; it must "
                  "stay below the no-load speed u_max/(l_p ψ) = 2.06 rad/s).")] = 1.0
+    kind: Annotated[ReferenceKind, spec(
+        description="step: r = y_d from t = 0, as printed in (6); ramp: r ramps from the "
+                    "initial link angle to y_d at ramp_rate (departure, errata E22; ramp_rate "
+                    "0 is the step).", toml="optional")] = "ramp"

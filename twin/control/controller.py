@@ -8,14 +8,15 @@ At each sample t_k = k·T the controller measures x_k, advances ∫e (trapezoid)
 
     u_k = K (χ̄_k - χ̄_ref) - σ̂2_k,    σ̂2 = M2 ε̂,                        eq. (10)
 
-held until the next sample; χ̄_ref = 0 for the printed ``raw`` coordinates and
-[r, 0, r, 0, 0, 0] for ``error`` coordinates (see :data:`twin.control.gains.COORDINATES`). The plant
+held until the next sample, plus the reference's feedforward v_ff (0 for step and ramp);
+χ̄_ref = 0 for the printed ``raw`` coordinates and [x_ref, 0] for ``error`` coordinates (see
+:data:`twin.control.gains.COORDINATES`), where x_ref is the reference's state row. The plant
 receives sat(u + σ2) (saturation in :func:`twin.plant.model.saturate`).
 
-The reference r(t) is y_d as printed (a step), or, when ``reference.ramp_rate`` > 0, a ramp
-from the link angle at the first sample to y_d at that rate (a documented departure: it keeps
-the loop out of long saturated transients in which ∫e winds up; errata E22).
-∫e integrates e = y - r.
+The reference is sampled before the run (:mod:`twin.control.reference`): a table whose row j
+holds r, ṙ, r̈, x_ref and v_ff at sample j (held after its last row). As printed it is the
+step r = y_d with x_ref = [y_d, 0, y_d, 0, 0]; ``reference.kind`` selects documented
+departures (a ramp, errata E22). ∫e integrates e = y - r.
 
 Like the observer, the sample function is written once in a restricted style and built
 either as plain Python (the oracle) or compiled (:func:`build_dobc_sample`).
@@ -32,6 +33,14 @@ import numpy as np
 from twin.config import ObserverParams, ReferenceParams
 from twin.control.gains import Gains
 from twin.control.observer import build_observer_step
+from twin.control.reference import (
+    REF_FF,
+    REF_R,
+    REF_STATE,
+    SampledReference,
+    ramp_reference,
+    reference_value,
+)
 from twin.plant.disturbance import ACTIVATION_CODES
 from twin.plant.model import Plant, extended_system
 
@@ -43,6 +52,7 @@ __all__ = [
     "build_dobc_sample",
     "dobc_coefficients",
     "dobc_sample",
+    "reference_value",
 ]
 
 # Layout of the controller's scalar memory ``mem``.
@@ -54,23 +64,9 @@ MEM_U = 4  # u at the last sample [V]
 MEM_SIGMA_HAT = 5  # σ̂2 at the last sample [V]
 MEM_STARTED = 6  # 0 before the first sample, 1 after
 MEM_R = 7  # reference r at the last sample [rad]
-MEM_R0 = 8  # start of the reference ramp: x1 at the first sample [rad]
+MEM_R0 = 8  # unused (was the ramp's start before the reference was sampled); kept in place
 MEM_K = 9  # samples taken so far
 MEM_SIZE = 10
-
-
-def reference_value(t: float, start: float, target: float, rate: float) -> float:
-    """Reference r(t): ``target`` for ``rate`` <= 0, else a ramp from ``start`` at ``rate``.
-
-    The ramp moves towards ``target`` at ``rate`` [rad/s] and stays there once reached.
-    """
-    if rate <= 0.0:
-        return target
-    distance = target - start
-    travelled = rate * t
-    if travelled >= abs(distance):
-        return target
-    return start + math.copysign(travelled, distance)
 
 
 class DobcCoefficients(NamedTuple):
@@ -83,7 +79,8 @@ class DobcCoefficients(NamedTuple):
     K : (6,)
         [K_P, K_I].
     chi_ref : (6,)
-        Multipliers of r in χ̄_ref: zeros (raw) or [1, 0, 1, 0, 0, 0] (error coordinates).
+        Mask of the reference in χ̄_ref = mask ⊙ [x_ref, 0]: zeros (raw) or
+        [1, 1, 1, 1, 1, 0] (error coordinates).
     M2 : (n,)
     Fo : (n, n)
         M1 + L B* M2.
@@ -110,9 +107,10 @@ class DobcCoefficients(NamedTuple):
     T
         Control period. [s]
     y_d
-        Target of the reference. [rad]
+        Target of the reference (read only by the table-less fallback of
+        :class:`DobcController`). [rad]
     ramp_rate
-        Rate of the reference ramp; 0 for the printed step. [rad/s]
+        Rate of the reference ramp; 0 for the printed step (the same fallback). [rad/s]
     gravity_torque
         M g l of the model's h(x). [N·m]
     """
@@ -152,7 +150,7 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
         P2 = np.asarray(gains.P2)
     else:
         P2 = np.eye(model.order)
-    chi_ref = [0.0] * 6 if gains.coordinates == "raw" else [1.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    chi_ref = [0.0] * 6 if gains.coordinates == "raw" else [1.0, 1.0, 1.0, 1.0, 1.0, 0.0]
     return DobcCoefficients(
         K=gains.K.tolist(),
         chi_ref=chi_ref,
@@ -177,24 +175,25 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
 
 
 def build_dobc_sample(jit=None):
-    """Return ``dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co) -> u``, optionally jitted.
+    """Return ``dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref) -> u``, maybe jitted.
 
     One control sample: measure ``x`` (5), advance ∫e, the observer (9) and the adaptive law
     (17) from the previous sample, and return u of (10). State lives in the mutable
     ``mem`` (:data:`MEM_SIZE`), ``chi`` (6, χ̄ at the last sample), ``eps_hat`` (n),
-    ``aleph_hat`` (n × n) and ``work`` (2n).
+    ``aleph_hat`` (n × n) and ``work`` (2n). ``ref`` is the reference table
+    (:meth:`twin.control.reference.SampledReference.table`, rows indexable by sample and
+    columns ``REF_*``); sample j reads row min(j, len(ref) - 1).
     """
     observer_step = build_observer_step(jit)
-    ref = reference_value if jit is None else jit(reference_value)
 
-    def dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co):
+    def dobc_sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref):
         x0 = x[0]
-        if mem[MEM_STARTED] == 0.0:
-            mem[MEM_R0] = x0
-        # Departs from (6) as printed when ramp_rate > 0: the reference is a ramp r(t) from
-        # x1(0) to y_d instead of the step y_d, so that ∫e does not wind up in the long
-        # saturated transient (measured: all three cases fail with the step)
-        r_new = ref(mem[MEM_K] * co.T, mem[MEM_R0], co.y_d, co.ramp_rate)
+        j = int(mem[MEM_K])
+        last = len(ref) - 1
+        if j > last:
+            j = last
+        row = ref[j]  # the reference sampled before the run, held after its last row
+        r_new = row[REF_R]
         e_new = x0 - r_new  # e = y - r (r = y_d as printed), eq. (6)
         h_new = -co.gravity_torque * math.sin(x0)  # h = -M g l sin(x1), eq. (4)
         if mem[MEM_STARTED] > 0.0:
@@ -217,25 +216,29 @@ def build_dobc_sample(jit=None):
         mem[MEM_H] = h_new
         M2 = co.M2
         sigma_hat = 0.0
-        for j in range(len(eps_hat)):
-            sigma_hat += M2[j] * eps_hat[j]  # σ̂2 = M2 ε̂, eq. (9)
-        K, r = co.K, co.chi_ref
+        for i in range(len(eps_hat)):
+            sigma_hat += M2[i] * eps_hat[i]  # σ̂2 = M2 ε̂, eq. (9)
+        K, c = co.K, co.chi_ref
+        s = REF_STATE
         # u = K (χ̄ - χ̄_ref) - σ̂2, eq. (10). Departs from (10) as printed for error
-        # coordinates (χ̄_ref = [r, 0, r, 0, 0, 0]): the same law about the target
-        # equilibrium, equal to (10) with a shifted ∫e(0) in the linear region
-        u = (K[0] * (x0 - r[0] * r_new) + K[1] * (x[1] - r[1] * r_new)
-             + K[2] * (x[2] - r[2] * r_new) + K[3] * (x[3] - r[3] * r_new)
-             + K[4] * (x[4] - r[4] * r_new) + K[5] * (z_new - r[5] * r_new) - sigma_hat)
+        # coordinates (χ̄_ref = [x_ref, 0], x_ref = [r, 0, r, 0, 0] for step and ramp): the
+        # same law about the target equilibrium, equal to (10) with a shifted ∫e(0) in the
+        # linear region
+        u = (K[0] * (x0 - c[0] * row[s]) + K[1] * (x[1] - c[1] * row[s + 1])
+             + K[2] * (x[2] - c[2] * row[s + 2]) + K[3] * (x[3] - c[3] * row[s + 3])
+             + K[4] * (x[4] - c[4] * row[s + 4]) + K[5] * (z_new - c[5] * r_new) - sigma_hat)
+        # + v_ff: the reference's feedforward (0 for step and ramp, so (10) as printed)
+        u += row[REF_FF]
         w = u
         if co.aware > 0.0:
             # Departs from (9) as printed: the model input is the input the plant receives,
             # sat(u + σ̂2) - σ̂2, so the observer does not wind up under saturation (errata E14).
-            s = u + sigma_hat
-            if s > co.limit:
-                s = co.limit
-            elif s < -co.limit:
-                s = -co.limit
-            w = s - sigma_hat
+            sat = u + sigma_hat
+            if sat > co.limit:
+                sat = co.limit
+            elif sat < -co.limit:
+                sat = -co.limit
+            w = sat - sigma_hat
         mem[MEM_W] = w
         mem[MEM_U] = u
         mem[MEM_SIGMA_HAT] = sigma_hat
@@ -295,6 +298,25 @@ class Controller(ABC):
         return []
 
 
+class _Rows:
+    """Rows of a reference table as lists of Python floats, converted on access.
+
+    The plain-Python sample reads one row per control sample; converting the whole table
+    up front would hold ~30 bytes per number as Python floats.
+    """
+
+    __slots__ = ("_table",)
+
+    def __init__(self, table: np.ndarray):
+        self._table = table
+
+    def __len__(self) -> int:
+        return self._table.shape[0]
+
+    def __getitem__(self, j: int) -> list[float]:
+        return self._table[j].tolist()
+
+
 class DobcController(Controller):
     """Thin stateful wrapper around :func:`dobc_sample` (plain Python floats).
 
@@ -306,14 +328,19 @@ class DobcController(Controller):
         Observer order n_ε.
     z0
         Initial ∫e. [rad·s]
+    reference_samples
+        The reference sampled before the run (:func:`twin.control.reference.sample_reference`;
+        :func:`twin.sim.simulate.simulate` passes the scenario's). None: the step or ramp of
+        ``co`` (``y_d``, ``ramp_rate``), the ramp starting at the angle of the first sample.
     """
 
     def __init__(self, co: DobcCoefficients, n_eps: int, *, z0: float = 0.0,
-                 name: str = "dobc"):
+                 name: str = "dobc", reference_samples: SampledReference | None = None):
         self.co = co
         self.n_eps = n_eps
         self.z0 = float(z0)
         self.name = name
+        self.reference_samples = reference_samples
         self.reset()
 
     def reset(self) -> None:
@@ -325,11 +352,16 @@ class DobcController(Controller):
         self._eps_hat = [0.0] * n
         self._aleph_hat = [[0.0] * n for _ in range(n)]
         self.work = [0.0] * (2 * n)
+        ref = self.reference_samples
+        self._ref = None if ref is None else _Rows(ref.table())
 
     def sample(self, x) -> float:
         """One control sample at the measured state ``x`` (5 floats); returns u. [V]"""
+        if self._ref is None:
+            self._ref = _Rows(ramp_reference(x[0], self.co.y_d, self.co.ramp_rate,
+                                             self.co.T).table())
         return dobc_sample(x, self.mem, self.chi, self._eps_hat, self._aleph_hat, self.work,
-                           self.co)
+                           self.co, self._ref)
 
     @property
     def eps_hat(self) -> list[float]:

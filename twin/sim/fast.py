@@ -51,6 +51,7 @@ from twin.config import Scenario
 from twin.control.controller import DobcCoefficients, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
+from twin.control.reference import REF_WIDTH, SampledReference, ramp_reference
 from twin.errors import ConfigError, SimulationError
 from twin.plant.model import Plant, make_plant
 from twin.sim.trajectory import (
@@ -58,6 +59,7 @@ from twin.sim.trajectory import (
     columns_from_array,
     divergence_error,
     realize_disturbance,
+    realize_reference,
 )
 
 __all__ = [
@@ -191,7 +193,7 @@ def _reference_kernel():
         # compile (or load) now, for the argument types of every real call
         bufs = np.zeros((1, kernels.buffer_size(2)))
         bufs[0, kernels.H_STATUS] = kernels.STATUS_DONE
-        kernel(bufs, np.zeros((1, 1)), np.zeros((1, 1, 1)), 0)
+        kernel(bufs, np.zeros((1, 1)), np.zeros((1, 1, REF_WIDTH)), np.zeros((1, 1, 1)), 0)
         _JIT_SECONDS["reference"] = time.perf_counter() - start
     return kernel
 
@@ -236,6 +238,7 @@ class PreparedScenario:
     n: int
     label: str
     z0: float
+    rtab: np.ndarray  # the reference table (n_rows × REF_WIDTH), twin.control.reference
 
     @property
     def n_steps(self) -> int:
@@ -248,26 +251,36 @@ class PreparedScenario:
 
 def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                      gains: Gains | None = None, disturbance=None,
-                     controller=None) -> PreparedScenario:
-    """Everything a compiled run of ``scenario`` needs: plant, gains, σ2, coefficients.
+                     controller=None, reference: SampledReference | None = None
+                     ) -> PreparedScenario:
+    """Everything a compiled run of ``scenario`` needs: plant, gains, σ2, reference, coefficients.
 
-    ``controller`` may be a :class:`twin.control.controller.DobcController` (its coefficients are
-    used); otherwise the DOBC of ``gains`` (default: the scenario's).
+    ``controller`` may be a :class:`twin.control.controller.DobcController` (its coefficients and
+    reference are used); otherwise the DOBC of ``gains`` (default: the scenario's).
+    ``reference`` (default: the scenario's, :func:`twin.sim.trajectory.realize_reference`) is
+    what that DOBC tracks.
     """
     sim = scenario.simulation
     plant = make_plant(scenario.plant) if plant is None else plant
     dist = realize_disturbance(scenario) if disturbance is None else disturbance
     if controller is not None:  # a DobcController: its coefficients, as the Python loop
+        ref = controller.reference_samples
+        if ref is None:  # the controller's own step or ramp, from the first sample's angle
+            ref = ramp_reference(sim.x0[0], controller.co.y_d, controller.co.ramp_rate,
+                                 controller.co.T)
         return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist,
                                 co=controller.co, n=controller.n_eps, label=controller.name,
-                                z0=controller.z0)
+                                z0=controller.z0, rtab=ref.table())
     if gains is None:
         gains = load_checked_gains(scenario.controller.gains,
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
     co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                            sim.control_period)
+    if reference is None:
+        reference = realize_reference(scenario, plant)
     return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
-                            n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0)
+                            n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0,
+                            rtab=reference.table())
 
 
 def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
@@ -277,7 +290,7 @@ def _pack(buf: np.ndarray, s: PreparedScenario) -> None:
     kernels.pack_common(buf, co=s.co, n=s.n, n_steps=sim.n_steps, dt=sim.dt,
                         control_steps=sim.control_steps, record_steps=sim.record_steps,
                         limit=float(s.plant.voltage_limit), bound=sim.divergence_limit,
-                        rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0)
+                        rec_cap=s.rec_cap, x0=sim.x0, z0=s.z0, ref_rows=s.rtab.shape[0])
 
 
 def _trajectory(s: PreparedScenario, rows: np.ndarray, engine: str, wall: float, extras: dict,
@@ -312,19 +325,19 @@ def _segment(n_total: int, served: bool) -> int:
 def run(scenario: Scenario, *, plant: Plant | None = None, gains: Gains | None = None,
         disturbance=None, engine=None, controller=None,
         progress: Callable[[float], None] | None = None, on_chunk=None, chunk_size: int = 2000,
-        reason: str = "") -> Trajectory:
+        reason: str = "", reference: SampledReference | None = None) -> Trajectory:
     """One scenario on the compiled path (called by :func:`twin.sim.simulate.simulate`).
 
-    Arguments as for :func:`twin.sim.simulate.simulate`; ``plant``, ``gains`` and
-    ``disturbance`` may be given precomputed. ``engine`` is None (built from the scenario), a
-    ReferenceEngine (its plant and dt are used) or a MuJoCo engine from :func:`mujoco_engine`;
-    ``controller`` None (the DOBC of ``gains``) or a
+    Arguments as for :func:`twin.sim.simulate.simulate`; ``plant``, ``gains``,
+    ``disturbance`` and ``reference`` may be given precomputed. ``engine`` is None (built
+    from the scenario), a ReferenceEngine (its plant and dt are used) or a MuJoCo engine from
+    :func:`mujoco_engine`; ``controller`` None (the DOBC of ``gains``) or a
     :class:`twin.control.controller.DobcController`.
     """
     from twin.plant.engines.reference import ReferenceEngine
 
     s = prepare_scenario(scenario, plant=plant, gains=gains, disturbance=disturbance,
-               controller=controller)
+                         controller=controller, reference=reference)
     extras = {"path": "compiled", "path_reason": reason}
     if type(engine) is ReferenceEngine or (engine is None
                                            and scenario.simulation.engine == "reference"):
@@ -345,6 +358,7 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
     _pack(bufs[0], s)
     kernels.pack_reference(bufs[0], reference_step_coefficients(plant, dt))
     sigs = np.ascontiguousarray(s.dist.sigma, dtype=float).reshape(1, -1)
+    rtabs = np.ascontiguousarray(s.rtab).reshape(1, *s.rtab.shape)
     recs = np.zeros((1, s.rec_cap, kernels.row_length(s.n)))
     total = s.n_steps + 1
     seg = _segment(total, progress is not None or on_chunk is not None)
@@ -353,7 +367,7 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
     k = 0
     while k < total and bufs[0, kernels.H_STATUS] == kernels.STATUS_RUNNING:
         k = min(total, k + seg)
-        kernel(bufs, sigs, recs, k)
+        kernel(bufs, sigs, rtabs, recs, k)
         if on_chunk is not None:
             sent = _chunks(s, recs[0], int(bufs[0, kernels.H_REC_COUNT]), sent, chunk_size,
                            on_chunk, final=False)
@@ -443,7 +457,7 @@ def _pack_mujoco(ud: np.ndarray, s: PreparedScenario, engine, sig: np.ndarray, r
                         readout=engine.readout, actuator=engine.actuator_index, nq=m.nq,
                         nv=m.nv, nu=m.nu, calls_per_step=4 if engine.integrator == "rk4" else 1,
                         sig_addr=sig.ctypes.data, rec_addr=rec.ctypes.data,
-                        out_addr=out.ctypes.data)
+                        out_addr=out.ctypes.data, rtab_addr=s.rtab.ctypes.data)
 
 
 def _check_finished(status: float, out: np.ndarray, dt: float) -> None:
@@ -475,6 +489,8 @@ class ReferenceBatch:
         Run buffers (:mod:`twin.sim.kernels`); :meth:`run` advances a copy.
     sigs : (N, n_steps_max + 1)
         σ2 on each scenario's physics grid. [V]
+    rtabs : (N, rows_max, REF_WIDTH)
+        Each scenario's reference table (first rows; :mod:`twin.control.reference`).
     recs : (N, rec_cap_max, row_length_max)
         Record rows, filled by :meth:`run`.
     """
@@ -482,6 +498,7 @@ class ReferenceBatch:
     setups: list
     bufs: np.ndarray
     sigs: np.ndarray
+    rtabs: np.ndarray
     recs: np.ndarray
 
     @property
@@ -507,9 +524,10 @@ class ReferenceBatch:
             while k < total:
                 k = min(total, k + seg)
                 if pool is None:
-                    kernel(bufs, self.sigs, self.recs, k)
+                    kernel(bufs, self.sigs, self.rtabs, self.recs, k)
                 else:
-                    jobs = [pool.submit(kernel, bufs[a:b], self.sigs[a:b], self.recs[a:b], k)
+                    jobs = [pool.submit(kernel, bufs[a:b], self.sigs[a:b], self.rtabs[a:b],
+                                        self.recs[a:b], k)
                             for a, b in itertools.pairwise(edges) if b > a]
                     for j in jobs:
                         j.result()
@@ -524,20 +542,22 @@ class ReferenceBatch:
 
 
 def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatch:
-    """Pack prepared scenarios for the reference kernel (σ2 and records preallocated)."""
+    """Pack prepared scenarios for the reference kernel (σ2, references, records)."""
     from twin.plant.engines.reference import reference_step_coefficients
     from twin.sim import kernels
 
     n_max = max(s.n for s in setups)
     bufs = np.zeros((len(setups), kernels.buffer_size(n_max)))
     sigs = np.zeros((len(setups), max(s.n_steps for s in setups) + 1))
+    rtabs = np.zeros((len(setups), max(s.rtab.shape[0] for s in setups), REF_WIDTH))
     recs = np.zeros((len(setups), max(s.rec_cap for s in setups), kernels.row_length(n_max)))
     for i, s in enumerate(setups):
         _pack(bufs[i], s)
         kernels.pack_reference(bufs[i], reference_step_coefficients(s.plant,
                                                                     s.scenario.simulation.dt))
         sigs[i, :s.n_steps + 1] = s.dist.sigma
-    return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, recs=recs)
+        rtabs[i, :s.rtab.shape[0]] = s.rtab
+    return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, rtabs=rtabs, recs=recs)
 
 
 def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> list:
@@ -703,8 +723,10 @@ def _groups(idx: list[int], scenarios: Sequence[Scenario]) -> list[list[int]]:
     groups, cur, used = [], [], 0
     for i in idx:
         sim = scenarios[i].simulation
-        # σ2 plus records (n ≤ 4 assumed for the estimate: 12 + 4 + 16 columns)
-        cost = 8 * (sim.n_steps + 1) + 8 * 32 * (sim.n_steps // sim.record_steps + 1)
+        # σ2, the reference table at its longest (one row per control sample) and the
+        # records (n ≤ 4 assumed for the estimate: 12 + 4 + 16 columns)
+        cost = (8 * (sim.n_steps + 1) + 8 * REF_WIDTH * (sim.n_steps // sim.control_steps + 1)
+                + 8 * 32 * (sim.n_steps // sim.record_steps + 1))
         if cur and used + cost > _GROUP_BYTES:
             groups.append(cur)
             cur, used = [], 0

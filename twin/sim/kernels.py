@@ -64,6 +64,7 @@ from twin.control.controller import (
     DobcCoefficients,
     build_dobc_sample,
 )
+from twin.control.reference import REF_WIDTH
 from twin.plant.engines.reference import ReferenceStepCoefficients, build_reference_step
 
 __all__ = [
@@ -228,7 +229,9 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
-H_DOBC = 84  # start of the DOBC state and coefficients
+H_RTAB_ADDR = 84  # MuJoCo: address of the reference table (H_RTAB_ROWS × REF_WIDTH doubles)
+H_RTAB_ROWS = 85  # rows of the reference table (the last is held after)
+H_DOBC = 86  # start of the DOBC state and coefficients
 HEADER = H_DOBC
 
 STATUS_RUNNING = 0.0
@@ -273,11 +276,12 @@ def _flat(v) -> list[float]:
 
 def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, dt: float,
                 control_steps: int, record_steps: int, limit: float, bound: float,
-                rec_cap: int, x0, z0: float = 0.0) -> None:
+                rec_cap: int, x0, z0: float = 0.0, ref_rows: int = 1) -> None:
     """Fill the loop header and the DOBC part of ``buf`` (zeros elsewhere are expected).
 
     The DOBC state starts as :meth:`twin.control.controller.DobcController.reset` leaves it:
-    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``.
+    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``. ``ref_rows`` is the length of the reference table
+    (:meth:`twin.control.reference.SampledReference.table`) the run reads.
     """
     buf[H_MAGIC] = MAGIC
     buf[H_STATUS] = STATUS_RUNNING
@@ -290,6 +294,9 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[H_REC_CAP] = rec_cap
     buf[H_N_EPS] = n
     buf[H_SIZE] = buffer_size(n)
+    if ref_rows < 1:
+        raise ValueError(f"ref_rows must be >= 1; got {ref_rows}")
+    buf[H_RTAB_ROWS] = ref_rows
     buf[H_X:H_X + 5] = [float(v) for v in x0]
     o = HEADER
     buf[o + MEM_Z] = z0  # mem; χ̄, ε̂, ℵ̂, scratch stay zero
@@ -312,7 +319,7 @@ def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients) -> None:
 
 def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq: int,
                 nv: int, nu: int, calls_per_step: int, sig_addr: int, rec_addr: int,
-                out_addr: int) -> None:
+                out_addr: int, rtab_addr: int) -> None:
     """Write the MuJoCo part of the header (PMSM, read-out, sizes, array addresses)."""
     buf[H_PMSM:H_PMSM + 3] = [float(v) for v in pmsm_state]
     buf[H_PMSM_CO:H_PMSM_CO + 8] = [float(v) for v in pmsm]
@@ -320,7 +327,8 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
     buf[H_ACT] = actuator
     buf[H_NQ], buf[H_NV], buf[H_NU] = nq, nv, nu
     buf[H_CALLS_PER_STEP] = calls_per_step
-    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr)):
+    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr),
+                       (H_RTAB_ADDR, rtab_addr)):
         if not 0 < addr < 2**53:  # held exactly by a double
             raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
         buf[slot] = float(addr)
@@ -384,19 +392,20 @@ def build_views(jit_fn):
 
 
 def build_tick(jit_fn):
-    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
+    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec) -> v``.
 
     Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
-    with the measured state ``x`` (5): sample the DOBC if due (u held in the header),
+    with the measured state ``x`` (5): sample the DOBC if due (u held in the header; ``ref``
+    the reference table, ``H_RTAB_ROWS`` × ``REF_WIDTH``),
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
     Returns v [V]; the caller steps the engine with it unless the status changed.
     """
     sample = build_dobc_sample(jit_fn)
 
-    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec):
+    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec):
         if buf[H_C_COUNT] == 0.0:
-            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             buf[H_C_COUNT] = buf[H_C_STEPS]
         buf[H_C_COUNT] -= 1.0
         u = buf[H_U]
@@ -444,9 +453,10 @@ def _build_reference_kernel(jit_fn):
     views = build_views(jit_fn)
     step = build_reference_step(jit_fn)
 
-    def run_one(buf, sig, rec, k_stop):
+    def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
+        ref = numba.carray(_address_f64(rtab.ctypes.data), (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
         rco = ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * H_REF),
@@ -458,7 +468,7 @@ def _build_reference_kernel(jit_fn):
         k = int(buf[H_K])
         stop = min(k_stop, n_steps + 1)
         while k < stop:
-            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
             if buf[H_STATUS] != STATUS_RUNNING:
                 buf[H_K] = k
                 return
@@ -471,19 +481,21 @@ def _build_reference_kernel(jit_fn):
 
     run_one = jit_fn(run_one)
 
-    def run_many(bufs, sigs, recs, k_stop):
+    def run_many(bufs, sigs, rtabs, recs, k_stop):
         for i in range(bufs.shape[0]):
             if bufs[i, H_STATUS] == STATUS_RUNNING:
-                run_one(bufs[i], sigs[i], recs[i], k_stop)
+                run_one(bufs[i], sigs[i], rtabs[i], recs[i], k_stop)
 
     return jit_fn(run_many)
 
 
 @functools.cache
 def reference_kernel():
-    """``run(bufs, sigs, recs, k_stop)``: advance every running scenario to step ``k_stop``.
+    """``run(bufs, sigs, rtabs, recs, k_stop)``: advance every running scenario to ``k_stop``.
 
     ``bufs`` (N × S) run buffers, ``sigs`` (N × (n_steps_max + 1)) σ2 on the physics grid,
+    ``rtabs`` (N × rows_max × REF_WIDTH) reference tables (scenario i reads its first
+    ``bufs[i, H_RTAB_ROWS]`` rows),
     ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
     ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
     the first call.
@@ -538,6 +550,8 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         ctrl = numba.carray(_load_f64_ptr(d, off_ctrl), (int(buf[H_NU]),))
         n = int(buf[H_N_EPS])
         sig = numba.carray(_address_f64(int(buf[H_SIG_ADDR])), (n_steps + 1,))
+        ref = numba.carray(_address_f64(int(buf[H_RTAB_ADDR])),
+                           (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(int(buf[H_REC_ADDR])),
                            (int(buf[H_REC_CAP]), ROW_BASE + n + n * n))
         ro = StateReadout(int(buf[H_READOUT]), int(buf[H_READOUT + 1]),
@@ -550,7 +564,7 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         x = buf[H_X:H_X + 5]
         readout(x, qpos, qvel, qacc, pm[0], ro)  # the engine's state()
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
         out[OUT_REC_COUNT] = buf[H_REC_COUNT]
         if buf[H_STATUS] != STATUS_RUNNING:
             out[OUT_STATUS] = buf[H_STATUS]

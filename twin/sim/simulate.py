@@ -22,7 +22,13 @@ from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
 from twin.sim import fast as compiled
 from twin.sim import loop
-from twin.sim.trajectory import ChunkFn, ProgressFn, Trajectory, realize_disturbance
+from twin.sim.trajectory import (
+    ChunkFn,
+    ProgressFn,
+    Trajectory,
+    realize_disturbance,
+    realize_reference,
+)
 
 __all__ = ["simulate"]
 
@@ -96,16 +102,21 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
     dist = realize_disturbance(scenario)
+    # the reference the DOBC tracks, sampled before the run like σ2 (a given controller
+    # carries its own)
+    reference = None if controller is not None else realize_reference(scenario, plant)
     if choice.compiled:
         if controller is not None:
             controller.reset()
         return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
-                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+                            chunk_size=max(1, int(chunk_size)), reason=choice.reason,
+                            reference=reference)
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
-        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}")
+        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}",
+                                    reference_samples=reference)
     else:
         controller.reset()
     own_engine = engine is None

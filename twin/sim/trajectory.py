@@ -2,7 +2,8 @@
 
 What both loops share (the Python loop of :mod:`twin.sim.loop` and the compiled one of
 :mod:`twin.sim.fast`): the Trajectory value, the layout of a recorded row
-(:func:`columns_from_array`), the divergence error and the disturbance realisation. Sits below
+(:func:`columns_from_array`), the divergence error and the disturbance and reference
+realisations (both computed once before the run). Sits below
 both loops so that neither imports the other.
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from twin.config import Scenario
 from twin.control.gains import Gains
+from twin.control.reference import SampledReference, sample_reference
 from twin.errors import SimulationError
 from twin.plant.disturbance import realize
 
@@ -26,6 +28,7 @@ __all__ = [
     "columns_from_array",
     "divergence_error",
     "realize_disturbance",
+    "realize_reference",
 ]
 
 
@@ -129,6 +132,20 @@ def realize_disturbance(scenario: Scenario):
     sim = scenario.simulation
     t_grid = np.arange(sim.n_steps + 1) * sim.dt
     return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+
+
+def realize_reference(scenario: Scenario, plant=None) -> SampledReference:
+    """The reference of ``scenario`` at its control samples j·control_period, j = 0..n.
+
+    ``plant`` (a :class:`twin.plant.model.Plant`; default: the scenario's) is the model a
+    planned reference is designed on. The ramp starts at ``simulation.x0[0]``.
+    """
+    from twin.plant.model import make_plant
+
+    sim = scenario.simulation
+    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
+                            n_samples=sim.n_steps // sim.control_steps + 1,
+                            plant=make_plant(scenario.plant) if plant is None else plant)
 
 
 def divergence_error(k: int, dt: float, bound: float, x, partial) -> SimulationError:

@@ -1,0 +1,232 @@
+"""The reference the controller tracks, sampled at the control ticks before the run.
+
+Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
+Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
+Access, eq. (6) (e = y - y_d) and (10). As printed the reference is the constant y_d (a
+step); the other kinds are documented departures (``docs/errata.md`` E22).
+
+Like the disturbance realisation, the reference is computed once before the run
+(:func:`sample_reference`) and read by the controller at each control sample j (t_j =
+j·T): a :class:`SampledReference` holds, per sample, the link-angle reference r and its
+derivatives ṙ, r̈, the state reference of the feedback x_ref (5) and a feedforward voltage
+v_ff. After its last row a reference holds that row (a step is one row; a ramp ends when it
+reaches y_d), so tables stay as short as the move.
+
+The controller reads a row through :meth:`SampledReference.table` (shape (n, REF_WIDTH),
+columns ``REF_*``); both loops (:mod:`twin.sim.loop` and the compiled kernels) pass the same
+table to :func:`twin.control.controller.dobc_sample`.
+
+Adding a kind: add its name to ``ReferenceKind`` (and its options to
+:class:`twin.config.ReferenceParams`), write a builder ``(params, context) ->
+SampledReference`` and register it in :data:`REFERENCE_BUILDERS`. Layer 3 (control).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.config import ReferenceParams
+from twin.errors import ConfigError
+from twin.plant.model import Plant
+
+__all__ = [
+    "REFERENCE_BUILDERS",
+    "REF_FF",
+    "REF_R",
+    "REF_R_DDOT",
+    "REF_R_DOT",
+    "REF_STATE",
+    "REF_WIDTH",
+    "ReferenceContext",
+    "SampledReference",
+    "ramp_reference",
+    "reference_value",
+    "sample_reference",
+    "step_reference",
+]
+
+# Columns of a reference table row.
+REF_R = 0  # r [rad]
+REF_R_DOT = 1  # ṙ [rad/s]
+REF_R_DDOT = 2  # r̈ [rad/s²]
+REF_STATE = 3  # x_ref (5 columns, 3..7): the state reference of the feedback
+REF_FF = 8  # feedforward voltage v_ff [V]
+REF_WIDTH = 9
+
+
+def reference_value(t: float, start: float, target: float, rate: float) -> float:
+    """Reference r(t): ``target`` for ``rate`` <= 0, else a ramp from ``start`` at ``rate``.
+
+    The ramp moves towards ``target`` at ``rate`` [rad/s] and stays there once reached.
+    """
+    if rate <= 0.0:
+        return target
+    distance = target - start
+    travelled = rate * t
+    if travelled >= abs(distance):
+        return target
+    return start + math.copysign(travelled, distance)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class SampledReference:
+    """The reference at control samples j = 0..n-1 (t_j = j·period), held after row n-1.
+
+    Attributes
+    ----------
+    kind
+        Which builder made it (``step``, ``ramp``, ...).
+    period
+        Control period T. [s]
+    r, r_dot, r_ddot : ndarray, shape (n,)
+        Link-angle reference and its first two derivatives. [rad, rad/s, rad/s²]
+    state : ndarray, shape (n, 5)
+        State reference x_ref of the feedback u = K (χ̄ - χ̄_ref) of (10); for step and
+        ramp [r, 0, r, 0, 0] (the error coordinates of :mod:`twin.control.gains`).
+        [rad, rad/s, rad, rad/s, A]
+    feedforward : ndarray, shape (n,)
+        Voltage added to u (0 for step and ramp). [V]
+    info
+        Builder-specific facts (e.g. the planned move's horizon), JSON-able.
+    """
+
+    kind: str
+    period: float
+    r: np.ndarray
+    r_dot: np.ndarray
+    r_ddot: np.ndarray
+    state: np.ndarray
+    feedforward: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.r.shape[0]
+        if n < 1:
+            raise ConfigError(f"a sampled reference must have at least one sample; got {n}")
+        shapes = {"r_dot": self.r_dot.shape, "r_ddot": self.r_ddot.shape,
+                  "feedforward": self.feedforward.shape, "state": self.state.shape}
+        want = {"r_dot": (n,), "r_ddot": (n,), "feedforward": (n,), "state": (n, 5)}
+        for name, shape in shapes.items():
+            if shape != want[name]:
+                raise ConfigError(f"sampled reference {name} must have shape {want[name]}; "
+                                  f"got {shape}")
+
+    @property
+    def n_samples(self) -> int:
+        """Rows of the table (the reference holds the last one afterwards)."""
+        return int(self.r.shape[0])
+
+    def table(self) -> np.ndarray:
+        """The rows as one C-contiguous (n, :data:`REF_WIDTH`) array (columns ``REF_*``)."""
+        out = np.empty((self.n_samples, REF_WIDTH))
+        out[:, REF_R] = self.r
+        out[:, REF_R_DOT] = self.r_dot
+        out[:, REF_R_DDOT] = self.r_ddot
+        out[:, REF_STATE:REF_STATE + 5] = self.state
+        out[:, REF_FF] = self.feedforward
+        return out
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """r at times ``t`` (the sample at or before each t, held after the table). [rad]"""
+        j = np.clip(np.floor(np.asarray(t) / self.period + 1e-9).astype(int), 0,
+                    self.n_samples - 1)
+        return self.r[j]
+
+
+def _tracking(kind: str, period: float, r: np.ndarray, r_dot: np.ndarray,
+              info: dict | None = None) -> SampledReference:
+    """A reference tracked in error coordinates: x_ref = [r, 0, r, 0, 0], no feedforward."""
+    n = r.shape[0]
+    state = np.zeros((n, 5))
+    state[:, 0] = r
+    state[:, 2] = r
+    return SampledReference(kind=kind, period=period, r=r, r_dot=r_dot, r_ddot=np.zeros(n),
+                            state=state, feedforward=np.zeros(n), info=info or {})
+
+
+def step_reference(y_d: float, period: float) -> SampledReference:
+    """The printed reference: r = y_d from the first sample (one row, held). Eq. (6)."""
+    return _tracking("step", float(period), np.array([float(y_d)]), np.zeros(1))
+
+
+def ramp_reference(start: float, y_d: float, rate: float, period: float) -> SampledReference:
+    """A ramp from ``start`` to ``y_d`` at ``rate`` [rad/s], sampled at j·period; ends at y_d.
+
+    Sample j is :func:`reference_value` (j·T, start, y_d, rate), computed vectorised with the
+    same IEEE operations (so equal to it bit for bit); ṙ is ±rate while moving and 0 from the
+    first sample at y_d on (r̈ = 0: its impulses at the corners are not sampled). A rate <= 0
+    is the step.
+    """
+    start, y_d, rate, period = float(start), float(y_d), float(rate), float(period)
+    if rate <= 0.0:
+        return step_reference(y_d, period)
+    distance = y_d - start
+    n = math.ceil(abs(distance) / (rate * period)) + 2
+    travelled = rate * (np.arange(n, dtype=float) * period)
+    done = travelled >= abs(distance)
+    last = int(np.argmax(done))  # the first sample at y_d (n has one spare sample)
+    r = start + np.copysign(travelled[:last + 1], distance)
+    r[last] = y_d
+    r_dot = np.full(last + 1, math.copysign(rate, distance))
+    r_dot[last] = 0.0
+    return _tracking("ramp", period, r, r_dot, {"start": start, "rate": rate,
+                                                "end_time": last * period})
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ReferenceContext:
+    """What a reference builder may read besides the ``[reference]`` table.
+
+    Attributes
+    ----------
+    x0 : (5,)
+        Initial plant state of the run. [rad, rad/s, rad, rad/s, A]
+    period
+        Control period T. [s]
+    n_samples
+        Control samples of the run (a builder may return fewer rows; the last is held).
+    plant
+        The plant the controller is designed for (the nominal one).
+    """
+
+    x0: tuple[float, ...]
+    period: float
+    n_samples: int
+    plant: Plant
+
+
+ReferenceBuilder = Callable[[ReferenceParams, ReferenceContext], SampledReference]
+
+
+def _build_step(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
+    return step_reference(params.y_d, ctx.period)
+
+
+def _build_ramp(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
+    # Departs from (6) as printed when ramp_rate > 0: a ramp from x1(0) to y_d instead of the
+    # step y_d, so that ∫e does not wind up in the long saturated transient (errata E22)
+    return ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, ctx.period)
+
+
+#: Builders by ``reference.kind``.
+REFERENCE_BUILDERS: dict[str, ReferenceBuilder] = {
+    "step": _build_step,
+    "ramp": _build_ramp,
+}
+
+
+def sample_reference(params: ReferenceParams, *, x0: Sequence[float], period: float,
+                     n_samples: int, plant: Plant) -> SampledReference:
+    """The reference of ``params`` at the control samples of a run (see the module)."""
+    try:
+        build = REFERENCE_BUILDERS[params.kind]
+    except KeyError:
+        raise ConfigError(f"reference.kind must be one of {', '.join(REFERENCE_BUILDERS)}; "
+                          f"got {params.kind!r}") from None
+    ctx = ReferenceContext(x0=tuple(float(v) for v in x0), period=float(period),
+                           n_samples=int(n_samples), plant=plant)
+    return build(params, ctx)
