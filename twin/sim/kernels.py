@@ -64,6 +64,7 @@ from twin.control.controller import (
     DobcCoefficients,
     build_dobc_sample,
 )
+from twin.control.reference import REF_WIDTH
 from twin.plant.engines.reference import (
     ReferenceStepCoefficients,
     build_reference_step,
@@ -233,14 +234,16 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
+H_RTAB_ADDR = 84  # MuJoCo: address of the reference table (H_RTAB_ROWS × REF_WIDTH doubles)
+H_RTAB_ROWS = 85  # rows of the reference table (the last is held after)
 # disturbance channels and payload (appended; a zero block is the voltage channel, no payload)
-H_CHANNEL = 84  # CHANNEL_CODES: 0 voltage, 1 link torque, 2 rotor torque
-H_TAU_ADDR = 85  # address of τ_d (n_steps + 1 doubles) on a torque channel
-H_GAMMA_R = 86  # reference engine: Γ_R of the rotor-torque column (5)
-H_PAYLOAD_K = 91  # step k before which the payload's plant takes over; -1 none
-H_REF_PAYLOAD = 92  # reference engine: ReferenceStepCoefficients with the payload (37)
-H_GAMMA_R_PAYLOAD = 129  # reference engine: Γ_R with the payload (5)
-H_DOBC = 134  # start of the DOBC state and coefficients
+H_CHANNEL = 86  # CHANNEL_CODES: 0 voltage, 1 link torque, 2 rotor torque
+H_TAU_ADDR = 87  # address of τ_d (n_steps + 1 doubles) on a torque channel
+H_GAMMA_R = 88  # reference engine: Γ_R of the rotor-torque column (5)
+H_PAYLOAD_K = 93  # step k before which the payload's plant takes over; -1 none
+H_REF_PAYLOAD = 94  # reference engine: ReferenceStepCoefficients with the payload (37)
+H_GAMMA_R_PAYLOAD = 131  # reference engine: Γ_R with the payload (5)
+H_DOBC = 136  # start of the DOBC state and coefficients
 HEADER = H_DOBC
 #: Codes of :data:`twin.config.CHANNELS` in ``H_CHANNEL``.
 CHANNEL_CODES = {"voltage": 0.0, "link_torque": 1.0, "rotor_torque": 2.0}
@@ -287,11 +290,12 @@ def _flat(v) -> list[float]:
 
 def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, dt: float,
                 control_steps: int, record_steps: int, limit: float, bound: float,
-                rec_cap: int, x0, z0: float = 0.0) -> None:
+                rec_cap: int, x0, z0: float = 0.0, ref_rows: int = 1) -> None:
     """Fill the loop header and the DOBC part of ``buf`` (zeros elsewhere are expected).
 
     The DOBC state starts as :meth:`twin.control.controller.DobcController.reset` leaves it:
-    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``.
+    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``. ``ref_rows`` is the length of the reference table
+    (:meth:`twin.control.reference.SampledReference.table`) the run reads.
     """
     buf[H_MAGIC] = MAGIC
     buf[H_STATUS] = STATUS_RUNNING
@@ -304,6 +308,9 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[H_REC_CAP] = rec_cap
     buf[H_N_EPS] = n
     buf[H_SIZE] = buffer_size(n)
+    if ref_rows < 1:
+        raise ValueError(f"ref_rows must be >= 1; got {ref_rows}")
+    buf[H_RTAB_ROWS] = ref_rows
     buf[H_X:H_X + 5] = [float(v) for v in x0]
     o = HEADER
     buf[o + MEM_Z] = z0  # mem; χ̄, ε̂, ℵ̂, scratch stay zero
@@ -352,7 +359,7 @@ def pack_disturbance(buf: np.ndarray, *, channel: str, torque_addr: int = 0,
 
 def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq: int,
                 nv: int, nu: int, calls_per_step: int, sig_addr: int, rec_addr: int,
-                out_addr: int) -> None:
+                out_addr: int, rtab_addr: int) -> None:
     """Write the MuJoCo part of the header (PMSM, read-out, sizes, array addresses)."""
     buf[H_PMSM:H_PMSM + 3] = [float(v) for v in pmsm_state]
     buf[H_PMSM_CO:H_PMSM_CO + 8] = [float(v) for v in pmsm]
@@ -360,7 +367,8 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
     buf[H_ACT] = actuator
     buf[H_NQ], buf[H_NV], buf[H_NU] = nq, nv, nu
     buf[H_CALLS_PER_STEP] = calls_per_step
-    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr)):
+    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr),
+                       (H_RTAB_ADDR, rtab_addr)):
         if not 0 < addr < 2**53:  # held exactly by a double
             raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
         buf[slot] = float(addr)
@@ -424,19 +432,20 @@ def build_views(jit_fn):
 
 
 def build_tick(jit_fn):
-    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
+    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec) -> v``.
 
     Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
-    with the measured state ``x`` (5): sample the DOBC if due (u held in the header),
+    with the measured state ``x`` (5): sample the DOBC if due (u held in the header; ``ref``
+    the reference table, ``H_RTAB_ROWS`` × ``REF_WIDTH``),
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
     Returns v [V]; the caller steps the engine with it unless the status changed.
     """
     sample = build_dobc_sample(jit_fn)
 
-    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec):
+    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec):
         if buf[H_C_COUNT] == 0.0:
-            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+            buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             buf[H_C_COUNT] = buf[H_C_STEPS]
         buf[H_C_COUNT] -= 1.0
         u = buf[H_U]
@@ -493,9 +502,10 @@ def _build_reference_kernel(jit_fn):
 
     coefficients = jit_fn(coefficients)
 
-    def run_one(buf, sig, rec, k_stop):
+    def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
+        ref = numba.carray(_address_f64(rtab.ctypes.data), (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
         x = buf[H_X:H_X + 5]
@@ -512,7 +522,7 @@ def _build_reference_kernel(jit_fn):
         tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
             if channel != 0.0 else sig
         while k < stop:
-            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
             if buf[H_STATUS] != STATUS_RUNNING:
                 buf[H_K] = k
                 return
@@ -533,19 +543,21 @@ def _build_reference_kernel(jit_fn):
 
     run_one = jit_fn(run_one)
 
-    def run_many(bufs, sigs, recs, k_stop):
+    def run_many(bufs, sigs, rtabs, recs, k_stop):
         for i in range(bufs.shape[0]):
             if bufs[i, H_STATUS] == STATUS_RUNNING:
-                run_one(bufs[i], sigs[i], recs[i], k_stop)
+                run_one(bufs[i], sigs[i], rtabs[i], recs[i], k_stop)
 
     return jit_fn(run_many)
 
 
 @functools.cache
 def reference_kernel():
-    """``run(bufs, sigs, recs, k_stop)``: advance every running scenario to step ``k_stop``.
+    """``run(bufs, sigs, rtabs, recs, k_stop)``: advance every running scenario to ``k_stop``.
 
     ``bufs`` (N × S) run buffers, ``sigs`` (N × (n_steps_max + 1)) σ2 on the physics grid,
+    ``rtabs`` (N × rows_max × REF_WIDTH) reference tables (scenario i reads its first
+    ``bufs[i, H_RTAB_ROWS]`` rows),
     ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
     ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
     the first call.
@@ -600,6 +612,8 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         ctrl = numba.carray(_load_f64_ptr(d, off_ctrl), (int(buf[H_NU]),))
         n = int(buf[H_N_EPS])
         sig = numba.carray(_address_f64(int(buf[H_SIG_ADDR])), (n_steps + 1,))
+        ref = numba.carray(_address_f64(int(buf[H_RTAB_ADDR])),
+                           (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(int(buf[H_REC_ADDR])),
                            (int(buf[H_REC_CAP]), ROW_BASE + n + n * n))
         ro = StateReadout(int(buf[H_READOUT]), int(buf[H_READOUT + 1]),
@@ -612,7 +626,7 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         x = buf[H_X:H_X + 5]
         readout(x, qpos, qvel, qacc, pm[0], ro)  # the engine's state()
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
         out[OUT_REC_COUNT] = buf[H_REC_COUNT]
         if buf[H_STATUS] != STATUS_RUNNING:
             out[OUT_STATUS] = buf[H_STATUS]

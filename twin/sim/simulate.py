@@ -27,6 +27,7 @@ from twin.sim.trajectory import (
     ProgressFn,
     Trajectory,
     realize_disturbance,
+    realize_reference,
     with_disturbance_channel,
 )
 
@@ -102,17 +103,22 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     choice = compiled.choose_path(scenario, engine=engine, controller=controller, fast=fast,
                                   n_eps=None if gains is None else gains.design_model.order)
     dist = realize_disturbance(scenario)
+    # the reference the DOBC tracks, sampled before the run like σ2 (a given controller
+    # carries its own)
+    reference = None if controller is not None else realize_reference(scenario, plant)
     if choice.compiled:
         if controller is not None:
             controller.reset()
         traj = compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
                             controller=controller, progress=progress, on_chunk=on_chunk,
-                            chunk_size=max(1, int(chunk_size)), reason=choice.reason)
+                            chunk_size=max(1, int(chunk_size)), reason=choice.reason,
+                            reference=reference)
         return with_disturbance_channel(traj, dist)
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
-        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}")
+        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}",
+                                    reference_samples=reference)
     else:
         controller.reset()
     own_engine = engine is None
