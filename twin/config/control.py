@@ -11,9 +11,18 @@ Layer: config.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Annotated, Literal, get_args
 
-from twin.config.schema import finite, nonnegative, positive, schema_dataclass, spec
+from twin.config.schema import (
+    Vector,
+    finite,
+    nonnegative,
+    positive,
+    schema_dataclass,
+    spec,
+)
+from twin.errors import ParameterError
 
 __all__ = [
     "ALEPH_SIGNS",
@@ -26,7 +35,8 @@ __all__ = [
 
 ObserverVariant = Literal["printed", "saturation-aware"]
 AlephSign = Literal["printed", "consistent"]
-ReferenceKind = Literal["step", "ramp"]
+ReferenceKind = Literal["step", "ramp", "sine", "trajectory", "multi_step"]
+ReferenceFeedforward = Literal["none", "model"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
@@ -92,4 +102,86 @@ class ReferenceParams:
     kind: Annotated[ReferenceKind, spec(
         description="step: r = y_d from t = 0, as printed in (6); ramp: r ramps from the "
                     "initial link angle to y_d at ramp_rate (departure, errata E22; ramp_rate "
-                    "0 is the step).", toml="optional")] = "ramp"
+                    "0 is the step); sine: the ramp to y_d + offset plus amplitude·sin(2π f "
+                    "t); trajectory: r (and ṙ, r̈) from the CSV at path; multi_step: the ramp "
+                    "to y_d, then set_points[i] from step_times[i] on (docs/references.md).",
+        toml="optional")] = "ramp"
+    amplitude: Annotated[float, finite("rad", "sine: amplitude A of the sine.",
+                                       toml="optional")] = 0.5
+    frequency_hz: Annotated[float, positive("Hz", "sine: frequency f.", toml="optional")] = 0.1
+    offset: Annotated[float, finite("rad", "sine: added to y_d for the centre of the sine.",
+                                    toml="optional")] = 0.0
+    path: Annotated[str, spec(description="trajectory: CSV of columns t, r and optionally "
+                                          "r_dot, r_ddot (relative to the scenario file).",
+                              toml="optional")] = ""
+    trajectory_t: Annotated[Vector, spec(description="trajectory: sample times (read from "
+                                                     "path).", unit="s", toml="absent")] = ()
+    trajectory_r: Annotated[Vector, spec(description="trajectory: r (read from path).",
+                                         unit="rad", toml="absent")] = ()
+    trajectory_r_dot: Annotated[Vector, spec(description="trajectory: ṙ if the file has it.",
+                                             unit="rad/s", toml="absent")] = ()
+    trajectory_r_ddot: Annotated[Vector, spec(description="trajectory: r̈ if the file has it.",
+                                              unit="rad/s²", toml="absent")] = ()
+    set_points: Annotated[Vector, spec(description="multi_step: the set points, in order.",
+                                       unit="rad", toml="optional")] = ()
+    step_times: Annotated[Vector, spec(description="multi_step: when each set point starts, "
+                                                   "strictly increasing.", unit="s",
+                                       toml="optional")] = ()
+    feedforward: Annotated[ReferenceFeedforward, spec(
+        description="none: the feedback tracks x_ref = [r, 0, r, 0, 0] (as step and ramp); "
+                    "model: x_ref and a feedforward voltage from r, ṙ, r̈ through the nominal "
+                    "plant's quasi-static inverse (departure; error-coordinate gains).",
+        toml="optional")] = "none"
+
+    def __post_init__(self) -> None:
+        if self.kind == "sine":
+            peak = self.ramp_rate + abs(self.amplitude) * 2.0 * math.pi * self.frequency_hz
+            if not peak <= self.x2d:
+                raise ParameterError(
+                    f"reference.amplitude·2π·frequency_hz + ramp_rate must be <= reference.x2d "
+                    f"(the sine's peak speed |ṙ|); got {peak:.6g} > {self.x2d:g} rad/s")
+        if self.kind == "multi_step":
+            n, m = len(self.set_points), len(self.step_times)
+            if n < 1 or n != m:
+                raise ParameterError(f"reference.set_points and reference.step_times must have "
+                                     f"the same length >= 1 for multi_step; got {n} and {m}")
+            for i, t in enumerate(self.step_times):
+                if t < 0.0 or (i and not t > self.step_times[i - 1]):
+                    raise ParameterError(
+                        f"reference.step_times must be >= 0 and strictly increasing; got "
+                        f"entry {i + 1} = {t!r} after {self.step_times[i - 1] if i else 0.0!r} "
+                        f"[s]")
+        if self.kind == "trajectory":
+            self._check_trajectory()
+
+    def _check_trajectory(self) -> None:
+        t, r = self.trajectory_t, self.trajectory_r
+        where = self.path or "reference"
+        if len(t) < 1 or len(r) != len(t):
+            raise ParameterError(f"reference.kind trajectory must be given samples (a path "
+                                 f"to a CSV of t, r); got {len(t)} times and {len(r)} values")
+        for name, col in (("r_dot", self.trajectory_r_dot),
+                          ("r_ddot", self.trajectory_r_ddot)):
+            if col and len(col) != len(t):
+                raise ParameterError(f"{where}: column {name!r} must have one value per row; "
+                                     f"got {len(col)} for {len(t)} rows")
+        for i in range(1, len(t)):
+            if not t[i] > t[i - 1]:
+                raise ParameterError(f"{where}: column 't' row {i + 1} must be later than row "
+                                     f"{i}; got {t[i]!r} after {t[i - 1]!r} [s]")
+        given = bool(self.trajectory_r_dot)
+        speeds = self.trajectory_r_dot if given else tuple(_slopes(t, r))
+        column = "r_dot" if given else "r"
+        what = "" if given else " (its slope from the row before)"
+        for i, v in enumerate(speeds):
+            if not abs(v) <= self.x2d:
+                raise ParameterError(
+                    f"{where}: column {column!r} row {i + 1 if given else i + 2}{what} must "
+                    f"be within ±reference.x2d = {self.x2d:g} rad/s (the velocity bound); got "
+                    f"{v:.6g} [rad/s]")
+
+
+def _slopes(t, r):
+    """Slope of r between consecutive samples (the speed a piecewise-linear r asks). [rad/s]"""
+    for i in range(1, len(t)):
+        yield (r[i] - r[i - 1]) / (t[i] - t[i - 1])

@@ -18,6 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from twin.config.control import ReferenceParams
 from twin.config.disturbance import (
     DISTURBANCE_KINDS,
     PAPER_PRESETS,
@@ -182,7 +183,21 @@ def read_table(cls: type, t: _Table) -> Any:
     """An instance of the schema class ``cls`` from table ``t`` (all its keys checked)."""
     values = _values(cls, t)
     t.finish()
+    if cls is ReferenceParams and values.get("kind") == "trajectory":
+        values.update(_read_trajectory(values.get("path", ""), t))
     return _construct(cls, values)
+
+
+def _read_trajectory(path: Any, t: _Table) -> dict[str, tuple[float, ...]]:
+    """``reference.kind = "trajectory"``: the samples of the CSV at ``path`` (t, r, ṙ, r̈)."""
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"{t.key('path')} must name the trajectory CSV for kind "
+                          f"trajectory; got {path!r}")
+    cols = read_signal_csv(resolve_relative(path, t.label), required=("t", "r"),
+                           optional=("r_dot", "r_ddot"),
+                           units={"r": "rad", "r_dot": "rad/s", "r_ddot": "rad/s²"})
+    return {f"trajectory_{name}": cols[name] for name in ("t", "r", "r_dot", "r_ddot")
+            if name in cols}
 
 
 def read_disturbance(t: _Table) -> DisturbanceParams:

@@ -230,3 +230,18 @@ def sample_reference(params: ReferenceParams, *, x0: Sequence[float], period: fl
     ctx = ReferenceContext(x0=tuple(float(v) for v in x0), period=float(period),
                            n_samples=int(n_samples), plant=plant)
     return build(params, ctx)
+
+
+def _kind(name: str) -> ReferenceBuilder:
+    """A builder of :mod:`twin.control.reference_kinds` (imported when first used)."""
+
+    def build(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
+        from twin.control import reference_kinds
+
+        return reference_kinds.BUILDERS[name](params, ctx)
+
+    return build
+
+
+# sine, trajectory and multi_step (twin.control.reference_kinds; docs/references.md)
+REFERENCE_BUILDERS.update({name: _kind(name) for name in ("sine", "trajectory", "multi_step")})

@@ -92,8 +92,10 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
     ``sigma_est_rms_error`` [V] (whole run), ``control_energy`` [V²·s] (∫u_applied²),
     and tail metrics over the last 20 %: ``tail_max_abs_error``, ``tail_sigma_rms``,
     ``tail_sigma_est_rms_error``, ``tail_saturated_fraction``; the errors to the tracked
-    reference r of :func:`tracking_metrics`, and ``disturbance_channel`` (where the
-    disturbance acted: voltage, link_torque, rotor_torque or payload).
+    reference r of :func:`tracking_metrics`; for a sine reference the ``amplitude_ratio``
+    and ``phase_lag`` [rad] of :func:`sine_response` (None otherwise); ``reference_kind`` and
+    ``disturbance_channel`` (where the disturbance acted: voltage, link_torque,
+    rotor_torque or payload).
     """
     t = traj.t
     e = traj.error
@@ -123,5 +125,15 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
         "tail_sigma_est_rms_error": _rms(est_err[tail]),
         "tail_saturated_fraction": float(np.mean(sat[tail])),
         **tracking_metrics(t, traj.y, traj.reference),
+        **_sine_metrics(traj),
+        "reference_kind": getattr(traj.scenario.reference, "kind", "ramp"),
         "disturbance_channel": getattr(traj, "channel", "voltage"),
     }
+
+
+def _sine_metrics(traj) -> dict[str, float | None]:
+    """:func:`sine_response` for a sinusoidal reference; None for the other kinds."""
+    ref = traj.scenario.reference
+    if getattr(ref, "kind", None) != "sine" or traj.t.size < 4:
+        return {"amplitude_ratio": None, "phase_lag": None}
+    return sine_response(traj.t, traj.y, traj.reference, ref.frequency_hz)

@@ -98,7 +98,7 @@ def execute_run(run: RunSpec) -> dict[str, Any]:
     else:
         m = summarize(traj)
         for name, _ in METRICS:
-            row[name] = _finite_or_none(m[name])
+            row[name] = _finite_or_none(m.get(name))
         x2d = run.design.reference.x2d
         row["x2_ratio"] = m["max_abs_x2"] / x2d
         row["simulated_s"] = traj.duration

@@ -88,6 +88,15 @@ def _canonical(value: Any) -> Any:
     return value
 
 
+#: Options of the reference kinds sine, trajectory and multi_step, with their defaults (as
+#: canonical JSON values): left out of run ids at these values.
+_REFERENCE_OPTION_DEFAULTS = {
+    "amplitude": 0.5, "frequency_hz": 0.1, "offset": 0.0, "path": "", "trajectory_t": [],
+    "trajectory_r": [], "trajectory_r_dot": [], "trajectory_r_ddot": [], "set_points": [],
+    "step_times": [], "feedforward": "none",
+}
+
+
 def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) -> str:
     """Stable hash of everything that determines a run's result.
 
@@ -106,6 +115,11 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     if design_record["disturbance"].get("channel") == "voltage":
         # the default channel is left out, so ids of runs from before channels existed stay
         del design_record["disturbance"]["channel"]
+    # likewise the options of the sine, trajectory and multi_step references at defaults
+    ref = design_record["reference"]
+    for name, default in _REFERENCE_OPTION_DEFAULTS.items():
+        if name in ref and ref[name] == default:
+            del ref[name]
     payload = {
         "format": RUN_ID_FORMAT,
         "controller": controller,

@@ -102,6 +102,8 @@ METRICS = (
     ("tail_sigma_est_rms_error", "RMS(σ2 - σ̂2) over the last 20 % [V]"),
     ("tracking_rms_error", "RMS(y - r) to the tracked reference r [rad]"),
     ("tail_max_abs_tracking_error", "max |y - r| over the last 20 % [rad]"),
+    ("amplitude_ratio", "sine reference: |Y|/|R| over the last 20 %; empty otherwise"),
+    ("phase_lag", "sine reference: phase of y behind r over the last 20 % [rad]"),
 )
 
 #: Columns of a result row, in order: (name, type, meaning). ``wall_time_s`` is the only

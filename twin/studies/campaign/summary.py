@@ -52,6 +52,7 @@ SUMMARY_METRICS = (
     ("sigma_est_rms_error", "σ est. RMS err. [V]"),
     ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
     ("tracking_rms_error", "RMS(y - r) [rad]"),
+    ("tail_max_abs_tracking_error", "tail max|y - r| [rad]"),
 )
 
 
