@@ -67,7 +67,8 @@ def test_sine_is_the_ramp_plus_the_sine_with_analytic_derivatives():
     assert np.allclose(s.r_dot[1:-1], expected_dot[1:-1], rtol=0, atol=1e-12)
     assert np.allclose(s.r_ddot, -0.3 * w * w * np.sin(w * t), rtol=0, atol=1e-12)
     # without feedforward the feedback tracks [r, 0, r, 0, 0] like the ramp
-    assert np.array_equal(s.state[:, 2], s.r) and not s.feedforward.any()
+    assert np.array_equal(s.state[:, 2], s.r)
+    assert not s.feedforward.any()
 
 
 def test_sine_faster_than_the_velocity_bound_is_refused():
@@ -84,7 +85,8 @@ def test_multi_step_holds_each_set_point_from_its_time():
     t = np.arange(s.n_samples) * 1e-3
     assert s.r[np.searchsorted(t, 0.5)] == pytest.approx(0.5, abs=1e-12)  # still the ramp
     assert np.all(s.r[(t >= 2.0) & (t < 4.0)] == 3.0)
-    assert np.all(s.r[t >= 4.0] == -1.0) and s.r[-1] == -1.0  # held after the table
+    assert np.all(s.r[t >= 4.0] == -1.0)
+    assert s.r[-1] == -1.0
     assert not s.r_dot[t >= 2.0].any()
 
 
@@ -107,21 +109,24 @@ def _read(tmp_path, text: str, **keys) -> ReferenceParams:
 
 def test_trajectory_is_interpolated_and_derived(tmp_path):
     ref = _read(tmp_path, "t,r\n0,0\n1,1\n2,1\n")
-    assert ref.trajectory_r == (0.0, 1.0, 1.0) and ref.trajectory_r_dot == ()
+    assert ref.trajectory_r == (0.0, 1.0, 1.0)
+    assert ref.trajectory_r_dot == ()
     s = _sample(ref, n=5001)
     t = np.arange(s.n_samples) * 1e-3
     assert s.n_samples == 2001  # up to the file's last time; held afterwards
     assert s.r[500] == pytest.approx(0.5, abs=1e-12)
     # ṙ is the gradient of the samples (1, 0.5, 0) interpolated, 0 from the last time on
     assert s.r_dot[250] == pytest.approx(np.interp(0.25, [0, 1, 2], [1.0, 0.5, 0.0]))
-    assert s.r_dot[-1] == 0.0 and s.r_ddot[-1] == 0.0
+    assert s.r_dot[-1] == 0.0
+    assert s.r_ddot[-1] == 0.0
     assert t[-1] == pytest.approx(2.0)
 
 
 def test_trajectory_derivatives_from_the_file_are_used(tmp_path):
     ref = _read(tmp_path, "t,r,r_dot,r_ddot\n0,0,0,2\n1,1,2,2\n")
     s = _sample(ref)
-    assert s.r_dot[500] == pytest.approx(1.0) and s.r_ddot[500] == pytest.approx(2.0)
+    assert s.r_dot[500] == pytest.approx(1.0)
+    assert s.r_ddot[500] == pytest.approx(2.0)
 
 
 @pytest.mark.parametrize(("text", "message"), [
