@@ -240,3 +240,18 @@ def test_run_id_defaults_match_the_reference_defaults():
     record = _canonical(ReferenceParams())
     for name, default in _REFERENCE_OPTION_DEFAULTS.items():
         assert record[name] == default, name
+
+
+@pytest.mark.parametrize("controller", ["dobc", "k-only", "lqr", "pid", "adrc"])
+def test_every_controller_tracks_the_moving_reference(controller):
+    """Each baseline follows the sine it is given (r in the Trajectory is the sine's)."""
+    from twin.control.baselines import make_controller
+    from twin.control.gains import resolve_gains
+
+    s = _scenario(_sine(), 2.0)
+    gains = resolve_gains("default-ah", "ah")
+    tr = simulate(s, gains=gains, controller=make_controller(controller, s, gains),
+                  fast=False)
+    expected = sample_reference(s.reference, x0=s.simulation.x0, period=1e-4,
+                                n_samples=20_001, plant=make_plant(s.plant)).r
+    assert np.array_equal(tr.reference, expected[::10])  # recorded every 10 control samples

@@ -1,7 +1,10 @@
 """Baseline controllers to compare the DOBC with, behind the same :class:`Controller` interface.
 
 All of them command the q-axis voltage u, which the plant receives as sat(u + σ2), and track
-the same reference r(t) as the DOBC (a step to y_d, or the ramp of ``reference.ramp_rate``).
+the same reference r(t) as the DOBC (a step to y_d, or the ramp of ``reference.ramp_rate``;
+for the moving kinds sine, trajectory and multi_step the sampled table of
+:mod:`twin.control.reference`, with its feedforward: the DOBC-type laws read x_ref and v_ff,
+the PID ṙ on its derivative term, the ADRC ṙ and r̈ in its law).
 Every tuning below is derived from the plant parameters, not fitted to a scenario:
 
 ``k-only``
@@ -33,6 +36,13 @@ import scipy.linalg as sl
 from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
 from twin.control.controller import Controller, DobcController, dobc_coefficients, reference_value
 from twin.control.gains import Gains
+from twin.control.reference import (
+    REF_R,
+    REF_R_DDOT,
+    REF_R_DOT,
+    SampledReference,
+    sample_reference,
+)
 from twin.errors import ConfigError
 from twin.plant.model import extended_system, make_plant, saturate
 
@@ -43,6 +53,7 @@ __all__ = [
     "lqr_gains",
     "lqr_observer_gains",
     "make_controller",
+    "moving_reference",
     "without_observer",
 ]
 
@@ -118,23 +129,33 @@ class PidController(Controller):
                    limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
 
+    #: A sampled moving reference (sine, trajectory, multi_step) or None (step, ramp).
+    reference_samples: SampledReference | None = None
+
     def reset(self) -> None:
         self._z = 0.0
         self._k = 0
         self._start = math.nan
         self._r = math.nan
         self._aw = 0.0
+        ref = self.reference_samples
+        self._table = None if ref is None else ref.table().tolist()
 
     def sample(self, x) -> float:
         if self._k == 0:
             self._start = x[0]
         else:
             self._z += self.period * self._aw
-        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        r_dot = 0.0
+        if self._table is None:
+            r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        else:  # a moving reference: its r and, on the derivative term, ṙ
+            row = _row(self._table, self._k)
+            r, r_dot = row[REF_R], row[REF_R_DOT]
         self._k += 1
         self._r = r
         e = x[0] - r
-        u = -(self.kp * e + self.ki * self._z + self.kd * x[1])
+        u = -(self.kp * e + self.ki * self._z + self.kd * (x[1] - r_dot))
         windup = (saturate(u, self.limit) - u) / (self.ki * self.tracking_time) if self.ki else 0
         self._aw = e - windup  # integrand held until the next sample
         return u
@@ -177,12 +198,17 @@ class AdrcController(Controller):
                    ramp_rate=scenario.reference.ramp_rate, limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
 
+    #: A sampled moving reference (sine, trajectory, multi_step) or None (step, ramp).
+    reference_samples: SampledReference | None = None
+
     def reset(self) -> None:
         self._z = [0.0, 0.0, 0.0]
         self._k = 0
         self._start = math.nan
         self._r = math.nan
         self._u = 0.0
+        ref = self.reference_samples
+        self._table = None if ref is None else ref.table().tolist()
 
     def sample(self, x) -> float:
         z1, z2, z3 = self._z
@@ -197,10 +223,19 @@ class AdrcController(Controller):
                                     + 3.0 * wo * wo * err),
                           z3 + T * wo**3 * err)
         self._z = [z1, z2, z3]
-        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
-        self._k += 1
-        self._r = r
-        u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
+        if self._table is None:
+            r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+            self._k += 1
+            self._r = r
+            u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
+        else:
+            # a moving reference: the ADRC law with its ṙ and r̈ (the usual feedforward)
+            row = _row(self._table, self._k)
+            r = row[REF_R]
+            self._k += 1
+            self._r = r
+            u = (self.wc**2 * (r - z1) + 2.0 * self.wc * (row[REF_R_DOT] - z2)
+                 + row[REF_R_DDOT] - z3) / self.b0
         self._u = u
         return u
 
@@ -257,6 +292,25 @@ def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
                                             "poles": list(poles)})
 
 
+#: Reference kinds the baselines read from the sampled table (the step and the ramp keep
+#: their own formula, bit for bit as before the table existed).
+MOVING_KINDS = ("sine", "trajectory", "multi_step")
+
+
+def moving_reference(scenario: Scenario, plant) -> SampledReference | None:
+    """The sampled reference of a sine, trajectory or multi_step scenario, else None."""
+    if getattr(scenario.reference, "kind", "ramp") not in MOVING_KINDS:
+        return None
+    sim = scenario.simulation
+    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
+                            n_samples=sim.n_steps // sim.control_steps + 1, plant=plant)
+
+
+def _row(table, k: int):
+    """Row min(k, last) of a reference table (held after its end)."""
+    return table[min(k, len(table) - 1)]
+
+
 def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     """Build controller ``name`` (one of :data:`BASELINES`) for ``scenario``.
 
@@ -272,14 +326,21 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     plant = make_plant(scenario.plant)
     sim = scenario.simulation
     observer: ObserverParams = scenario.controller.observer
+    samples = moving_reference(scenario, plant)
     if name in ("dobc", "k-only", "lqr"):
         g = {"dobc": gains, "k-only": without_observer(gains),
              "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
         co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period)
-        ctl = DobcController(co, g.design_model.order, name=name)
+        ctl = DobcController(co, g.design_model.order, name=name, reference_samples=samples)
         return ctl
     if name == "pid":
-        return PidController.tuned(scenario)
-    if name == "adrc":
-        return AdrcController.tuned(scenario)
+        ctl = PidController.tuned(scenario)
+    elif name == "adrc":
+        ctl = AdrcController.tuned(scenario)
+    else:
+        ctl = None
+    if ctl is not None:
+        ctl.reference_samples = samples
+        ctl.reset()
+        return ctl
     raise ConfigError(f"controller must be one of {', '.join(BASELINES)}; got {name!r}")
