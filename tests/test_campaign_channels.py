@@ -66,6 +66,10 @@ def test_voltage_channel_leaves_run_ids_as_before(tmp_path):
                                             disturbance=dataclasses.replace(
                                                 run.design.disturbance, name="-")))
     del design["disturbance"]["channel"]
+    from twin.studies.campaign.expansion import _REFERENCE_OPTION_DEFAULTS
+
+    for name in _REFERENCE_OPTION_DEFAULTS:  # the reference kinds' options, at defaults
+        del design["reference"][name]
     payload = {"format": RUN_ID_FORMAT, "controller": "dobc", "design": design, "errors": [],
                "gains": _canonical(g)}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -108,3 +112,13 @@ def test_reference_axis_refuses_unknown_keys(tmp_path):
     with pytest.raises(ConfigError, match=r"references\.r\.speed is not a known field"):
         load_campaign(_write(tmp_path, '[disturbances.none]\nkind = "none"\n'
                                        '[references.r]\nspeed = 1.0\n'))
+
+
+def test_shipped_tracking_campaign_crosses_channels_and_references():
+    spec = load_campaign("tracking")
+    runs = expand(spec)
+    assert len(runs) == 5 * 3 * 4
+    assert {r.reference_kind for r in runs} == {"ramp", "sine", "multi_step"}
+    assert {r.channel for r in runs} == {"voltage", "link_torque", "payload"}
+    sine_ff = [r for r in runs if r.reference == "sine-ff"]
+    assert {r.design.reference.feedforward for r in sine_ff} == {"model"}
