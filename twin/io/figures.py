@@ -114,7 +114,8 @@ def output_figure(traj) -> Figure:
     top, bottom = fig.subplots(2, 1, sharex=True)
     top.plot(traj.t, traj.y, lw=1.0, label="y")
     if np.any(np.isfinite(traj.reference)) and not np.allclose(traj.reference, traj.y_d):
-        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label="r (ramp)")
+        kind = getattr(traj.scenario.reference, "kind", "ramp")
+        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label=f"r ({kind})")
     top.plot(traj.t, traj.y_d, lw=1.0, ls="--", color="k", label="y_d")
     top.set_ylabel("[rad]")
     top.legend(loc="lower right")
