@@ -124,16 +124,22 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
         "tail_sigma_rms": _rms(traj.sigma[tail]),
         "tail_sigma_est_rms_error": _rms(est_err[tail]),
         "tail_saturated_fraction": float(np.mean(sat[tail])),
-        **tracking_metrics(t, traj.y, traj.reference),
+        # the tracked r (y_d for a record without one), y = x1
+        **tracking_metrics(t, traj.x[:, 0], getattr(traj, "reference", traj.y_d)),
         **_sine_metrics(traj),
-        "reference_kind": getattr(traj.scenario.reference, "kind", "ramp"),
+        "reference_kind": getattr(_reference_params(traj), "kind", "ramp"),
         "disturbance_channel": getattr(traj, "channel", "voltage"),
     }
 
 
+def _reference_params(traj):
+    """The run's ``[reference]`` parameters, or None for a record without a scenario."""
+    return getattr(getattr(traj, "scenario", None), "reference", None)
+
+
 def _sine_metrics(traj) -> dict[str, float | None]:
     """:func:`sine_response` for a sinusoidal reference; None for the other kinds."""
-    ref = traj.scenario.reference
+    ref = _reference_params(traj)
     if getattr(ref, "kind", None) != "sine" or traj.t.size < 4:
         return {"amplitude_ratio": None, "phase_lag": None}
-    return sine_response(traj.t, traj.y, traj.reference, ref.frequency_hz)
+    return sine_response(traj.t, traj.x[:, 0], traj.reference, ref.frequency_hz)
