@@ -80,8 +80,11 @@ def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = 
     g.add_argument("--disturbance",
                    help="ah (attenuated harmonic), itw (irregular triangular wave), wn (the "
                         "paper's 'white noise': a decaying ~0.2 Hz oscillation), none, "
-                        "step, sine, triangle, noise (signals use the "
-                        "defaults of twin.config.default_disturbance)")
+                        "step, sine, triangle, noise, payload (signals use the "
+                        "defaults of twin.config.default_disturbance; csv needs --config)")
+    g.add_argument("--channel", choices=("voltage", "link_torque", "rotor_torque"),
+                   help="where the disturbance acts: the input voltage σ2 (the paper's), or "
+                        "a torque on the link or the rotor [N·m] (docs/disturbances.md)")
     g.add_argument("--gains",
                    help="paper, paper-ah|itw|wn, default, default-ah|itw|wn, or FILE.json")
     g.add_argument("--unverified", action="store_true",
@@ -156,6 +159,12 @@ def scenario_from_args(args: argparse.Namespace):
         # gains "paper"/"default" then pick the case of the new disturbance, exactly as in a
         # file: a plain signal (step, sine, ...) has none, and resolve_gains says so
         s = dataclasses.replace(s, disturbance=default_disturbance(args.disturbance))
+    if getattr(args, "channel", None) is not None:
+        if not hasattr(s.disturbance, "channel"):
+            raise ConfigError(f"--channel must be given a disturbance that has one; got "
+                              f"disturbance.kind {s.disturbance.kind!r}")
+        s = dataclasses.replace(s, disturbance=dataclasses.replace(s.disturbance,
+                                                                   channel=args.channel))
     if args.gains is not None:
         controller = dataclasses.replace(controller, gains=args.gains)
     if args.observer is not None:
@@ -250,6 +259,7 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "plant": s.plant.variant,
         "gravity": s.plant.gravity,
         "disturbance": s.disturbance.name,
+        "disturbance_kind": s.disturbance.kind,
         "gains": None if traj.gains is None else traj.gains.name,
         "controller": traj.controller,
         "observer": s.controller.observer.variant,

@@ -20,10 +20,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from twin.config.control import ReferenceParams
 from twin.config.disturbance import (
     DISTURBANCE_KINDS,
     PAPER_PRESETS,
     SIGNAL_TYPES,
+    CsvSignalParams,
     DisturbanceParams,
     ExogenousParams,
     paper_exogenous,
@@ -32,12 +34,14 @@ from twin.config.limits import DEFAULT_LIMITS, read_config_text
 from twin.config.plant import PlantParams
 from twin.config.scenario import Scenario
 from twin.config.schema import _choice, field_specs, is_schema_class
+from twin.config.signals import read_signal_csv, resolve_relative
 from twin.errors import ConfigError
 
 __all__ = [
     "available_scenarios",
     "load_scenario",
     "read_disturbance",
+    "read_reference_over",
     "read_table",
     "scenario_from_mapping",
 ]
@@ -267,7 +271,21 @@ def read_table(cls: type, t: _Table) -> Any:
     """An instance of the schema class ``cls`` from table ``t`` (all its keys checked)."""
     values = _values(cls, t)
     t.finish()
+    if cls is ReferenceParams and values.get("kind") == "trajectory":
+        values.update(_read_trajectory(values.get("path", ""), t))
     return _construct(cls, values)
+
+
+def _read_trajectory(path: Any, t: _Table) -> dict[str, tuple[float, ...]]:
+    """``reference.kind = "trajectory"``: the samples of the CSV at ``path`` (t, r, ṙ, r̈)."""
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"{t.key('path')} must name the trajectory CSV for kind "
+                          f"trajectory; got {path!r}")
+    cols = read_signal_csv(resolve_relative(path, t.label), required=("t", "r"),
+                           optional=("r_dot", "r_ddot"),
+                           units={"r": "rad", "r_dot": "rad/s", "r_ddot": "rad/s²"})
+    return {f"trajectory_{name}": cols[name] for name in ("t", "r", "r_dot", "r_ddot")
+            if name in cols}
 
 
 def read_disturbance(t: _Table) -> DisturbanceParams:
@@ -281,7 +299,33 @@ def read_disturbance(t: _Table) -> DisturbanceParams:
         t.finish()
         return dataclasses.replace(base, **changes) if changes else base
     cls = ExogenousParams if kind == "exogenous" else SIGNAL_TYPES[kind]
+    if kind == "csv":
+        return _read_csv_signal(t)
     return read_table(cls, t)
+
+
+def _read_csv_signal(t: _Table) -> CsvSignalParams:
+    """``kind = "csv"``: the file named by ``path`` (relative to the config file) is read now."""
+    values = _values(CsvSignalParams, t)
+    t.finish()
+    path = values["path"]
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"{t.key('path')} must be a non-empty string; got {path!r}")
+    cols = read_signal_csv(resolve_relative(path, t.label), required=("t", "value"),
+                           units={"value": "V or N·m"})
+    return CsvSignalParams(**values, t=cols["t"], value=cols["value"])
+
+
+def read_reference_over(base: Any, t: _Table) -> Any:
+    """A ``[reference]``-like table read over ``base`` (a ReferenceParams): keys not given
+    keep ``base``'s values (a campaign's ``[references.<label>]``)."""
+    cls = type(base)
+    given = dict(t.data)
+    for s in field_specs(cls):
+        if s.toml != "absent" and s.key not in given:
+            given[s.key] = getattr(base, s.name)
+    merged = _Table(given, t.path, t.label)
+    return read_table(cls, merged)
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, label: str = "<mapping>") -> Scenario:

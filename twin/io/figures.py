@@ -42,10 +42,21 @@ _OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad":
             "fontsize": 8}
 
 
+#: How the figures name a disturbance channel (Trajectory.channel).
+_CHANNEL_NAMES = {"voltage": "voltage σ2", "link_torque": "link torque",
+                  "rotor_torque": "rotor torque", "payload": "payload (F, M g l)"}
+
+
+def _channel(traj) -> str:
+    channel = getattr(traj, "channel", "voltage")
+    return _CHANNEL_NAMES.get(channel, channel)
+
+
 def _title(traj, what: str) -> str:
     s = traj.scenario
     gains = "" if traj.gains is None else f", gains {traj.gains.name}"
-    return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name}, "
+    return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name} "
+            f"on {_channel(traj)}, "
             f"controller {traj.controller}{gains}, observer {s.controller.observer.variant}, "
             f"engine {traj.engine}")
 
@@ -107,15 +118,26 @@ def disturbance_figure(traj) -> Figure:
     """Disturbance σ2, its estimate σ̂2 and |σ2 - σ̂2| on a log scale (cf. Figs. 3, 8, 13)."""
     fig = Figure(figsize=(11, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(traj.t, traj.sigma, lw=1.0, label="σ2")
-    top.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", label="σ̂2")
-    top.set_ylabel("[V]")
-    err = np.abs(traj.sigma - traj.sigma_hat)
-    bottom.plot(traj.t, np.where(err > 0, err, np.nan), lw=0.8, color="C3",
-                label="|σ2 - σ̂2|")
-    if np.any(err > 0):
-        bottom.set_yscale("log")
-    bottom.set_ylabel("|σ2 - σ̂2| [V]")
+    torque = getattr(traj, "disturbance_torque", None)
+    if torque is not None:
+        # an unmatched torque: σ̂2 is the observer's voltage estimate, no error to σ2 exists
+        top.plot(traj.t, torque, lw=1.0, label=f"τ_d ({_channel(traj)})")
+        top.set_ylabel("[N·m]")
+        top.legend(loc="upper right")
+        bottom.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", color="C1",
+                    label="σ̂2 (the observer's voltage estimate)")
+        bottom.set_ylabel("σ̂2 [V]")
+        bottom.legend(loc="upper right")
+    else:
+        top.plot(traj.t, traj.sigma, lw=1.0, label="σ2")
+        top.plot(traj.t, traj.sigma_hat, lw=1.0, ls="--", label="σ̂2")
+        top.set_ylabel("[V]")
+        err = np.abs(traj.sigma - traj.sigma_hat)
+        bottom.plot(traj.t, np.where(err > 0, err, np.nan), lw=0.8, color="C3",
+                    label="|σ2 - σ̂2|")
+        if np.any(err > 0):
+            bottom.set_yscale("log")
+        bottom.set_ylabel("|σ2 - σ̂2| [V]")
     bottom.set_xlabel("t [s]")
     _shade_saturation((top, bottom), traj)
     for ax in (top, bottom):
@@ -160,9 +182,11 @@ def output_figure(traj) -> Figure:
     fig = Figure(figsize=(11, 8), layout="constrained")
     top, mid, bottom = fig.subplots(3, 1, sharex=True)
     top.plot(traj.t, traj.y, lw=1.0, label="y = q")
-    ramp = not np.allclose(traj.reference, traj.y_d)
+    ramp = bool(np.any(np.isfinite(traj.reference))
+                and not np.allclose(traj.reference, traj.y_d))
     if ramp:
-        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label="r (reference)")
+        kind = getattr(traj.scenario.reference, "kind", "ramp")
+        top.plot(traj.t, traj.reference, lw=0.8, ls="-.", color="C2", label=f"r ({kind})")
     top.plot(traj.t, traj.y_d, lw=1.0, ls="--", color="k", label="y_d")
     top.set_ylabel("[rad]")
     mid.plot(traj.t, traj.y - traj.reference, lw=0.8, color="C4", label="y - r")

@@ -65,7 +65,12 @@ from twin.control.controller import (
     DobcCoefficients,
     build_dobc_sample,
 )
-from twin.plant.engines.reference import ReferenceStepCoefficients, build_reference_step
+from twin.control.reference import REF_WIDTH
+from twin.plant.engines.reference import (
+    ReferenceStepCoefficients,
+    build_reference_step,
+    build_reference_step_torque,
+)
 from twin.plant.sensors import S_K, S_LINE, SLOT, MeasureCoefficients, build_measure, state_size
 
 __all__ = [
@@ -75,6 +80,7 @@ __all__ = [
     "control_callback",
     "jit",
     "pack_common",
+    "pack_disturbance",
     "pack_mujoco",
     "pack_reference",
     "pack_sensors",
@@ -232,15 +238,25 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
-# 84, 85: reserved (the sampled reference table's address and rows)
+H_RTAB_ADDR = 84  # MuJoCo: address of the reference table (H_RTAB_ROWS × REF_WIDTH doubles)
+H_RTAB_ROWS = 85  # rows of the reference table (the last is held after)
 # sensors (twin.plant.sensors; all 0 with sensors off): arrays owned by the caller
 H_SENSORS = 86  # 1: the controller samples the measurement, 0: the exact state
 H_SENS_ADDR = 87  # address of the sensor block (SB_*: coefficients, y, measure state)
 H_NOISE_ADDR = 88  # address of the current noise, one per control sample [A]
 H_NOISE_N = 89  # its length
 H_MEAS_ADDR = 90  # address of the measured records (rec_cap × 5)
-H_DOBC = 91  # start of the DOBC state and coefficients
+# disturbance channels and payload (appended; a zero block is the voltage channel, no payload)
+H_CHANNEL = 91  # CHANNEL_CODES: 0 voltage, 1 link torque, 2 rotor torque
+H_TAU_ADDR = 92  # address of τ_d (n_steps + 1 doubles) on a torque channel
+H_GAMMA_R = 93  # reference engine: Γ_R of the rotor-torque column (5)
+H_PAYLOAD_K = 98  # step k before which the payload's plant takes over; -1 none
+H_REF_PAYLOAD = 99  # reference engine: ReferenceStepCoefficients with the payload (37)
+H_GAMMA_R_PAYLOAD = 136  # reference engine: Γ_R with the payload (5)
+H_DOBC = 141  # start of the DOBC state and coefficients
 HEADER = H_DOBC
+#: Codes of :data:`twin.config.CHANNELS` in ``H_CHANNEL``.
+CHANNEL_CODES = {"voltage": 0.0, "link_torque": 1.0, "rotor_torque": 2.0}
 
 STATUS_RUNNING = 0.0
 STATUS_DONE = 1.0
@@ -290,11 +306,12 @@ def _flat(v) -> list[float]:
 
 def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, dt: float,
                 control_steps: int, record_steps: int, limit: float, bound: float,
-                rec_cap: int, x0, z0: float = 0.0) -> None:
+                rec_cap: int, x0, z0: float = 0.0, ref_rows: int = 1) -> None:
     """Fill the loop header and the DOBC part of ``buf`` (zeros elsewhere are expected).
 
     The DOBC state starts as :meth:`twin.control.controller.DobcController.reset` leaves it:
-    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``.
+    ε̂ = 0, ℵ̂ = 0, ∫e = ``z0``. ``ref_rows`` is the length of the reference table
+    (:meth:`twin.control.reference.SampledReference.table`) the run reads.
     """
     buf[H_MAGIC] = MAGIC
     buf[H_STATUS] = STATUS_RUNNING
@@ -307,6 +324,9 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[H_REC_CAP] = rec_cap
     buf[H_N_EPS] = n
     buf[H_SIZE] = buffer_size(n)
+    if ref_rows < 1:
+        raise ValueError(f"ref_rows must be >= 1; got {ref_rows}")
+    buf[H_RTAB_ROWS] = ref_rows
     buf[H_X:H_X + 5] = [float(v) for v in x0]
     o = HEADER
     buf[o + MEM_Z] = z0  # mem; χ̄, ε̂, ℵ̂, scratch stay zero
@@ -321,15 +341,41 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[o:o + len(flat)] = flat
 
 
-def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients) -> None:
-    """Write the reference engine's step constants into the header."""
-    buf[H_REF:H_REF + 37] = (_flat(rco.Phi) + _flat(rco.Gamma_B) + _flat(rco.Gamma_C)
-                             + [rco.gravity_torque, rco.half_dt])
+def _reference_words(rco: ReferenceStepCoefficients) -> list[float]:
+    return (_flat(rco.Phi) + _flat(rco.Gamma_B) + _flat(rco.Gamma_C)
+            + [rco.gravity_torque, rco.half_dt])
+
+
+def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients, gamma_rotor=None,
+                   payload: ReferenceStepCoefficients | None = None,
+                   payload_gamma_rotor=None) -> None:
+    """Write the reference engine's step constants into the header.
+
+    ``gamma_rotor`` is Γ_R of the rotor-torque channel (zeros if None); ``payload`` and
+    ``payload_gamma_rotor`` the constants once a payload is on (:func:`pack_disturbance`
+    says from which step).
+    """
+    buf[H_REF:H_REF + 37] = _reference_words(rco)
+    buf[H_GAMMA_R:H_GAMMA_R + 5] = [0.0] * 5 if gamma_rotor is None else _flat(gamma_rotor)
+    if payload is not None:
+        buf[H_REF_PAYLOAD:H_REF_PAYLOAD + 37] = _reference_words(payload)
+        buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5] = _flat(payload_gamma_rotor)
+
+
+def pack_disturbance(buf: np.ndarray, *, channel: str, torque_addr: int = 0,
+                     payload_step: int = -1) -> None:
+    """Write the disturbance channel, the address of τ_d and the payload step."""
+    buf[H_CHANNEL] = CHANNEL_CODES[channel]
+    if channel != "voltage":
+        if not 0 < torque_addr < 2**53:  # held exactly by a double
+            raise ValueError(f"array address must be in (0, 2^53); got {torque_addr:#x}")
+        buf[H_TAU_ADDR] = float(torque_addr)
+    buf[H_PAYLOAD_K] = float(payload_step)
 
 
 def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq: int,
                 nv: int, nu: int, calls_per_step: int, sig_addr: int, rec_addr: int,
-                out_addr: int) -> None:
+                out_addr: int, rtab_addr: int) -> None:
     """Write the MuJoCo part of the header (PMSM, read-out, sizes, array addresses)."""
     buf[H_PMSM:H_PMSM + 3] = [float(v) for v in pmsm_state]
     buf[H_PMSM_CO:H_PMSM_CO + 8] = [float(v) for v in pmsm]
@@ -337,7 +383,8 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
     buf[H_ACT] = actuator
     buf[H_NQ], buf[H_NV], buf[H_NU] = nq, nv, nu
     buf[H_CALLS_PER_STEP] = calls_per_step
-    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr)):
+    for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr),
+                       (H_RTAB_ADDR, rtab_addr)):
         if not 0 < addr < 2**53:  # held exactly by a double
             raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
         buf[slot] = float(addr)
@@ -461,10 +508,11 @@ def build_sense(jit_fn):
 
 
 def build_tick(jit_fn):
-    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec) -> v``.
+    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec) -> v``.
 
     Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
-    with the measured state ``x`` (5): sample the DOBC if due (u held in the header),
+    with the measured state ``x`` (5): sample the DOBC if due (u held in the header; ``ref``
+    the reference table, ``H_RTAB_ROWS`` × ``REF_WIDTH``),
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
     Returns v [V]; the caller steps the engine with it unless the status changed.
@@ -472,14 +520,15 @@ def build_tick(jit_fn):
     sample = build_dobc_sample(jit_fn)
     sense = build_sense(jit_fn)
 
-    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, rec):
+    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec):
         if buf[H_C_COUNT] == 0.0:
             if buf[H_SENSORS] == 0.0:
-                buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co)
+                buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             else:
                 # Departs from (9), (10) and (17) as printed (they read the exact state):
                 # with sensors on the controller sees only what the drive measures
-                buf[H_U] = sample(sense(k, x, buf), mem, chi, eps_hat, aleph_hat, work, co)
+                buf[H_U] = sample(sense(k, x, buf), mem, chi, eps_hat, aleph_hat, work, co,
+                                  ref)
             buf[H_C_COUNT] = buf[H_C_STEPS]
         buf[H_C_COUNT] -= 1.0
         u = buf[H_U]
@@ -532,27 +581,50 @@ def _build_reference_kernel(jit_fn):
     tick = build_tick(jit_fn)
     views = build_views(jit_fn)
     step = build_reference_step(jit_fn)
+    step_torque = build_reference_step_torque(jit_fn)
 
-    def run_one(buf, sig, rec, k_stop):
+    def coefficients(buf, at):
+        return ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * at),
+                                                      (5, 5)),
+                                         buf[at + 25:at + 30], buf[at + 30:at + 35],
+                                         buf[at + 35], buf[at + 36])
+
+    coefficients = jit_fn(coefficients)
+
+    def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
+        ref = numba.carray(_address_f64(rtab.ctypes.data), (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        rco = ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * H_REF),
-                                                     (5, 5)),
-                                        buf[H_REF + 25:H_REF + 30], buf[H_REF + 30:H_REF + 35],
-                                        buf[H_REF + 35], buf[H_REF + 36])
         x = buf[H_X:H_X + 5]
         n_steps = int(buf[H_N])
         k = int(buf[H_K])
         stop = min(k_stop, n_steps + 1)
+        # the payload's constants from step k_p on (the engine's change_plant)
+        k_payload = int(buf[H_PAYLOAD_K])
+        after = k_payload >= 0 and k > k_payload
+        rco = coefficients(buf, H_REF_PAYLOAD if after else H_REF)
+        gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5] if after else \
+            buf[H_GAMMA_R:H_GAMMA_R + 5]
+        channel = buf[H_CHANNEL]
+        tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
+            if channel != 0.0 else sig
         while k < stop:
-            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
             if buf[H_STATUS] != STATUS_RUNNING:
                 buf[H_K] = k
                 return
             if k < n_steps:
-                step(x, v, rco)  # the engine's step, eq. (4)
+                if k == k_payload:
+                    rco = coefficients(buf, H_REF_PAYLOAD)
+                    gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5]
+                if channel == 0.0:
+                    step(x, v, rco)  # the engine's step, eq. (4)
+                elif channel == 1.0:
+                    step_torque(x, v, tau[k], 0.0, rco, gamma_r)  # link torque through C
+                else:
+                    step_torque(x, v, 0.0, tau[k], rco, gamma_r)  # rotor torque through E_R
             k += 1
         buf[H_K] = k
         if k > n_steps:
@@ -560,19 +632,21 @@ def _build_reference_kernel(jit_fn):
 
     run_one = jit_fn(run_one)
 
-    def run_many(bufs, sigs, recs, k_stop):
+    def run_many(bufs, sigs, rtabs, recs, k_stop):
         for i in range(bufs.shape[0]):
             if bufs[i, H_STATUS] == STATUS_RUNNING:
-                run_one(bufs[i], sigs[i], recs[i], k_stop)
+                run_one(bufs[i], sigs[i], rtabs[i], recs[i], k_stop)
 
     return jit_fn(run_many)
 
 
 @functools.cache
 def reference_kernel():
-    """``run(bufs, sigs, recs, k_stop)``: advance every running scenario to step ``k_stop``.
+    """``run(bufs, sigs, rtabs, recs, k_stop)``: advance every running scenario to ``k_stop``.
 
     ``bufs`` (N × S) run buffers, ``sigs`` (N × (n_steps_max + 1)) σ2 on the physics grid,
+    ``rtabs`` (N × rows_max × REF_WIDTH) reference tables (scenario i reads its first
+    ``bufs[i, H_RTAB_ROWS]`` rows),
     ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
     ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
     the first call.
@@ -581,7 +655,7 @@ def reference_kernel():
 
 
 def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc: int,
-                   off_ctrl: int, off_userdata: int, off_nuserdata: int):
+                   off_ctrl: int, off_userdata: int, off_nuserdata: int, off_qfrc: int):
     from twin.plant.engines.mujoco import (
         PmsmCoefficients,
         StateReadout,
@@ -627,6 +701,8 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         ctrl = numba.carray(_load_f64_ptr(d, off_ctrl), (int(buf[H_NU]),))
         n = int(buf[H_N_EPS])
         sig = numba.carray(_address_f64(int(buf[H_SIG_ADDR])), (n_steps + 1,))
+        ref = numba.carray(_address_f64(int(buf[H_RTAB_ADDR])),
+                           (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(int(buf[H_REC_ADDR])),
                            (int(buf[H_REC_CAP]), ROW_BASE + n + n * n))
         ro = StateReadout(int(buf[H_READOUT]), int(buf[H_READOUT + 1]),
@@ -639,7 +715,7 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         x = buf[H_X:H_X + 5]
         readout(x, qpos, qvel, qacc, pm[0], ro)  # the engine's state()
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], rec)
+        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
         out[OUT_REC_COUNT] = buf[H_REC_COUNT]
         if buf[H_STATUS] != STATUS_RUNNING:
             out[OUT_STATUS] = buf[H_STATUS]
@@ -649,6 +725,16 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
             return
         if k < n_steps:
             ctrl[int(buf[H_ACT])] = pmsm_step(pm, qvel[ro.rotor_v], v, pco)  # engine's step(v)
+            channel = buf[H_CHANNEL]
+            if channel != 0.0:  # the engine's step_torque: τ_d in qfrc_applied
+                qfrc = numba.carray(_load_f64_ptr(d, off_qfrc), (int(buf[H_NV]),))
+                tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,))
+                if channel == 1.0:
+                    qfrc[ro.link_v] = tau[k]
+                    qfrc[ro.rotor_v] = 0.0
+                else:
+                    qfrc[ro.link_v] = 0.0
+                    qfrc[ro.rotor_v] = tau[k]
         k += 1
         buf[H_K] = k
         out[OUT_K] = k
@@ -669,4 +755,4 @@ def control_callback(layout):
     loads from the cache) on the first call for a layout.
     """
     return _build_control(jit, layout.time, layout.qpos, layout.qvel, layout.qacc, layout.ctrl,
-                          layout.userdata, layout.nuserdata)
+                          layout.userdata, layout.nuserdata, layout.qfrc_applied)

@@ -25,7 +25,14 @@ from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
 from twin.sim import fast as compiled
 from twin.sim import loop
-from twin.sim.trajectory import ChunkFn, ProgressFn, Trajectory, realize_disturbance
+from twin.sim.trajectory import (
+    ChunkFn,
+    ProgressFn,
+    Trajectory,
+    realize_disturbance,
+    realize_reference,
+    with_disturbance_channel,
+)
 
 __all__ = ["simulate"]
 
@@ -105,6 +112,9 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         if dist.sigma.shape != (sim.n_steps + 1,):
             raise ConfigError(f"disturbance must be sampled at the {sim.n_steps + 1} physics "
                               f"steps k·dt, k = 0..n_steps; got shape {dist.sigma.shape}")
+    # the reference the DOBC tracks, sampled before the run like σ2 (a given controller
+    # carries its own)
+    reference = None if controller is not None else realize_reference(scenario, plant)
     replay = None
     if choice.compiled:
         if controller is not None:
@@ -116,10 +126,11 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
             progress.note("compiling the loop with numba (first run of this process: about "
                           "1 s from numba's cache, 5-10 s without it)")
         try:
-            return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist,
+            traj = compiled.run(scenario, plant=plant, gains=gains, disturbance=dist,
                                 engine=engine, controller=controller, progress=progress,
                                 on_chunk=on_chunk, chunk_size=max(1, int(chunk_size)),
-                                reason=choice.reason)
+                                reason=choice.reason, reference=reference)
+            return with_disturbance_channel(traj, dist)
         except PhysicsError as e:
             if e.trajectory is not None:
                 raise
@@ -138,7 +149,8 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     if controller is None:
         co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
                                sim.control_period)
-        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}")
+        controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}",
+                                    reference_samples=reference)
     else:
         controller.reset()
     own_engine = engine is None
@@ -155,7 +167,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         if own_engine:
             engine.close()
     traj.extras.update(path="python", path_reason=choice.reason)
-    return traj
+    return with_disturbance_channel(traj, dist)
 
 
 

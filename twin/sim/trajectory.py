@@ -2,12 +2,14 @@
 
 What both loops share (the Python loop of :mod:`twin.sim.loop` and the compiled one of
 :mod:`twin.sim.fast`): the Trajectory value, the layout of a recorded row
-(:func:`columns_from_array`), the divergence error and the disturbance realisation. Sits below
+(:func:`columns_from_array`), the divergence error and the disturbance and reference
+realisations (both computed once before the run). Sits below
 both loops so that neither imports the other.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,6 +18,7 @@ import numpy as np
 
 from twin.config import Scenario
 from twin.control.gains import Gains
+from twin.control.reference import SampledReference, sample_reference
 from twin.errors import SimulationError
 from twin.plant.disturbance import realize
 
@@ -26,6 +29,8 @@ __all__ = [
     "columns_from_array",
     "divergence_error",
     "realize_disturbance",
+    "realize_reference",
+    "with_disturbance_channel",
 ]
 
 
@@ -65,6 +70,12 @@ class Trajectory:
         With sensors on (:mod:`twin.plant.sensors`): the measurement [q, q̇, q_m, q̇_m, i_q]
         the controller saw at its last sample (held between samples); ``x`` stays the true
         state. None with sensors off. [rad, rad/s, rad, rad/s, A]
+    channel
+        Where the disturbance acted: one of :data:`twin.config.CHANNELS` (``sigma`` is zero
+        on a torque channel), or ``payload`` (the link's F and M g l changed).
+    disturbance_torque : (n,) or None
+        The torque disturbance on ``channel`` at the recorded samples; None on the voltage
+        channel. [N·m]
     """
 
     t: np.ndarray
@@ -86,6 +97,8 @@ class Trajectory:
     wall_time: float = 0.0
     extras: dict = field(default_factory=dict)
     measured: np.ndarray | None = None
+    channel: str = "voltage"
+    disturbance_torque: np.ndarray | None = None
 
     @property
     def y(self) -> np.ndarray:
@@ -114,6 +127,8 @@ class Trajectory:
             "aleph_hat", "y_d", "reference")}
         if self.measured is not None:
             out["measured"] = self.measured
+        if self.disturbance_torque is not None:
+            out["disturbance_torque"] = self.disturbance_torque
         return out
 
 
@@ -128,7 +143,22 @@ def realize_disturbance(scenario: Scenario):
     """σ2 of ``scenario`` on its physics grid k·dt, k = 0..n_steps (seeded by the scenario)."""
     sim = scenario.simulation
     t_grid = np.arange(sim.n_steps + 1) * sim.dt
-    return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed))
+    return realize(scenario.disturbance, t_grid, np.random.default_rng(sim.seed),
+                   scenario.plant)
+
+
+def realize_reference(scenario: Scenario, plant=None) -> SampledReference:
+    """The reference of ``scenario`` at its control samples j·control_period, j = 0..n.
+
+    ``plant`` (a :class:`twin.plant.model.Plant`; default: the scenario's) is the model a
+    planned reference is designed on. The ramp starts at ``simulation.x0[0]``.
+    """
+    from twin.plant.model import make_plant
+
+    sim = scenario.simulation
+    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
+                            n_samples=sim.n_steps // sim.control_steps + 1,
+                            plant=make_plant(scenario.plant) if plant is None else plant)
 
 
 def divergence_error(k: int, dt: float, bound: float, x, partial) -> SimulationError:
@@ -169,3 +199,18 @@ def columns_from_array(data: np.ndarray, eps_true, r_steps, scenario, n_obs,
         "y_d": np.full(n, scenario.reference.y_d),
         "reference": data[:, 11],
     }
+
+
+def with_disturbance_channel(traj: Trajectory, dist) -> Trajectory:
+    """``traj`` with the channel (or ``payload``) and a torque channel's recorded torque.
+
+    ``dist`` is the run's :class:`twin.plant.disturbance.DisturbanceTrace`; on the voltage
+    channel ``traj`` is returned unchanged (the same object).
+    """
+    if dist.payload is not None:
+        return dataclasses.replace(traj, channel="payload")
+    if dist.channel == "voltage":
+        return traj
+    idx = np.arange(traj.t.size) * traj.scenario.simulation.record_steps
+    return dataclasses.replace(traj, channel=dist.channel,
+                               disturbance_torque=dist.torque_samples[idx])

@@ -68,7 +68,9 @@ def _input_columns(run: RunSpec) -> dict[str, Any]:
     row: dict[str, Any] = {
         "run_id": run.run_id, "index": run.index, "campaign": run.campaign,
         "controller": run.controller, "disturbance": run.disturbance,
-        "disturbance_class": run.disturbance_class, "engine": run.engine, "seed": run.seed,
+        "disturbance_class": run.disturbance_class, "disturbance_channel": run.channel,
+        "reference": run.reference, "reference_kind": run.reference_kind,
+        "engine": run.engine, "seed": run.seed,
         "error_set": run.error_set.label,
     }
     for p in PERTURBABLE:
@@ -125,12 +127,16 @@ def _fill_row(row: dict[str, Any], run: RunSpec, result) -> None:
         return
     m = summarize(result)
     for name, _ in METRICS:
-        row[name] = _finite_or_none(m[name])
+        row[name] = _finite_or_none(m.get(name))
     x2d = run.design.reference.x2d
     row["x2_ratio"] = m["max_abs_x2"] / x2d
     row["simulated_s"] = result.duration
     band = run.success_band * abs(run.design.reference.y_d)
-    row["success"] = bool(m["tail_max_abs_error"] <= band and m["max_abs_x2"] <= x2d)
+    # a moving reference (sine, trajectory, steps) is judged by the error to r; a step or
+    # a ramp (at y_d over the tail) by the error to y_d, as before
+    tail = m["tail_max_abs_error"] if run.reference_kind in ("step", "ramp") else \
+        m["tail_max_abs_tracking_error"]
+    row["success"] = bool(tail <= band and m["max_abs_x2"] <= x2d)
 
 
 # ----------------------------------------------------------------------------------------
@@ -139,7 +145,11 @@ def _fill_row(row: dict[str, Any], run: RunSpec, result) -> None:
 def _realisation_key(run: RunSpec) -> tuple:
     """What σ2 of a run depends on (:func:`twin.sim.trajectory.realize_disturbance`)."""
     sim = run.design.simulation
-    return (run.disturbance, repr(run.design.disturbance), sim.seed, sim.n_steps, sim.dt)
+    # a payload's trace carries the loaded plant (the simulated one): not shared across plants
+    plant = repr(run.plant) if getattr(run.design.disturbance, "kind", None) == "payload" \
+        else None
+    return (run.disturbance, repr(run.design.disturbance), sim.seed, sim.n_steps, sim.dt,
+            plant)
 
 
 def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -87,6 +88,15 @@ def _canonical(value: Any) -> Any:
     return value
 
 
+#: Options of the reference kinds sine, trajectory and multi_step, with their defaults (as
+#: canonical JSON values): left out of run ids at these values.
+_REFERENCE_OPTION_DEFAULTS = {
+    "amplitude": 0.5, "frequency_hz": 0.1, "offset": 0.0, "path": "", "trajectory_t": [],
+    "trajectory_r": [], "trajectory_r_dot": [], "trajectory_r_ddot": [], "set_points": [],
+    "step_times": [], "feedforward": "none",
+}
+
+
 def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) -> str:
     """Stable hash of everything that determines a run's result.
 
@@ -98,13 +108,22 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     g = gains_to_dict(gains)
     g.pop("name")
     g.pop("info")
+    # labels (scenario and disturbance names) do not change results
+    design_record = _canonical(dataclasses.replace(
+        design, name="-", description="",
+        disturbance=dataclasses.replace(design.disturbance, name="-")))
+    if design_record["disturbance"].get("channel") == "voltage":
+        # the default channel is left out, so ids of runs from before channels existed stay
+        del design_record["disturbance"]["channel"]
+    # likewise the options of the sine, trajectory and multi_step references at defaults
+    ref = design_record["reference"]
+    for name, default in _REFERENCE_OPTION_DEFAULTS.items():
+        if name in ref and ref[name] == default:
+            del ref[name]
     payload = {
         "format": RUN_ID_FORMAT,
         "controller": controller,
-        # labels (scenario and disturbance names) do not change results
-        "design": _canonical(dataclasses.replace(
-            design, name="-", description="",
-            disturbance=dataclasses.replace(design.disturbance, name="-"))),
+        "design": design_record,
         "errors": sorted([p, d] for p, d in errors.errors if d != 0.0),
         "gains": _canonical(g),
     }
@@ -112,8 +131,36 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:RUN_ID_LENGTH]
 
 
+def reference_kind(ref: Any) -> str:
+    """The kind of a reference: its ``kind``, or step / ramp by ``ramp_rate``."""
+    kind = getattr(ref, "kind", None)
+    if kind is not None:
+        return kind
+    return "ramp" if ref.ramp_rate > 0.0 else "step"
+
+
+def _on_channels(spec: CampaignSpec) -> list[tuple[str, str, Any, str]]:
+    """(label, class, params, channel) of every disturbance on the campaign's channels.
+
+    Without ``channels`` each disturbance keeps its own; with them a disturbance that has a
+    channel runs on each (labelled ``<label>@<channel>`` unless on its own), one without
+    (payload, none) once. A payload's channel is ``payload``.
+    """
+    out = []
+    for dlabel, dclass, dparams in spec.disturbances:
+        own = "payload" if dclass == "payload" else getattr(dparams, "channel", "voltage")
+        if not spec.channels or not hasattr(dparams, "channel"):
+            out.append((dlabel, dclass, dparams, own))
+            continue
+        for ch in spec.channels:
+            label = dlabel if ch == own else f"{dlabel}@{ch}"
+            out.append((label, dclass, dataclasses.replace(dparams, channel=ch), ch))
+    return out
+
+
 def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
-    """All runs of ``spec`` in campaign order (see :class:`CampaignSpec`).
+    """All runs of ``spec`` in campaign order (see :class:`CampaignSpec`; the references
+    axis nests inside the disturbances).
 
     Raises
     ------
@@ -129,20 +176,20 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
             plant, rejection = perturbed_plant(base.plant, es), None
         except ParameterError as e:
             plant, rejection = None, f"perturbed plant rejected: {e}"
-        for dlabel, dclass, dparams in spec.disturbances:
-            for controller in spec.controllers:
-                for engine in spec.engines:
-                    for seed in spec.seeds:
-                        design = dataclasses.replace(
-                            base, disturbance=dparams,
-                            simulation=dataclasses.replace(base.simulation, engine=engine,
-                                                           seed=seed))
-                        runs.append(RunSpec(
-                            run_id=run_id(controller, design, es, spec.gains), index=0,
-                            campaign=spec.name, controller=controller, disturbance=dlabel,
-                            disturbance_class=dclass, engine=engine, seed=seed,
-                            error_set=es, design=design, plant=plant, rejection=rejection,
-                            gains=spec.gains, success_band=spec.success_band))
+        references = spec.references or (("base", base.reference),)
+        for (dlabel, dclass, dparams, channel), (rlabel, ref), controller, engine, seed in \
+                itertools.product(_on_channels(spec), references, spec.controllers,
+                                  spec.engines, spec.seeds):
+            design = dataclasses.replace(
+                base, disturbance=dparams, reference=ref,
+                simulation=dataclasses.replace(base.simulation, engine=engine, seed=seed))
+            runs.append(RunSpec(
+                run_id=run_id(controller, design, es, spec.gains), index=0,
+                campaign=spec.name, controller=controller, disturbance=dlabel,
+                disturbance_class=dclass, engine=engine, seed=seed,
+                error_set=es, design=design, plant=plant, rejection=rejection,
+                gains=spec.gains, success_band=spec.success_band,
+                channel=channel, reference=rlabel, reference_kind=reference_kind(ref)))
     if spec.sample is not None and spec.sample < len(runs):
         rng = np.random.default_rng(sample_seq)
         keep = np.sort(rng.choice(len(runs), size=spec.sample, replace=False))

@@ -12,9 +12,11 @@ import math
 from dataclasses import dataclass, field
 
 from twin.config import (
+    CHANNELS,
     ENGINES,
     DisturbanceParams,
     PlantParams,
+    ReferenceParams,
     Scenario,
 )
 from twin.control.baselines import BASELINES
@@ -98,6 +100,10 @@ METRICS = (
     ("control_energy", "∫sat(u + σ2)² dt [V²·s]"),
     ("sigma_est_rms_error", "RMS(σ2 - σ̂2) [V] (σ̂2 = 0 without an observer)"),
     ("tail_sigma_est_rms_error", "RMS(σ2 - σ̂2) over the last 20 % [V]"),
+    ("tracking_rms_error", "RMS(y - r) to the tracked reference r [rad]"),
+    ("tail_max_abs_tracking_error", "max |y - r| over the last 20 % [rad]"),
+    ("amplitude_ratio", "sine reference: |Y|/|R| over the last 20 %; empty otherwise"),
+    ("phase_lag", "sine reference: phase of y behind r over the last 20 % [rad]"),
 )
 
 #: Columns of a result row, in order: (name, type, meaning). ``wall_time_s`` is the only
@@ -108,7 +114,12 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("campaign", "str", "campaign name"),
     ("controller", "str", "one of twin.control.baselines.BASELINES"),
     ("disturbance", "str", "disturbance label of the campaign"),
-    ("disturbance_class", "str", "its kind: ah, itw, wn, step, sine, triangle, noise, none"),
+    ("disturbance_class", "str", "its kind: ah, itw, wn, step, sine, triangle, noise, csv, "
+                                 "payload, none"),
+    ("disturbance_channel", "str", "where it acts: voltage, link_torque, rotor_torque, or "
+                                   "payload (F and M g l)"),
+    ("reference", "str", "reference label of the campaign (base: the scenario's)"),
+    ("reference_kind", "str", "its kind: step, ramp, sine, trajectory, multi_step, ..."),
     ("engine", "str", "physics engine"),
     ("seed", "int", "simulation seed (noise realisation)"),
     ("error_set", "str", "label of the parameter errors"),
@@ -239,6 +250,13 @@ class CampaignSpec:
         Engine names.
     seeds
         Simulation seeds (realisations of noise disturbances).
+    channels
+        Disturbance channels (:data:`twin.config.CHANNELS`) every disturbance is applied on;
+        empty: each disturbance on its own ``channel``. Kinds without a channel (payload,
+        none) run once.
+    references
+        (label, reference) pairs every run is repeated with; empty: the base scenario's
+        reference only (label ``base``).
     errors
         Parameter errors of the simulated plant.
     seed
@@ -263,6 +281,8 @@ class CampaignSpec:
     disturbances: tuple[tuple[str, str, DisturbanceParams], ...]
     engines: tuple[str, ...] = ("reference",)
     seeds: tuple[int, ...] = (0,)
+    channels: tuple[str, ...] = ()
+    references: tuple[tuple[str, ReferenceParams], ...] = ()
     errors: ParameterErrors = field(default_factory=ParameterErrors)
     seed: int = 0
     sample: int | None = None
@@ -278,12 +298,20 @@ class CampaignSpec:
         for e in self.engines:
             if e not in ENGINES:
                 raise ConfigError(f"engines must be among {', '.join(ENGINES)}; got {e!r}")
+        for c in self.channels:
+            if c not in CHANNELS:
+                raise ConfigError(f"channels must be among {', '.join(CHANNELS)}; got {c!r}")
+        if len(set(self.channels)) != len(self.channels):
+            raise ConfigError(f"channels must not repeat a value; got {list(self.channels)}")
         for axis in ("controllers", "disturbances", "engines", "seeds"):
             if not getattr(self, axis):
                 raise ConfigError(f"{axis} must not be empty; got []")
         labels = [d[0] for d in self.disturbances]
         if len(set(labels)) != len(labels):
             raise ConfigError(f"disturbances must have distinct labels; got {labels}")
+        rlabels = [r[0] for r in self.references]
+        if len(set(rlabels)) != len(rlabels):
+            raise ConfigError(f"references must have distinct labels; got {rlabels}")
         for axis in ("controllers", "engines", "seeds"):
             values = getattr(self, axis)
             if len(set(values)) != len(values):
@@ -317,6 +345,10 @@ class RunSpec:
         Campaign name.
     controller, disturbance, disturbance_class, engine, seed
         The grid coordinates.
+    channel
+        Where the disturbance acts (``payload`` for a payload).
+    reference, reference_kind
+        Label of the reference axis (``base`` without one) and the reference's kind.
     error_set
         Parameter errors of the simulated plant.
     design
@@ -346,6 +378,9 @@ class RunSpec:
     rejection: str | None = None
     gains: Gains
     success_band: float = DEFAULT_SUCCESS_BAND
+    channel: str = "voltage"
+    reference: str = "base"
+    reference_kind: str = "step"
 
     @property
     def simulated(self) -> Scenario:
