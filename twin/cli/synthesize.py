@@ -50,6 +50,32 @@ def _v3_matrix(text: str) -> tuple[tuple[float, ...], ...]:
     return tuple(values[i:i + 6] for i in range(0, len(values), 6))
 
 
+def _fraction(text: str) -> float:
+    """--robust: a number strictly between 0 and 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be a number between 0 and 1 (exclusive); got {text!r}") from None
+    if not 0.0 < value < 1.0:  # also NaN
+        raise argparse.ArgumentTypeError(
+            f"must be a number between 0 and 1 (exclusive); got {text!r}")
+    return value
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """--robust-params: comma-separated names of :data:`twin.config.ROBUST_PARAMETERS`."""
+    from twin.config import ROBUST_PARAMETERS
+
+    names = tuple(v.strip() for v in text.split(",") if v.strip())
+    unknown = [n for n in names if n not in ROBUST_PARAMETERS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"must be comma-separated names among {','.join(ROBUST_PARAMETERS)}; got "
+            f"{text!r}")
+    return names
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synthesize", help="synthesize K, L, G1 from LMI (16) and re-verify them",
@@ -90,6 +116,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--level", type=float_arg, help="level pi of the imposed conditions")
     c.add_argument("--g2-scale", type=float_arg, help="G2 = g M2 in G = [G1, G2] [1]")
     c.add_argument("--solver", choices=("CLARABEL", "SCS"), help="[CLARABEL]")
+    r = p.add_argument_group("robust synthesis ((16) at every vertex of a parameter box)")
+    r.add_argument("--robust", type=_fraction, metavar="FRACTION",
+                   help="impose (16) on the box p0 (1 ± FRACTION) of the --robust-params, "
+                        "0 < FRACTION < 1 (0.2: ±20 %%); infeasible: exit 3 with the "
+                        "solver's certificate")
+    r.add_argument("--robust-params", type=_names, metavar="K,F,J,H,R_s,L_s,psi",
+                   help="uncertain parameters of the box [all seven]")
+    r.add_argument("--robust-search", action="store_true",
+                   help="when the box fails, bisect on the fraction (tolerance 0.01) and "
+                        "write the gains of the largest box found")
     p.add_argument("--no-analysis", action="store_true",
                    help="skip the certification analysis of the result")
     p.add_argument("--out", metavar="FILE.json",
@@ -142,13 +178,45 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise ConfigError(f"--out must name a .json file, not a folder; got {str(out)!r}")
     prepare_out(out.parent, label="the folder of --out")  # before the solve, not after
-    gains = synthesize(plant, scenario.disturbance, params, reference=scenario.reference,
-                       x0=scenario.simulation.x0)
+    if args.robust is None:
+        if args.robust_params is not None or args.robust_search:
+            raise ConfigError("--robust-params and --robust-search must come with --robust "
+                              "FRACTION; got no --robust")
+        gains = synthesize(plant, scenario.disturbance, params, reference=scenario.reference,
+                           x0=scenario.simulation.x0)
+    else:
+        gains = _robust(args, plant, scenario, params)
     write_json(out, gains_to_dict(gains))
     if not args.quiet:
         print(_format_synthesis(gains, plant, args.disturbance))
     print(f"gains written to {out}")
     return EXIT_OK
+
+
+def _robust(args: argparse.Namespace, plant, scenario, params):
+    """--robust [--robust-params] [--robust-search]: the gains, or SynthesisError (exit 3)."""
+    from twin.config import ROBUST_PARAMETERS, RobustBox
+    from twin.control.synthesis import largest_box, synthesize_robust
+    from twin.errors import SynthesisError
+
+    names = args.robust_params if args.robust_params is not None else tuple(ROBUST_PARAMETERS)
+    box = RobustBox(fraction=args.robust, parameters=names)
+    kwargs = {"reference": scenario.reference, "x0": scenario.simulation.x0}
+    if not args.robust_search:
+        return synthesize_robust(plant, scenario.disturbance, box, params, **kwargs)
+    found = largest_box(plant, scenario.disturbance, box.parameters, params, hi=args.robust,
+                        **kwargs)
+    for t in found["trials"]:  # bisection log, one line a trial
+        print(f"  fraction {t['fraction']:.4f}: {t['status']} ({t['seconds']:.1f} s)")
+    if found["gains"] is None:
+        raise SynthesisError(f"robust search on {', '.join(box.parameters)}: no fraction "
+                             f"down to {found['infeasible']:.4g} gave gains "
+                             f"({found['infeasible_status']})", status="not_found")
+    if found["infeasible"] is not None:
+        print(f"largest box found: ±{100 * found['feasible']:.2f} % on "
+              f"{', '.join(box.parameters)} (smallest failed: "
+              f"±{100 * found['infeasible']:.2f} %, {found['infeasible_status']})")
+    return found["gains"]
 
 
 def _format_synthesis(gains, plant, case: str) -> str:
@@ -186,6 +254,16 @@ def _format_synthesis(gains, plant, case: str) -> str:
         f"  max Re eig(A*+B*G1) {rep['max_re_AG']:.4g}",
         f"  claim         {info['claim'].split(':')[0]}",
     ]
+    rob = info.get("robust")
+    if rob is not None:
+        box, smp = rob["box"], rob["interior_sample"]
+        lines.append(
+            f"  robust box    ±{100 * box['fraction']:g} % on {', '.join(box['parameters'])}: "
+            f"{rob['n_vertices']} vertices, worst (16) margin {rob['worst_vertex_margin']:.4g} "
+            f"(vertex {rob['worst_vertex']}), {len(rob['active_vertices'])} vertices solved "
+            f"in {len(rob['rounds'])} rounds; {smp['n']} interior plants: worst (16) margin "
+            f"{smp['worst_margins']['lmi16']:.4g}, closed loop with the nominal observer "
+            f"{-smp['worst_margins']['closed_loop_nominal_observer']:+.4g} (max Re eig)")
     cert = info.get("certification")
     if cert is not None and cert.get("applicable"):
         s = cert["summary"]

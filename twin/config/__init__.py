@@ -37,11 +37,13 @@ from twin.config.plant import CONSISTENT_LINK_MASS, PLANT_VARIANTS, PlantParams,
 from twin.config.scenario import ENGINES, Scenario, SimulationParams
 from twin.config.synthesis import (
     CBAR_COLUMNS,
+    ROBUST_PARAMETERS,
     SET_CONDITIONS,
     SOLVER_SCALINGS,
     SOLVERS,
     SYNTHESIS_MODES,
     CertificationParams,
+    RobustBox,
     SynthesisParams,
 )
 
@@ -55,6 +57,7 @@ __all__ = [
     "OBSERVER_VARIANTS",
     "PAPER_PRESETS",
     "PLANT_VARIANTS",
+    "ROBUST_PARAMETERS",
     "SET_CONDITIONS",
     "SOLVERS",
     "SOLVER_SCALINGS",
@@ -68,6 +71,7 @@ __all__ = [
     "ObserverParams",
     "PlantParams",
     "ReferenceParams",
+    "RobustBox",
     "Scenario",
     "SimulationParams",
     "SineParams",

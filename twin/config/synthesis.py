@@ -21,11 +21,13 @@ from twin.errors import ConfigError, ParameterError
 
 __all__ = [
     "CBAR_COLUMNS",
+    "ROBUST_PARAMETERS",
     "SET_CONDITIONS",
     "SOLVERS",
     "SOLVER_SCALINGS",
     "SYNTHESIS_MODES",
     "CertificationParams",
+    "RobustBox",
     "SynthesisParams",
 ]
 
@@ -296,3 +298,80 @@ class SynthesisParams:
             if isinstance(values.get(key), list):
                 values[key] = tuple(values[key])
         return cls(**values)
+
+
+# ----------------------------------------------------------------------------------------
+# robust synthesis over a parameter box (twin.control.synthesis.robust)
+# ----------------------------------------------------------------------------------------
+#: Paper symbol -> :class:`twin.config.PlantParams` field of the parameters a robust box may
+#: hold; the order is the order of the box's vertices.
+ROBUST_PARAMETERS = {
+    "K": "spring_stiffness",
+    "F": "link_inertia",
+    "J": "rotor_inertia",
+    "H": "link_friction",
+    "R_s": "resistance",
+    "L_s": "inductance",
+    "psi": "flux_linkage",
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RobustBox:
+    """A box of plant parameters: each chosen parameter p in [p0 (1 - f), p0 (1 + f)].
+
+    LMI (16) is imposed at every vertex of the box (docs/synthesis.md, robust synthesis: the
+    matrices of (16) are multilinear in (K, H, ψ, R_s, 1/F, 1/J, 1/L_s), so the vertices
+    cover the whole box).
+
+    Attributes
+    ----------
+    fraction
+        Relative half-width f of the box, 0 < f < 1 (0.2: each parameter ±20 %).
+    parameters
+        Symbols of the uncertain parameters, a non-empty subset of
+        :data:`ROBUST_PARAMETERS` (K, F, J, H, R_s, L_s, psi); default all seven.
+    """
+
+    fraction: float
+    parameters: tuple[str, ...] = tuple(ROBUST_PARAMETERS)
+
+    def __post_init__(self) -> None:
+        f = _positive("robust.fraction", self.fraction)
+        if not f < 1.0:
+            raise ParameterError(f"robust.fraction must be < 1 (a parameter stays positive); "
+                                 f"got {f}")
+        _set(self, "fraction", f)
+        if isinstance(self.parameters, str):
+            raise ParameterError(
+                f"robust.parameters must be a list of names; got {self.parameters!r}")
+        names = tuple(self.parameters)
+        if not names:
+            raise ParameterError("robust.parameters must name at least one of "
+                                 f"{', '.join(ROBUST_PARAMETERS)}; got none")
+        for n in names:
+            _choice("robust.parameters", n, tuple(ROBUST_PARAMETERS))
+        if len(set(names)) != len(names):
+            raise ParameterError(f"robust.parameters must not repeat a name; got {list(names)}")
+        # canonical order, so that a box has one spelling (and one vertex order)
+        _set(self, "parameters", tuple(n for n in ROBUST_PARAMETERS if n in names))
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The :class:`twin.config.PlantParams` fields of :attr:`parameters`."""
+        return tuple(ROBUST_PARAMETERS[n] for n in self.parameters)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (stored with robust gains)."""
+        return {"fraction": self.fraction, "parameters": list(self.parameters)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RobustBox:
+        """Inverse of :meth:`to_dict`; unknown keys raise ConfigError."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"robust box must be a mapping; got {data!r}")
+        unknown = sorted(set(data) - {"fraction", "parameters"})
+        if unknown:
+            raise ConfigError(f"robust.{unknown[0]} is not a known field")
+        return cls(fraction=data.get("fraction"),
+                   parameters=tuple(data.get("parameters", ROBUST_PARAMETERS)))

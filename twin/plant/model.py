@@ -29,6 +29,7 @@ __all__ = [
     "Plant",
     "StepMatrices",
     "derived_matrices",
+    "eq3_matrices",
     "extended_system",
     "make_plant",
     "paper_matrices",
@@ -74,8 +75,17 @@ def derived_matrices(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
     C : ndarray, shape (5,)
         [0, 1/F, 0, 0, 0]; h = -M g l sin(x1) is a torque. [1/(kg·m²)]
     """
-    K, F, H, J = p.spring_stiffness, p.link_inertia, p.link_friction, p.rotor_inertia
-    kt, R, L = p.torque_constant, p.resistance, p.inductance
+    return eq3_matrices(K=p.spring_stiffness, F=p.link_inertia, H=p.link_friction,
+                        J=p.rotor_inertia, kt=p.torque_constant, R=p.resistance, L=p.inductance)
+
+
+def eq3_matrices(*, K: float, F: float, H: float, J: float, kt: float, R: float,
+                 L: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A, B, C of (4) from the values of eq. (3) (see :func:`derived_matrices`).
+
+    K [N·m/rad], F [kg·m²], H [N·m·s/rad], J [kg·m²], kt = l_p ψ [N·m/A], R [Ω], L [H]; no
+    validation (the robust synthesis evaluates it at the vertices of a parameter box).
+    """
     A = np.array([
         [0.0, 1.0, 0.0, 0.0, 0.0],
         [-K / F, -H / F, K / F, 0.0, 0.0],  # eq. (3), restoring spring sign (errata E1)

@@ -37,7 +37,9 @@ numbers. It is *not* Theorem-2 certified: (16) holds only where the polytopic mo
 
 Modules: :mod:`.problem` (problem data, scalings, constants, pre-checks), :mod:`.lmi` (the
 LMIs as cvxpy or numpy expressions, the solver call), :mod:`.solve` (:func:`synthesize`),
-:mod:`.verification` (numpy re-check, :func:`gain_report`), :mod:`.analysis` (:func:`analyse`).
+:mod:`.verification` (numpy re-check, :func:`gain_report`), :mod:`.analysis` (:func:`analyse`),
+:mod:`.box` (the parameter box of the robust synthesis: vertices, re-check; numpy) and
+:mod:`.robust` (:func:`synthesize_robust`, :func:`largest_box`: (16) at every vertex).
 This package re-exports their public API. Layer 3 (control): it may import :mod:`twin.config`,
 :mod:`twin.plant` and :mod:`twin.control`, never :mod:`twin.sim` or above.
 """
@@ -56,6 +58,11 @@ _EXPORTS = {
     "necessary_conditions": "problem",
     "problem_data": "problem",
     "synthesize": "solve",
+    "synthesize_robust": "robust",
+    "largest_box": "robust",
+    "relaxation_certificate": "robust",
+    "box_vertices": "box",
+    "interior_sample": "box",
     "check": "verification",
     "fixed_gains_lmi16": "verification",
     "gain_report": "verification",
@@ -78,12 +85,17 @@ __all__ = [
     "CLAIM",
     "ProblemData",
     "analyse",
+    "box_vertices",
     "check",
     "fixed_gains_lmi16",
     "gain_report",
+    "interior_sample",
+    "largest_box",
     "lmi16_matrix",
     "necessary_conditions",
     "problem_data",
+    "relaxation_certificate",
     "synthesize",
+    "synthesize_robust",
     "verify",
 ]

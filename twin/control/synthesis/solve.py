@@ -54,8 +54,12 @@ __all__ = [
 # solving
 # ----------------------------------------------------------------------------------------
 def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
-          objective: str = "margin", conditions=(), regularise_v3: bool = False):
+          objective: str = "margin", conditions=(), regularise_v3: bool = False,
+          plants: tuple[ProblemData, ...] | None = None):
     """One convex problem of (16): the variables not in ``fixed`` (solver coordinates) free.
+
+    ``plants``: the problem data (same solver coordinates as ``d``) of every plant at which
+    (16) is imposed, one LMI per plant and saturation vertex; None: ``d`` alone.
 
     ``objective``: ``"margin"`` minimises t subject to every vertex matrix ⪯ t·I and
     t >= -T_FLOOR_MARGINS·margin; ``"feasibility"`` asks for every vertex matrix ⪯ -margin·I.
@@ -75,12 +79,13 @@ def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
         v["V3"] = cp.Variable((n, 6))
     t = cp.Variable()
     cons = _bound_constraints(params, v)
-    for xi, xim in vertices:
-        M = lmi16_matrix(d, v["Q1"], v["P2"], v["V1"], v["V2"], v["V3"], xi, xim, cp)
-        M = 0.5 * (M + M.T)  # symmetrise before the LMI constraint
-        k = M.shape[0]
-        cons.append(M << (t * np.eye(k) if objective == "margin"
-                          else -params.margin * np.eye(k)))
+    for dp in (d,) if plants is None else plants:
+        for xi, xim in vertices:
+            M = lmi16_matrix(dp, v["Q1"], v["P2"], v["V1"], v["V2"], v["V3"], xi, xim, cp)
+            M = 0.5 * (M + M.T)  # symmetrise before the LMI constraint
+            k = M.shape[0]
+            cons.append(M << (t * np.eye(k) if objective == "margin"
+                              else -params.margin * np.eye(k)))
     cons += set_condition_constraints(d, v["Q1"], v["P2"], v["V2"], conditions)
     if objective == "margin":
         cons.append(t >= -T_FLOOR_MARGINS * params.margin)
@@ -141,8 +146,11 @@ def _fixed_v3(d: ProblemData, params: SynthesisParams, V3_phys: np.ndarray, labe
         margin=-vals["t"])
 
 
-def _blmi(d: ProblemData, params: SynthesisParams, history: list) -> dict:
+def _blmi(d: ProblemData, params: SynthesisParams, history: list,
+          plants: tuple[ProblemData, ...] | None = None) -> dict:
     """Mode ``blmi``: V3 free, (16) bilinear (V3 multiplies V2 - V1 in Φ12, errata E18).
+
+    ``plants``: impose (16) at each of these plants (see :func:`_step`); None: ``d`` alone.
 
     Alternating convex steps, each minimising t s.t. (16) ⪯ t I:
 
@@ -154,7 +162,7 @@ def _blmi(d: ProblemData, params: SynthesisParams, history: list) -> dict:
     t < -margin (strictly feasible), or raises when t stalls or max_iter is reached.
     """
     status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],),
-                               regularise_v3=True)
+                               regularise_v3=True, plants=plants)
     _record(history, "0", status, secs, vals)
     if vals is None:
         raise _reject("0 (vertex 1)", status, history)
@@ -163,14 +171,15 @@ def _blmi(d: ProblemData, params: SynthesisParams, history: list) -> dict:
     t_b = []
     for _ in range(params.max_iter):
         status, secs, vals = _step(d, params, {"V3": V3}, vertices=vertices,
-                                   conditions=params.conditions)
+                                   conditions=params.conditions, plants=plants)
         _record(history, "A", status, secs, vals)
         if vals is None:
             raise _reject("A (V3 fixed)", status, history)
         if vals["t"] < -params.margin:
             return vals
         status, secs, vals = _step(d, params, {"V1": vals["V1"], "V2": vals["V2"]},
-                                   vertices=vertices, conditions=params.conditions)
+                                   vertices=vertices, conditions=params.conditions,
+                                   plants=plants)
         _record(history, "B", status, secs, vals)
         if vals is None:
             raise _reject("B (V1, V2 fixed)", status, history)

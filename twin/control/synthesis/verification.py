@@ -18,9 +18,11 @@ import numpy as np
 from twin.config import (
     PlantParams,
     ReferenceParams,
+    RobustBox,
     SynthesisParams,
 )
 from twin.control.gains import Gains
+from twin.control.synthesis.box import box_data, box_lmi_margins, box_vertices, vertex_extended
 from twin.control.synthesis.lmi16 import lmi16_matrix
 from twin.control.synthesis.problem import (
     ACCEPTED_STATUS,
@@ -86,6 +88,39 @@ def _context(gains: Gains, params, reference, x0):
     return params, reference, x0
 
 
+def _box_margins(gains: Gains, d, params: SynthesisParams, variables) -> dict[str, float]:
+    """Margins of robust gains over the vertices of their box (``info["robust"]``).
+
+    ``box_lmi16``: the smallest -λ_max of (16) over every vertex of the box and saturation
+    vertex (it covers every plant of the box, :mod:`.box`); ``box_hurwitz_AK``,
+    ``box_hurwitz_AG``, ``box_hurwitz_observer``: the smallest -max Re eig over the vertices.
+    The box (fraction, parameters, centre values) is the one stored with the gains, not the
+    plant they are loaded on.
+    """
+    robust = gains.info["robust"]
+    box = RobustBox.from_dict(robust["box"])
+    vertices = box_vertices({k: float(v) for k, v in robust["center"].items()}, box)
+    datas = [box_data(d, v) for v in vertices]
+    m = box_lmi_margins(datas, _vertices(params), *variables)
+    m1, m2 = np.asarray(gains.design_model.M1), np.asarray(gains.design_model.M2)
+    G1 = None if gains.G1 is None else np.asarray(gains.G1, dtype=float)
+    worst = {"AK": math.inf, "AG": math.inf if G1 is not None else math.nan,
+             "observer": math.inf}
+    for v in vertices:
+        A, B, _ = vertex_extended(v)
+        worst["AK"] = min(worst["AK"], -_max_re(A + np.outer(B, gains.K)))
+        if G1 is not None:
+            worst["AG"] = min(worst["AG"], -_max_re(A + np.outer(B, G1)))
+        worst["observer"] = min(worst["observer"],
+                                -_max_re(m1 + np.outer(gains.L_matrix @ B, m2)))
+    return {"box_lmi16": float(m.min()), **{f"box_hurwitz_{k}": float(v)
+                                             for k, v in worst.items()}}
+
+
+def _max_re(M: np.ndarray) -> float:
+    return float(np.linalg.eigvals(M).real.max())
+
+
 def verify(gains: Gains, plant: PlantParams, params: SynthesisParams | None = None, *,
            reference: ReferenceParams | None = None, x0=None) -> dict[str, Any]:
     """Re-verify synthesized gains with numpy, independently of the solver.
@@ -101,7 +136,9 @@ def verify(gains: Gains, plant: PlantParams, params: SynthesisParams | None = No
       A* + B*G1, M1 + L B* M2 (strict);
     - for each imposed set condition, bound - value at the level π (non-strict, with
       :data:`SET_TOLERANCE`): ``cond_29`` y_b - max|y| on E, ``cond_30`` x_2d - max|x2|,
-      ``cond_ellipsoid`` 1 - max|Gρ|, ``cond_rho0`` π - V(ρ0).
+      ``cond_ellipsoid`` 1 - max|Gρ|, ``cond_rho0`` π - V(ρ0);
+    - for robust gains (``info["robust"]``), the box margins of :func:`_box_margins`
+      (strict): (16) and the Hurwitz conditions at every vertex of the stored box.
 
     ``params``, ``reference`` and ``x0`` default to those stored in ``gains.info``.
 
@@ -136,6 +173,8 @@ def verify(gains: Gains, plant: PlantParams, params: SynthesisParams | None = No
     margins["hurwitz_AK"] = -rep["max_re_AK"]
     margins["hurwitz_AG"] = -rep["max_re_AG"] if rep["max_re_AG"] is not None else math.nan
     margins["hurwitz_observer"] = -rep["max_re_observer"]
+    if "robust" in gains.info:
+        margins.update(_box_margins(gains, d, params, (Q1s, P2, V1s, V2s, V3s)))
     strict = list(margins)
 
     def on_E(row, level):
