@@ -8,19 +8,27 @@ parameters (:class:`twin.config.RobustBox`) with common Q1, P2, V1, V2, V3, so t
 gains satisfy (16) for every plant of the box (:mod:`.box` says why the vertices suffice).
 The paper designs for one plant; selectable by ``twin synthesize --robust FRACTION``.
 
+Reading G1 = K (V2 = V1). At saturation vertex 2 of (16) Φ11 = sym(A* Q1 + B* V2) + β Q1
+and Φ12 = B* M2 + (V3 B* (V2 - V1))ᵀ: with V2 = V1 the vertex-2 matrix *equals* the
+vertex-1 matrix. Vertex 1 does not contain V2 at all, so every solution of (16) at vertex
+1 becomes a solution at both vertices with V2 := V1, and every solution at both vertices
+solves vertex 1: (16) is feasible iff its vertex-1 LMI is, which is jointly an LMI in
+(Q1, P2, V1, V3) with V3 free (no bilinear term, no alternating scheme). The price is in
+the polytopic model of the saturation, whose slab L(G) becomes |K χ̄ + M2 e_ε| <= 1; the
+default design imposes no set condition on it (docs/synthesis.md), and the robust
+synthesis refuses set conditions.
+
 The method is constraint generation. (16) at a subset S of the vertices is a relaxation of
 (16) at all of them, so
 
 - a solution on S is accepted only when numpy finds (16) negative definite, with the
-  strictness margin, at *every* vertex and saturation vertex (else the worst vertices join
-  S and the solve repeats);
-- infeasibility on S is infeasibility of the box. The certificate is the convex relaxation
-  "saturation vertex 1 at every plant of S" (Φ12 = B* M2 there, so (16) is jointly an LMI
-  in Q1, P2, V1, V2, V3 with V3 free): its minimum t s.t. (16) ⪯ t I, solved with status
-  ``optimal``, is > 0.
+  strictness margin, at *every* vertex and both saturation vertices (else the worst
+  vertices join S and the solve repeats);
+- infeasibility on S is infeasibility of the box, and by the reading above of (16) at
+  both saturation vertices with any G1: the certificate is min t s.t. (16) at vertex 1
+  ⪯ t I at every plant of S, solved with status ``optimal``, t* > margin.
 
-When the alternating scheme finds no solution on S but the relaxation is feasible, the box is
-reported "not found", not "infeasible". :func:`largest_box` bisects on the fraction.
+:func:`largest_box` bisects on the fraction.
 """
 
 from __future__ import annotations
@@ -55,7 +63,7 @@ from twin.control.synthesis.problem import (
     necessary_conditions,
     problem_data,
 )
-from twin.control.synthesis.solve import _blmi, _gains, _step
+from twin.control.synthesis.solve import _gains, _step
 from twin.control.synthesis.verification import check
 from twin.errors import ConfigError, SynthesisError
 from twin.plant.model import extended_system, make_plant
@@ -92,10 +100,10 @@ def relaxation_certificate(d: ProblemData, params: SynthesisParams,
                            plants: list[ProblemData]) -> dict[str, Any]:
     """min t s.t. (16) at saturation vertex 1 ⪯ t I at every plant of ``plants``, V3 free.
 
-    A relaxation of the robust problem that is jointly convex (an LMI): t* > 0 with status
-    ``optimal`` proves that no common decision variables satisfy (16) at these plants (nor,
-    a fortiori, on any box that contains them). Same bounds as the synthesis (gain bounds,
-    Q1 ⪰ q_min I, P2 ⪰ p_min I).
+    Jointly convex (an LMI), and a relaxation of (16) at both saturation vertices: t* > margin
+    with status ``optimal`` proves that no common decision variables, whatever G1, satisfy
+    (16) at these plants (nor, a fortiori, on any box that contains them). Same bounds as
+    the synthesis (gain bounds, Q1 ⪰ q_min I, P2 ⪰ p_min I).
     """
     status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],), plants=plants)
     t = None if vals is None else vals["t"]
@@ -104,8 +112,23 @@ def relaxation_certificate(d: ProblemData, params: SynthesisParams,
             and t > params.margin}
 
 
-def _solver_variables(d: ProblemData, gains_vals: dict) -> tuple:
-    return tuple(gains_vals[k] for k in ("Q1", "P2", "V1", "V2", "V3"))
+def _solver_variables(vals: dict) -> tuple:
+    return tuple(vals[k] for k in ("Q1", "P2", "V1", "V2", "V3"))
+
+
+def _robust_step(d: ProblemData, params: SynthesisParams, plants: tuple[ProblemData, ...],
+                 history: list, step: str) -> dict | None:
+    """min t + 1e-3 ‖V3‖_F s.t. (16) at vertex 1 ⪯ t I at ``plants``; V2 := V1 (G1 = K)."""
+    status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],),
+                               regularise_v3=True, plants=plants)
+    history.append({"step": step, "status": status, "seconds": secs,
+                    "t": None if vals is None else vals["t"]})
+    if vals is None:
+        raise SynthesisError(f"robust synthesis step {step} ended with solver status "
+                             f"{status!r} (only {ACCEPTED_STATUS!r} is accepted)",
+                             status=status)
+    vals["V2"] = vals["V1"].copy()  # the reading G1 = K (module docstring)
+    return vals
 
 
 def _solve_box(d: ProblemData, params: SynthesisParams, datas: list[ProblemData],
@@ -113,48 +136,39 @@ def _solve_box(d: ProblemData, params: SynthesisParams, datas: list[ProblemData]
     """Constraint generation over the vertices ``datas``; returns (values or None, record)."""
     active = list(dict.fromkeys(initial))
     rounds = []
-    for _ in range(MAX_ROUNDS):
+    for r in range(MAX_ROUNDS):
         plants = tuple(datas[i] for i in active)
-        # the relaxation first: one solve, and when it proves infeasibility the alternating
-        # scheme (which would only stall) is not run
-        cert = relaxation_certificate(d, params, list(plants))
-        history.append({"step": "relaxation", "status": cert["status"],
-                        "seconds": cert["seconds"], "t": cert["t"]})
-        if cert["proves_infeasible"]:
-            rounds.append({"active": list(active), "failed": "infeasible_box"})
-            return None, {"rounds": rounds, "active": active, "blmi_status": None,
-                          "blmi_message": "", "certificate": cert}
-        try:
-            vals = _blmi(d, params, history, plants=plants)
-        except SynthesisError as e:
-            rounds.append({"active": list(active), "failed": e.status})
-            return None, {"rounds": rounds, "active": active, "blmi_status": e.status,
-                          "blmi_message": str(e), "certificate": cert}
-        m = box_lmi_margins(datas, VERTICES_16, *_solver_variables(d, vals))
+        vals = _robust_step(d, params, plants, history, f"round {r + 1}")
+        if not vals["t"] < -params.margin:
+            # not strictly feasible on S: the solver's verdict without the regulariser
+            cert = relaxation_certificate(d, params, list(plants))
+            history.append({"step": "certificate", "status": cert["status"],
+                            "seconds": cert["seconds"], "t": cert["t"]})
+            rounds.append({"active": list(active), "t": vals["t"]})
+            return None, {"rounds": rounds, "active": active, "certificate": cert,
+                          "message": f"min t = {vals['t']:+.4g} on {len(active)} vertices"}
+        m = box_lmi_margins(datas, VERTICES_16, *_solver_variables(vals))
         worst = m.min(axis=1)
-        rounds.append({"active": list(active), "worst_margin": float(worst.min()),
-                       "worst_vertex": int(worst.argmin())})
+        rounds.append({"active": list(active), "t": vals["t"],
+                       "worst_margin": float(worst.min()), "worst_vertex": int(worst.argmin())})
         if worst.min() > params.margin:
             return vals, {"rounds": rounds, "active": active, "margins": m}
         new = [int(i) for i in np.argsort(worst) if worst[i] <= params.margin
                and int(i) not in active][:VERTICES_PER_ROUND]
-        if not new:  # cannot happen (active vertices hold with t <= -margin); be explicit
-            raise SynthesisError("robust synthesis: violated vertices are all in the active "
-                                 "set; the solver and numpy disagree", status="inconsistent")
+        if not new:  # the active vertices hold with t < -margin; numpy and solver disagree
+            raise SynthesisError("robust synthesis: only vertices already imposed are "
+                                 "violated; the solver and numpy disagree",
+                                 status="inconsistent")
         active += new
-    return None, {"rounds": rounds, "active": active, "blmi_status": "max_rounds",
-                  "blmi_message": f"no verified solution after {MAX_ROUNDS} rounds",
-                  "certificate": None}
+    return None, {"rounds": rounds, "active": active, "certificate": None,
+                  "message": f"no verified solution after {MAX_ROUNDS} rounds"}
 
 
 def _initial_vertices(d: ProblemData, params: SynthesisParams, datas: list[ProblemData],
                       history: list) -> list[int]:
     """The :data:`INITIAL_VERTICES` worst vertices for the nominal solution of (16)."""
-    try:
-        vals = _blmi(d, params, history)
-    except SynthesisError:
-        return list(range(min(INITIAL_VERTICES, len(datas))))
-    m = box_lmi_margins(datas, VERTICES_16, *_solver_variables(d, vals)).min(axis=1)
+    vals = _robust_step(d, params, (d,), history, "nominal")
+    m = box_lmi_margins(datas, VERTICES_16, *_solver_variables(vals)).min(axis=1)
     return [int(i) for i in np.argsort(m)[:INITIAL_VERTICES]]
 
 
@@ -164,12 +178,12 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
                       x0=(2.0, -2.0, -3.0, 0.0, 0.0), name: str | None = None) -> Gains:
     """Synthesize K, L, G1 satisfying (16) at every vertex of ``box`` around ``plant``.
 
-    Parameters as :func:`twin.control.synthesis.synthesize` (mode ``blmi`` only), plus the
-    box. The result's ``info["robust"]`` records the box (fraction, parameters, centre
-    values), the number of vertices, the worst vertex margin of (16) and its vertex, the
-    rounds of constraint generation and the check on :data:`INTERIOR_SAMPLE` random
-    interior plants; ``info["margins"]`` holds the box margins of
-    :func:`twin.control.synthesis.verify` too.
+    Parameters as :func:`twin.control.synthesis.synthesize` (mode ``blmi``, V3 free, no
+    set conditions; G1 = K, module docstring), plus the box. The result's
+    ``info["robust"]`` records the box (fraction, parameters, centre values), the number of
+    vertices, the worst vertex margin of (16) and its vertex, the rounds of constraint
+    generation and the check on :data:`INTERIOR_SAMPLE` random interior plants;
+    ``info["margins"]`` holds the box margins of :func:`twin.control.synthesis.verify` too.
 
     Raises
     ------
@@ -183,8 +197,11 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
     params = SynthesisParams() if params is None else params
     reference = ReferenceParams() if reference is None else reference
     if params.mode != "blmi":
-        raise ConfigError(f"synthesis.mode must be 'blmi' for a robust synthesis; got "
-                          f"{params.mode!r}")
+        raise ConfigError(f"synthesis.mode must be 'blmi' (V3 free) for a robust synthesis; "
+                          f"got {params.mode!r}")
+    if params.conditions:
+        raise ConfigError("synthesis.conditions must be empty for a robust synthesis (the "
+                          f"reading G1 = K changes the slab L(G)); got {list(params.conditions)}")
     start = time.perf_counter()
     center = box_center(plant)
     d = problem_data(plant, model, params, reference, x0)
@@ -213,7 +230,7 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
         why = ("" if cert is None else f"; the relaxation is not a certificate (status "
                f"{cert['status']!r}, t = {cert['t']})")
         raise SynthesisError(f"robust (16) on the {label}: no solution found "
-                             f"({record['blmi_message']}){why} ({spent:.1f} s)",
+                             f"({record['message']}){why} ({spent:.1f} s)",
                              status="not_found")
     margins = record["margins"]
     worst = int(margins.min(axis=1).argmin())
@@ -225,6 +242,7 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
         "worst_vertex": worst,
         "worst_vertex_values": vertices[worst],
         "vertex_margins_by_saturation_vertex": margins.min(axis=0).tolist(),
+        "reading": "G1 = K (V2 = V1): saturation vertex 2 of (16) equals vertex 1",
         "active_vertices": record["active"],
         "rounds": record["rounds"],
     }
