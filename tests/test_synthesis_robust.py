@@ -91,7 +91,11 @@ def test_interpolation_in_p_instead_of_1_over_p_is_not_exact():
     point = dict(center, link_inertia=center["link_inertia"] * 1.1)
     lam = 0.75  # F = 1.1 F0 is 3/4 of the way from 0.8 F0 to 1.2 F0
     combo = (1 - lam) * _extended(lo_v) + lam * _extended(hi_v)
-    assert np.abs(combo - _extended(point)).max() > 1e-3 * np.abs(_extended(point)).max()
+    exact = _extended(point)
+    moved = np.abs(_extended(hi_v) - _extended(lo_v)) > 0.0  # the entries F enters
+    rel = np.abs(combo - exact)[moved] / np.abs(exact)[moved]
+    # linear in F misses K/F, H/F, 1/F by ~3 %: ten orders above the exact identity's 1e-12
+    assert rel.max() > 1e-2
 
 
 def test_robust_gains_satisfy_16_at_every_vertex(robust_gains, ah):

@@ -54,6 +54,7 @@ from twin.control.synthesis.box import (
     box_lmi_margins,
     box_vertices,
     interior_sample,
+    vertex_extended,
 )
 from twin.control.synthesis.problem import (
     ACCEPTED_STATUS,
@@ -73,6 +74,7 @@ __all__ = [
     "INITIAL_VERTICES",
     "INTERIOR_SAMPLE",
     "MAX_ROUNDS",
+    "OBSERVER_BOUND",
     "ROBUST_CLAIM",
     "VERTICES_PER_ROUND",
     "largest_box",
@@ -87,6 +89,11 @@ INITIAL_VERTICES = 4
 VERTICES_PER_ROUND = 4
 #: Rounds of constraint generation before giving up (S then holds <= 4 + 4·12 vertices).
 MAX_ROUNDS = 12
+#: Bound ℓ on the observer gain ‖L B*‖ at every imposed plant [1/s]. Without it the robust
+#: optimum put an observer pole at -6.8e5 1/s (L B* ~ 3e5), which the 10 kHz forward-Euler
+#: observer cannot integrate (|1 + λT| = 67); 1000 keeps |λ| T below ~0.1·‖M2‖ at T = 1e-4 s
+#: (the shipped nominal AH gain has ‖L B*‖ = 187).
+OBSERVER_BOUND = 1000.0
 #: Random plants inside the box checked with numpy after a solve, seed 0 (recorded).
 INTERIOR_SAMPLE = 500
 ROBUST_CLAIM = ("robust (16)-verified: numpy re-checked (16) at every vertex of the parameter "
@@ -103,9 +110,10 @@ def relaxation_certificate(d: ProblemData, params: SynthesisParams,
     Jointly convex (an LMI), and a relaxation of (16) at both saturation vertices: t* > margin
     with status ``optimal`` proves that no common decision variables, whatever G1, satisfy
     (16) at these plants (nor, a fortiori, on any box that contains them). Same bounds as
-    the synthesis (gain bounds, Q1 ⪰ q_min I, P2 ⪰ p_min I).
+    the synthesis (gain bounds, Q1 ⪰ q_min I, P2 ⪰ p_min I, ‖L B*‖ <= :data:`OBSERVER_BOUND`).
     """
-    status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],), plants=plants)
+    status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],), plants=plants,
+                               observer_bound=OBSERVER_BOUND)
     t = None if vals is None else vals["t"]
     return {"status": status, "seconds": secs, "t": t, "plants": len(plants),
             "proves_infeasible": status == ACCEPTED_STATUS and t is not None
@@ -120,7 +128,8 @@ def _robust_step(d: ProblemData, params: SynthesisParams, plants: tuple[ProblemD
                  history: list, step: str) -> dict | None:
     """min t + 1e-3 ‖V3‖_F s.t. (16) at vertex 1 ⪯ t I at ``plants``; V2 := V1 (G1 = K)."""
     status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],),
-                               regularise_v3=True, plants=plants)
+                               regularise_v3=True, plants=plants,
+                               observer_bound=OBSERVER_BOUND)
     history.append({"step": step, "status": status, "seconds": secs,
                     "t": None if vals is None else vals["t"]})
     if vals is None:
@@ -243,6 +252,7 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
         "worst_vertex_values": vertices[worst],
         "vertex_margins_by_saturation_vertex": margins.min(axis=0).tolist(),
         "reading": "G1 = K (V2 = V1): saturation vertex 2 of (16) equals vertex 1",
+        "observer_bound": OBSERVER_BOUND,
         "active_vertices": record["active"],
         "rounds": record["rounds"],
     }
@@ -275,6 +285,8 @@ def synthesize_robust(plant: PlantParams, model: ExogenousParams, box: RobustBox
     info["margins"] = ver["margins"]
     info["verification"] = {"passed": ver["passed"], "measured": ver["measured"],
                             "eigenvalues": ver["eigenvalues"]}
+    robust_info["max_observer_gain_on_vertices"] = max(
+        float(np.linalg.norm(gains.L_matrix @ vertex_extended(v)[1])) for v in vertices)
     sample = interior_sample(gains, center, box, d, VERTICES_16,
                              np.random.default_rng(0), INTERIOR_SAMPLE)
     robust_info["interior_sample"] = {"seed": 0, **sample}

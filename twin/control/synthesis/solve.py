@@ -25,6 +25,7 @@ from twin.control.gains import PAPER_V3, Gains
 from twin.control.synthesis.analysis import analyse
 from twin.control.synthesis.lmi import (
     _bound_constraints,
+    _psd,
     _solve,
     _value,
     lmi16_matrix,
@@ -55,11 +56,15 @@ __all__ = [
 # ----------------------------------------------------------------------------------------
 def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
           objective: str = "margin", conditions=(), regularise_v3: bool = False,
-          plants: tuple[ProblemData, ...] | None = None):
+          plants: tuple[ProblemData, ...] | None = None,
+          observer_bound: float | None = None):
     """One convex problem of (16): the variables not in ``fixed`` (solver coordinates) free.
 
     ``plants``: the problem data (same solver coordinates as ``d``) of every plant at which
     (16) is imposed, one LMI per plant and saturation vertex; None: ``d`` alone.
+    ``observer_bound``: ℓ with [[ℓ² p_min, (V3 B*)ᵀ], [V3 B*, P2]] ⪰ 0 at each of those
+    plants, which with P2 ⪰ p_min I gives ‖L B*‖ <= ℓ (‖P2⁻¹v‖² <= vᵀP2⁻¹v / p_min); None:
+    no bound.
 
     ``objective``: ``"margin"`` minimises t subject to every vertex matrix ⪯ t·I and
     t >= -T_FLOOR_MARGINS·margin; ``"feasibility"`` asks for every vertex matrix ⪯ -margin·I.
@@ -86,6 +91,11 @@ def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
             k = M.shape[0]
             cons.append(M << (t * np.eye(k) if objective == "margin"
                               else -params.margin * np.eye(k)))
+    if observer_bound is not None:
+        top = np.array([[observer_bound**2 * max(params.p_min, params.margin)]])
+        for dp in (d,) if plants is None else plants:
+            vb = cp.reshape(v["V3"] @ dp.B, (n, 1), order="C")
+            cons.append(_psd(cp.bmat([[top, vb.T], [vb, v["P2"]]])))
     cons += set_condition_constraints(d, v["Q1"], v["P2"], v["V2"], conditions)
     if objective == "margin":
         cons.append(t >= -T_FLOOR_MARGINS * params.margin)
