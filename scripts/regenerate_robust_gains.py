@@ -6,10 +6,11 @@ docs/synthesis.md, robust synthesis): LMI (16) at every vertex of the box, verif
 at every vertex and on 500 random interior plants. The boxes are those found by
 scripts/robust_box_search.py:
 
-- gains-robust-ah.json: all seven parameters (K, F, J, H, R_s, L_s, psi) ±12.5 %, the largest
-  fraction found for the full box (±13.125 % is proven infeasible);
+- gains-robust-ah.json: all seven parameters (K, F, J, H, R_s, L_s, psi) ±10 %, the largest
+  fraction found for the full box (±10.625 % ended optimal_inaccurate, ±20 % is proven
+  infeasible);
 - gains-robust-electrical-ah.json: R_s, L_s, psi ±20 % (the electrical parameters, which
-  hold the sensitivity campaign's failing psi +20 %).
+  hold the sensitivity campaign's failing psi +20 %; measured there: success 100 %).
 
 The package default gains are not changed here.
 
@@ -26,7 +27,7 @@ from twin.cli import main
 DATA = Path(__file__).resolve().parent.parent / "twin" / "control" / "data"
 #: file stem -> (fraction, parameters) of the box.
 BOXES = {
-    "gains-robust-ah": ("0.125", "K,F,J,H,R_s,L_s,psi"),
+    "gains-robust-ah": ("0.1", "K,F,J,H,R_s,L_s,psi"),
     "gains-robust-electrical-ah": ("0.2", "R_s,L_s,psi"),
 }
 
