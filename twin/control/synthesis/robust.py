@@ -25,8 +25,9 @@ The method is constraint generation. (16) at a subset S of the vertices is a rel
   strictness margin, at *every* vertex and both saturation vertices (else the worst
   vertices join S and the solve repeats);
 - infeasibility on S is infeasibility of the box, and by the reading above of (16) at
-  both saturation vertices with any G1: the certificate is min t s.t. (16) at vertex 1
-  ⪯ t I at every plant of S, solved with status ``optimal``, t* > margin.
+  both saturation vertices with any G1 (and any observer gain): the certificate is
+  min t s.t. (16) at vertex 1 ⪯ t I at every plant of S without :data:`OBSERVER_BOUND`,
+  solved with status ``optimal``, t* > margin.
 
 :func:`largest_box` bisects on the fraction.
 """
@@ -110,10 +111,10 @@ def relaxation_certificate(d: ProblemData, params: SynthesisParams,
     Jointly convex (an LMI), and a relaxation of (16) at both saturation vertices: t* > margin
     with status ``optimal`` proves that no common decision variables, whatever G1, satisfy
     (16) at these plants (nor, a fortiori, on any box that contains them). Same bounds as
-    the synthesis (gain bounds, Q1 ⪰ q_min I, P2 ⪰ p_min I, ‖L B*‖ <= :data:`OBSERVER_BOUND`).
+    the synthesis (gain bounds, Q1 ⪰ q_min I, P2 ⪰ p_min I) but without
+    :data:`OBSERVER_BOUND`: the verdict holds for every observer gain.
     """
-    status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],), plants=plants,
-                               observer_bound=OBSERVER_BOUND)
+    status, secs, vals = _step(d, params, {}, vertices=(VERTICES_16[0],), plants=plants)
     t = None if vals is None else vals["t"]
     return {"status": status, "seconds": secs, "t": t, "plants": len(plants),
             "proves_infeasible": status == ACCEPTED_STATUS and t is not None
@@ -147,7 +148,15 @@ def _solve_box(d: ProblemData, params: SynthesisParams, datas: list[ProblemData]
     rounds = []
     for r in range(MAX_ROUNDS):
         plants = tuple(datas[i] for i in active)
-        vals = _robust_step(d, params, plants, history, f"round {r + 1}")
+        try:
+            vals = _robust_step(d, params, plants, history, f"round {r + 1}")
+        except SynthesisError as e:  # e.g. optimal_inaccurate: ask the plain min-t problem
+            cert = relaxation_certificate(d, params, list(plants))
+            history.append({"step": "certificate", "status": cert["status"],
+                            "seconds": cert["seconds"], "t": cert["t"]})
+            rounds.append({"active": list(active), "failed": e.status})
+            return None, {"rounds": rounds, "active": active, "certificate": cert,
+                          "message": f"round {r + 1} ended {e.status!r}"}
         if not vals["t"] < -params.margin:
             # not strictly feasible on S: the solver's verdict without the regulariser
             cert = relaxation_certificate(d, params, list(plants))

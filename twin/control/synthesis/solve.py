@@ -92,9 +92,11 @@ def _step(d: ProblemData, params: SynthesisParams, fixed: dict, *, vertices,
             cons.append(M << (t * np.eye(k) if objective == "margin"
                               else -params.margin * np.eye(k)))
     if observer_bound is not None:
-        top = np.array([[observer_bound**2 * max(params.p_min, params.margin)]])
+        # divided by ℓ (an equivalent LMI): entries of order p_min instead of ℓ² p_min,
+        # which Clarabel solved only to optimal_inaccurate
+        top = np.array([[max(params.p_min, params.margin)]])
         for dp in (d,) if plants is None else plants:
-            vb = cp.reshape(v["V3"] @ dp.B, (n, 1), order="C")
+            vb = cp.reshape(v["V3"] @ dp.B, (n, 1), order="C") / observer_bound
             cons.append(_psd(cp.bmat([[top, vb.T], [vb, v["P2"]]])))
     cons += set_condition_constraints(d, v["Q1"], v["P2"], v["V2"], conditions)
     if objective == "margin":
