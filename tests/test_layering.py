@@ -46,7 +46,8 @@ HEAVY_EDGES = {
     "mujoco": {"twin.plant.engines.mujoco", "twin.plant.engines.native"},
     "cvxpy": {"twin.control.synthesis.lmi", "twin.control.synthesis.solve",
               "twin.control.synthesis.verification", "twin.control.synthesis.analysis",
-              "twin.control.synthesis.problem", "twin.control.planning.problem"},
+              "twin.control.synthesis.problem", "twin.control.synthesis.robust",
+              "twin.control.planning.problem"},
     "rerun": set(),  # twin.io.recording imports it inside functions only
     "matplotlib": {"twin.io.figures"},
     "numba": {"twin.sim.kernels"},
