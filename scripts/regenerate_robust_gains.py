@@ -7,7 +7,7 @@ at every vertex and on 500 random interior plants. The boxes are those found by
 scripts/robust_box_search.py:
 
 - gains-robust-ah.json: all seven parameters (K, F, J, H, R_s, L_s, psi) ±10 %, the largest
-  fraction found for the full box (±10.625 % ended optimal_inaccurate, ±20 % is proven
+  fraction found for the full box (±10.625 %: not found, inaccurate solves; ±20 % is proven
   infeasible);
 - gains-robust-electrical-ah.json: R_s, L_s, psi ±20 % (the electrical parameters, which
   hold the sensitivity campaign's failing psi +20 %; measured there: success 100 %).
