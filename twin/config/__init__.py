@@ -44,11 +44,13 @@ from twin.config.scenario import ENGINES, Scenario, SimulationParams
 from twin.config.sensors import QUANTISATIONS, SensorParams
 from twin.config.synthesis import (
     CBAR_COLUMNS,
+    ROBUST_PARAMETERS,
     SET_CONDITIONS,
     SOLVER_SCALINGS,
     SOLVERS,
     SYNTHESIS_MODES,
     CertificationParams,
+    RobustBox,
     SynthesisParams,
 )
 
@@ -66,6 +68,7 @@ __all__ = [
     "PLANT_VARIANTS",
     "QUANTISATIONS",
     "REFERENCE_KINDS",
+    "ROBUST_PARAMETERS",
     "SET_CONDITIONS",
     "SOLVERS",
     "SOLVER_SCALINGS",
@@ -81,6 +84,7 @@ __all__ = [
     "PayloadParams",
     "PlantParams",
     "ReferenceParams",
+    "RobustBox",
     "Scenario",
     "SensorParams",
     "SimulationParams",
