@@ -162,10 +162,12 @@ def test_mujoco_writes_no_log_file_into_the_working_directory(tmp_path):
             "try:\n"
             "    e.reset((0.0, 1e300, 0.0, -1e300, 0.0))\n"  # MuJoCo warns: huge QVEL
             "    e.step(1.0)\n"
-            "except PhysicsError:\n"
-            "    pass\n")
+            "    e.state()\n"  # the warning is raised when the state is read
+            "except PhysicsError as err:\n"
+            "    print('warned:', err)\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "huge value" in r.stderr  # MuJoCo did warn (on the console)
+    # MuJoCo did warn (twin's PhysicsError names it; MuJoCo's own console copy is off)
+    assert r.stdout.startswith("warned:")
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -87,6 +87,8 @@ def test_the_cli_writes_the_same_partial_set_on_both_paths(tmp_path, unstable_ga
                      "--unverified", "--no-plots", "--quiet", flag, "--out", str(out)])
         assert code == 4
         err = capfd.readouterr().err.strip().splitlines()  # fd level: MuJoCo's own prints too
+        # the unstable gains' fast pole is also named by the sample-rate warning
+        err = [line for line in err if not line.startswith("twin: warning:")]
         assert len(err) == 2, err  # "partial results ... written to" and the error line
         assert err[0].startswith("partial results of the diverged run written to")
         assert err[1].startswith("twin: error: MuJoCo warned BADCTRL")

@@ -30,6 +30,7 @@ name = "hygiene"
 scenario = "paper-ah"
 gains = "default-ah"
 controllers = ["dobc", "pid"]
+engines = ["{engine}"]
 seeds = {seeds}
 batch_size = {batch_size}
 
@@ -47,10 +48,11 @@ def _env() -> dict[str, str]:
 
 
 def _campaign(tmp_path: Path, *, workers: int, duration: float, batch_size: int = 100,
-              new_session: bool = False) -> tuple[subprocess.Popen, Path]:
+              new_session: bool = False, engine: str = "reference"
+              ) -> tuple[subprocess.Popen, Path]:
     cfg = tmp_path / "hygiene.toml"
     cfg.write_text(CAMPAIGN.format(duration=duration, batch_size=batch_size,
-                                   seeds=list(range(20))), encoding="utf-8")
+                                   seeds=list(range(20)), engine=engine), encoding="utf-8")
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "twin.cli", "campaign", "--config", str(cfg), "--out", str(out),
@@ -128,8 +130,10 @@ def test_no_pool_worker_survives_a_killed_campaign(tmp_path, sig):
 
 def test_sigterm_flushes_the_finished_rows_like_ctrl_c(tmp_path):
     # one worker: the runs execute in the campaign's own process, one after the other; a
-    # batch of 100 is never full, so only the flush on SIGTERM writes rows
-    proc, out = _campaign(tmp_path, workers=1, duration=1.0, batch_size=100)
+    # batch of 100 is never full, so only the flush on SIGTERM writes rows. On MuJoCo the PID
+    # runs take the Python loop (~1 s each): the signal lands mid-campaign (on the reference
+    # engine the compiled tasks finish the 40 runs in about a second)
+    proc, out = _campaign(tmp_path, workers=1, duration=1.0, batch_size=100, engine="mujoco")
     deadline = time.monotonic() + START_TIMEOUT
     parent = psutil.Process(proc.pid)
     while time.monotonic() < deadline and proc.poll() is None and _cpu(parent) < 10.0:

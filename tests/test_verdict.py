@@ -92,10 +92,11 @@ def test_the_default_scenario_passes_and_a_short_run_gets_a_hint(tmp_path, capsy
     assert main(["simulate", "--no-plots", "--check", "--quiet", "--out", str(tmp_path)]) == 0
     assert "verdict: PASS" in capsys.readouterr().out
     assert json.loads((tmp_path / "summary.json").read_text())["verdict"]["passed"] is True
-    short = ["simulate", "--duration", "10", "--no-plots", "--quiet", "--out", str(tmp_path)]
-    assert main(short) == 0  # without --check a FAIL is reported, not an exit code
-    assert "verdict: FAIL" in capsys.readouterr().out
-    assert main([*short, "--check"]) == 5
+    short = ["simulate", "--duration", "10", "--no-plots", "--quiet"]
+    # (each run into a new folder: an explicit --out must be new or empty)
+    assert main([*short, "--out", str(tmp_path / "short")]) == 0  # a FAIL without --check
+    assert "verdict: FAIL" in capsys.readouterr().out              # is reported, not an exit
+    assert main([*short, "--check", "--out", str(tmp_path / "checked")]) == 5
     printed = capsys.readouterr().out
     assert "hint: the run ended before the reference reached y_d" in printed
 
