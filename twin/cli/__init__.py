@@ -24,7 +24,8 @@ code  meaning
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
-:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.experiment`),
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.experiment`,
+:mod:`.replay`),
 each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
@@ -43,6 +44,7 @@ from twin.cli import (
     crosscheck,
     experiment,
     limits,
+    replay,
     reproduce,
     simulate,
     synthesize,
@@ -61,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
     for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits,
-                    experiment):
+                    experiment, replay):
         command.register(sub)
     return parser
 

@@ -1,0 +1,165 @@
+"""``twin replay``: the twin beside a log — round trip at the noise level, a wrong plant caught."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from twin.config import SensorParams, load_scenario
+from twin.control.gains import resolve_gains
+from twin.io.logs import Log, log_from_trajectory, write_log
+from twin.sim.simulate import simulate
+from twin.studies.replay import CONSISTENCY_THRESHOLD, noise_levels, replay
+
+GAINS = resolve_gains("default", "ah")
+
+
+def _scenario(duration: float = 4.0, **plant):
+    """paper-ah from hanging rest, recorded at every control period, default drive."""
+    sc = load_scenario("paper-ah")
+    return dataclasses.replace(
+        sc, plant=dataclasses.replace(sc.plant, **plant), sensors=SensorParams(enabled=True),
+        simulation=dataclasses.replace(sc.simulation, duration=duration, record_period=1e-4,
+                                       x0=(0.0, 0.0, 0.0, 0.0, 0.0)))
+
+
+@pytest.fixture(scope="module")
+def logs():
+    """Logs of the nominal plant and of a 10 % stiffer spring (the twin is nominal)."""
+    nominal = log_from_trajectory(simulate(_scenario(), gains=GAINS))
+    stiff = log_from_trajectory(simulate(_scenario(spring_stiffness=1.15 * 1.1), gains=GAINS))
+    return nominal, stiff
+
+
+def test_round_trip_on_the_same_plant_leaves_residuals_at_the_noise_level(logs):
+    nominal, _ = logs
+    r = replay(nominal, _scenario(), gains=GAINS)
+    levels = noise_levels(_scenario(), 1e-4)
+    # the same engine and input: the positions agree to within one count (only the start's
+    # current differs, by the first noise sample), the current by the sensor's noise
+    assert r.channels["q"]["max_abs"] <= 2 * np.pi / 4096 * (1 + 1e-9)
+    assert r.channels["q_m"]["max_abs"] <= 2 * np.pi / 4096 * (1 + 1e-9)
+    # i_q residual RMS is the 10 mA noise: within 5 % over 40 001 samples (the RMS of n
+    # normal draws has a relative spread of 1/sqrt(2n) = 0.35 %)
+    assert r.channels["i_q"]["rms"] == pytest.approx(0.01, rel=0.05)
+    assert r.statistic <= 1.2  # ≈ 1 from the current noise, less from the positions
+    assert r.consistent
+    assert r.alarm is None
+    assert levels["q"] == pytest.approx(2 * np.pi / 4096 / np.sqrt(6))
+
+
+def test_a_ten_percent_stiffer_spring_fails_the_check_and_moves_sigma_hat(logs):
+    nominal, stiff = logs
+    twin = _scenario()
+    good, bad = replay(nominal, twin, gains=GAINS), replay(stiff, twin, gains=GAINS)
+    assert not bad.consistent
+    assert bad.statistic > 10 * CONSISTENCY_THRESHOLD  # far outside, not at the edge
+    assert bad.alarm is not None
+    assert bad.alarm["channel"] in ("q", "q_m")
+    assert bad.alarm["start"] == 0.0  # the mismatch shows within the first window
+    # σ̂2 with the twin's current carries the back-EMF of the rotor-speed mismatch: its mean
+    # over the second half is zero-mean noise for the right plant (measured 2e-5 V) and
+    # measured 2e-3 V for the stiff spring; 5x leaves room for the noise of the mean
+    good_mean = abs(good.summary()["sigma_hat_twin_current"]["mean_second_half"])
+    bad_mean = abs(bad.summary()["sigma_hat_twin_current"]["mean_second_half"])
+    assert bad_mean > 5 * good_mean
+    assert bad_mean > 5e-4  # visibly non-zero: half a millivolt at least
+
+
+def test_the_observer_fed_the_commanded_input_estimates_what_was_added_to_it():
+    # an oracle of the observer pass: with w = sat(u) instead of v, σ̂2 must equal v - sat(u)
+    # (the voltage added to the command), here the paper's AH disturbance (exact state)
+    sc = dataclasses.replace(_scenario(duration=6.0), sensors=SensorParams())
+    log = log_from_trajectory(simulate(sc, gains=GAINS))
+    fake = Log(t=log.t, v=np.clip(log.u, -1, 1), q=log.q, q_m=log.q_m, i_q=log.i_q,
+               q_dot=log.q_dot, q_m_dot=log.q_m_dot, dt=log.dt)
+    r = replay(fake, sc, gains=GAINS)
+    tail = log.t > 5.0  # after the observer's start transient has decayed
+    added = log.v - np.clip(log.u, -1, 1)
+    assert np.abs(added[tail]).max() > 0.01  # negative control: there is something to see
+    # the plant is the model exactly (reference engine, exact state); what is left after 5 s
+    # is the adaptive weight ℵ̂ of (17) still converging (measured 0.16 % of the signal, and
+    # 3e-12 V after 10 s from another start): 1 % of its RMS
+    err = np.sqrt(np.mean((r.sigma_hat[tail] - added[tail]) ** 2))
+    assert err < 0.01 * np.sqrt(np.mean(added[tail] ** 2))
+
+
+def test_compiled_replay_is_bit_identical_to_the_python_passes(logs):
+    pytest.importorskip("numba")
+    nominal, _ = logs
+    short = Log(**{c: getattr(nominal, c)[:3000] for c in nominal.columns}, dt=nominal.dt)
+    a = replay(short, _scenario(), gains=GAINS, fast=True)
+    b = replay(short, _scenario(), gains=GAINS, fast=False)
+    for name in ("predicted", "state", "sigma_hat", "sigma_hat_twin_current"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_a_non_uniform_log_is_refused_unless_resampled():
+    from twin.errors import ConfigError
+
+    t = np.array([0.0, 1e-3, 2e-3, 3.5e-3, 4.5e-3])
+    log = Log(t=t, v=np.zeros(5), q=np.zeros(5), q_m=np.zeros(5))
+    with pytest.raises(ConfigError, match=r"^log: column 't' must have a uniform period for "
+                                          r"replay .*; got a step of 0.0015 s after row 3"):
+        replay(log, _scenario(), gains=GAINS)
+
+
+def _write(tmp_path, log, name="run.csv"):
+    return write_log(tmp_path / name, log)
+
+
+def test_twin_replay_writes_json_figures_and_a_recording(tmp_path, logs):
+    from twin.cli import main
+
+    nominal, stiff = logs
+    cfg = tmp_path / "twin.toml"
+    cfg.write_text('extends = "paper-ah"\n[sensors]\nenabled = true\n', encoding="utf-8")
+    path = _write(tmp_path, nominal)
+    out = tmp_path / "rep"
+    assert main(["replay", str(path), "--config", str(cfg), "--out", str(out), "--check",
+                 "--quiet"]) == 0
+    s = json.loads((out / "replay.json").read_text())
+    assert s["consistency"]["consistent"] is True
+    assert set(s["channels"]) == {"q", "q_dot", "q_m", "q_m_dot", "i_q"}
+    for name in ("replay-signals.png", "replay-residuals.png", "replay.rrd"):
+        assert (out / name).stat().st_size > 0, name
+    # the stiff spring: --check fails with exit 5 and names the window
+    bad = _write(tmp_path, stiff, "stiff.csv")
+    assert main(["replay", str(bad), "--config", str(cfg), "--out", str(tmp_path / "b"),
+                 "--check", "--quiet", "--no-plots", "--no-rerun"]) == 5
+    assert json.loads((tmp_path / "b" / "replay.json").read_text())["drift_alarm"] is not None
+
+
+def test_twin_replay_recording_holds_measured_and_twin_on_one_timeline(tmp_path, logs):
+    pytest.importorskip("rerun")
+    try:
+        from rerun.chunk import RrdReader
+    except ImportError:
+        pytest.skip("reading .rrd back needs rerun-sdk[catalog]")
+    from twin.io.replay_output import write_replay_recording
+
+    nominal, _ = logs
+    short = Log(**{c: getattr(nominal, c)[:500] for c in nominal.columns}, dt=nominal.dt)
+    r = replay(short, _scenario(), gains=GAINS)
+    path = write_replay_recording(tmp_path / "r.rrd", r)
+    df = RrdReader(path).stream().collect().reader(index="log_time",
+                                                   contents="/**").to_pandas()
+    cols = " ".join(map(str, df.columns))
+    assert "/measured/q" in cols
+    assert "/twin/q" in cols
+    assert len(df) == 500
+
+
+def test_twin_replay_refuses_a_bad_log_with_exit_2(tmp_path, capsys):
+    from twin.cli import main
+
+    p = tmp_path / "bad.csv"
+    p.write_text("# units: t=s, v=V, q=rad, q_m=rad\nt,v,q,q_m\n0,0,0,0\n0,0,0,0\n",
+                 encoding="utf-8")
+    assert main(["replay", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "must not repeat the time of row 1 (duplicated time)" in err[0]

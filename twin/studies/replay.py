@@ -1,0 +1,323 @@
+"""Replay: the twin beside a measured log — residuals, σ̂2, a consistency check, a drift alarm.
+
+Source: Zhou, Lin, Yi, IEEE Access (plant (4), observer (9), adaptive law (17)); the passes
+are :mod:`twin.sim.replay`, the sensor model :mod:`twin.plant.sensors`; docs/replay.md has
+the statistics in full.
+
+Given a log (:class:`twin.io.logs.Log`, uniform period T) and a scenario (the twin: its
+plant, its ``[sensors]`` describing the drive that measured, its gains for the observer):
+
+1. the **open-loop twin** runs on the logged v from the logged first sample
+   (:func:`initial_state`) and predicts the measurement ŷ (the sensor model without noise);
+2. per channel c present (q, q_m, i_q, q_dot, q_m_dot) the **residual** r_c = y_c - ŷ_c:
+   max |r|, RMS, NRMSE = RMS / (max y_c - min y_c);
+3. the **noise level** σ_c the residual of a perfect model would have (:func:`noise_levels`):
+   Δ/√6 for an encoder of step Δ (the difference of two quantisation errors), the current
+   sensor's std for i_q, αΔ/(T√3) for a velocity estimate (its error bound read as a uniform
+   spread); never below
+   :data:`NOISE_FLOOR`;
+4. the **consistency statistic**: the normalised residual energy
+   J = (1/|C|) Σ_{c∈C} mean(r_c²)/σ_c² over C = the position and current channels present.
+   For a model that explains the log up to sensor noise, J <= 1 (≈ 1 from the current noise,
+   below 1 from quantisation); the check passes when J <= :data:`CONSISTENCY_THRESHOLD` = 4
+   (residual RMS within twice the noise level);
+5. the **drift alarm**: the log cut into windows (``window`` seconds); the first window in
+   which some channel of C has RMS(r_c) > 2σ_c (the same band) is named, with its channel;
+6. the **observer** (9) fed the logged signals (realigned by the sensor latency) and the
+   logged v: σ̂2 along the log, what the twin thinks acts on the joint that its model lacks
+   *in the voltage channel*. With the shipped gains L acts on the i_q row only, so this σ̂2
+   is the filtered residual of the electrical equation (3) — it sees R_s, L_s, ψ, a voltage
+   or current offset, an injected σ2, but not a spring or inertia error (the logged
+   velocities satisfy that row whatever the mechanics). A second pass feeds the twin's own
+   i_q instead (``sigma_hat_twin_current``): its electrical row then carries kt (ω_m - ω̂_m),
+   the back-EMF of the rotor-speed mismatch, so mechanical model error shows there.
+Layer: studies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.config import Scenario
+from twin.errors import ConfigError
+
+__all__ = [
+    "CHANNELS",
+    "CONSISTENCY_THRESHOLD",
+    "NOISE_FLOOR",
+    "ReplayResult",
+    "initial_state",
+    "noise_levels",
+    "replay",
+]
+
+#: Log channels compared, with their index in x = [q, q̇, q_m, q̇_m, i_q] and unit.
+CHANNELS = {"q": (0, "rad"), "q_dot": (1, "rad/s"), "q_m": (2, "rad"), "q_m_dot": (3, "rad/s"),
+            "i_q": (4, "A")}
+#: Channels of the consistency statistic and the drift alarm (the velocity estimates' noise
+#: is filtered, hence correlated; they are reported, not tested).
+CHECKED = ("q", "q_m", "i_q")
+#: J above this fails the consistency check: residual RMS beyond twice the noise level.
+CONSISTENCY_THRESHOLD = 4.0
+#: A window's RMS(r_c) above BAND_SIGMAS·σ_c raises the drift alarm (√4: the same bar).
+BAND_SIGMAS = 2.0
+#: Smallest noise level per channel: what two double-precision models of the same plant on
+#: different integrators still differ by (the reference and MuJoCo engines agree to ~3e-4 rad
+#: over 60 s, twin crosscheck; 1e-4 rad keeps an ideal-sensor log strict but not degenerate).
+NOISE_FLOOR = {"q": 1e-4, "q_m": 1e-4, "q_dot": 1e-3, "q_m_dot": 1e-3, "i_q": 1e-4}
+#: Relative spread of the log's steps accepted as one uniform period (decimal periods are
+#: not exact binary sums: t = k·1e-4 written with repr spreads by ~1e-12 relative).
+_UNIFORM = 1e-6
+
+
+def noise_levels(scenario: Scenario, period: float) -> dict[str, float]:
+    """σ_c of measured minus predicted for a perfect model (module docstring), per channel."""
+    p = scenario.sensors
+    out = dict(NOISE_FLOOR)
+    if not p.enabled:
+        return out
+    alpha = -math.expm1(-2.0 * math.pi * p.velocity_cutoff_hz * period)
+    for pos, vel, counts in (("q", "q_dot", p.link_counts), ("q_m", "q_m_dot", p.rotor_counts)):
+        delta = p.resolution(counts)
+        out[pos] = max(out[pos], delta / math.sqrt(6.0))
+        # the estimate's error bound αΔ/T (docs/sensors.md) read as a uniform spread; the
+        # errors of successive counts are correlated (a slow shaft changes count rarely), so
+        # a white-noise model of them would overstate this by ~10x (measured 0.18 rad/s RMS)
+        out[vel] = max(out[vel], alpha * delta / period / math.sqrt(3.0))
+    out["i_q"] = max(out["i_q"], p.current_noise_std)
+    return out
+
+
+def _period(log) -> float:
+    d = np.diff(log.t)
+    T = float(log.dt) if log.dt is not None else float(np.median(d))
+    spread = float(np.max(np.abs(d - T))) / T
+    if spread > _UNIFORM:
+        i = int(np.argmax(np.abs(d - T)))
+        raise ConfigError(f"log: column 't' must have a uniform period for replay (every step "
+                          f"within {_UNIFORM:g} of {T:.6g} s; resample with --resample DT); "
+                          f"got a step of {d[i]:.6g} s after row {i + 1} [s]")
+    return T
+
+
+def initial_state(log, scenario: Scenario) -> list[float]:
+    """x̂_0 from the first row: the logged positions, velocities (0 if not logged), current
+    (minus the sensor's declared offset; 0 if not logged)."""
+    def first(name: str) -> float:
+        a = getattr(log, name)
+        return 0.0 if a is None else float(a[0])
+
+    offset = scenario.sensors.current_offset if scenario.sensors.enabled else 0.0
+    i_q = first("i_q") - offset if log.i_q is not None else 0.0
+    return [first("q"), first("q_dot"), first("q_m"), first("q_m_dot"), i_q]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class ReplayResult:
+    """What :func:`replay` found; arrays shaped (n,) or (n, 5).
+
+    Attributes
+    ----------
+    t
+        Log time. [s]
+    measured
+        Logged [q, q̇, q_m, q̇_m, i_q] (NaN columns where not logged).
+    predicted
+        The twin's predicted measurement ŷ (open loop).
+    state
+        The open-loop twin's state x̂.
+    sigma_hat
+        σ̂2 of the observer (9) fed the log. [V]
+    sigma_hat_twin_current
+        σ̂2 of the same observer fed the log but the twin's i_q (module docstring). [V]
+    v
+        Logged voltage. [V]
+    channels
+        Per channel present: max_abs, rms, nrmse, noise_level, normalised_energy.
+    statistic, threshold, consistent
+        J, its bar and J <= bar (module docstring).
+    alarm
+        The first window out of band (start, end [s], channel, rms, band), or None.
+    windows
+        Per window: start, end and each checked channel's RMS / σ_c.
+    info
+        Period, rows, what fed the observer, timing.
+    """
+
+    t: np.ndarray
+    measured: np.ndarray
+    predicted: np.ndarray
+    state: np.ndarray
+    sigma_hat: np.ndarray
+    sigma_hat_twin_current: np.ndarray
+    v: np.ndarray
+    channels: dict[str, dict[str, float]]
+    statistic: float
+    threshold: float
+    consistent: bool
+    alarm: dict[str, Any] | None
+    windows: list[dict[str, Any]]
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """The content of ``replay.json``."""
+        def stats(s: np.ndarray) -> dict[str, float]:
+            half = s[s.size // 2:]
+            return {"max_abs": float(np.max(np.abs(s))), "rms": float(np.sqrt(np.mean(s**2))),
+                    "rms_second_half": float(np.sqrt(np.mean(half**2))),
+                    "mean_second_half": float(np.mean(half))}
+
+        return {
+            "format": "twin-replay", "version": 1,
+            "channels": self.channels,
+            "consistency": {
+                "statistic": "normalised residual energy J = mean over channels "
+                             f"{', '.join(c for c in CHECKED if c in self.channels)} of "
+                             "mean(r²)/σ²",
+                "value": self.statistic, "threshold": self.threshold,
+                "consistent": self.consistent},
+            "drift_alarm": self.alarm,
+            "band": f"RMS(r) <= {BAND_SIGMAS:g}·σ per window",
+            "sigma_hat": stats(self.sigma_hat),
+            "sigma_hat_twin_current": stats(self.sigma_hat_twin_current),
+            "windows": self.windows,
+            **self.info,
+        }
+
+
+def replay(log, scenario: Scenario, *, gains=None, window: float = 1.0,
+           fast: bool | None = None) -> ReplayResult:
+    """Run the twin of ``scenario`` beside ``log`` (module docstring).
+
+    Parameters
+    ----------
+    log
+        A :class:`twin.io.logs.Log` at a uniform period.
+    scenario
+        The twin: plant (the analytic model; friction only MuJoCo models is refused), sensors
+        (how the log was measured), gains and observer options (for (9)).
+    gains
+        Default: the scenario's, re-verified on its plant.
+    window
+        Length of the drift alarm's windows. [s]
+    fast
+        Compiled passes (numba); default when installed.
+
+    Raises
+    ------
+    ConfigError
+        Non-uniform log period, a window that is not positive, a plant the model cannot hold.
+    """
+    import time
+
+    from twin.control.controller import dobc_coefficients
+    from twin.control.gains import resolve_gains
+    from twin.plant.engines.reference import reference_step_coefficients
+    from twin.plant.model import make_plant
+    from twin.plant.sensors import measure_coefficients
+    from twin.sim.fast import numba_available
+    from twin.sim.replay import run_log_observer, run_open_loop
+
+    if isinstance(window, bool) or not isinstance(window, int | float) \
+            or not math.isfinite(window) or window <= 0:
+        raise ConfigError(f"window must be a positive number; got {window!r} [s]")
+    if fast is None:
+        fast = numba_available()
+    T = _period(log)
+    plant = make_plant(scenario.plant)
+    rco = reference_step_coefficients(plant, T)
+    sensors = scenario.sensors
+    mco = measure_coefficients(sensors, T) if sensors.enabled else None
+    start = time.perf_counter()
+    x0 = initial_state(log, scenario)
+    state, predicted = run_open_loop(log.v, x0, rco, mco, fast=fast)
+    t_open = time.perf_counter() - start
+    n = len(log)
+    measured = np.full((n, 5), np.nan)
+    present = [c for c in CHANNELS if getattr(log, c) is not None]
+    for c in present:
+        measured[:, CHANNELS[c][0]] = getattr(log, c)
+    # the observer: logged signals realigned by the latency (row k holds the sample of
+    # t_{k-L}); channels not logged come from the open-loop twin
+    lat = sensors.latency_periods if sensors.enabled else 0
+    y_obs = np.where(np.isnan(measured), state, measured)
+    if sensors.enabled and log.i_q is not None:
+        y_obs[:, 4] = measured[:, 4] - sensors.current_offset
+    if lat:
+        y_obs = np.vstack([y_obs[lat:], np.repeat(y_obs[-1:], lat, axis=0)])
+    if gains is None:
+        # the observer runs open loop here: no closed-loop certificate (16) is needed, only
+        # stable observer error dynamics, checked below
+        gains = resolve_gains(scenario.controller.gains, scenario.disturbance.name)
+    co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference, T)
+    _check_observer(co, gains)
+    start = time.perf_counter()
+    sigma_hat = run_log_observer(log.v, y_obs, co, gains.design_model.order, fast=fast)
+    # the same observer with the twin's own current: its i_q row then holds the back-EMF of
+    # the rotor-speed mismatch, kt (ω_m - ω̂_m), so mechanical model error shows in σ̂2 too
+    y_twin = y_obs.copy()
+    y_twin[:, 4] = state[:, 4]
+    sigma_twin = run_log_observer(log.v, y_twin, co, gains.design_model.order, fast=fast)
+    t_obs = time.perf_counter() - start
+    levels = noise_levels(scenario, T)
+    channels: dict[str, dict[str, float]] = {}
+    residual = measured - predicted
+    for c in present:
+        i = CHANNELS[c][0]
+        r = residual[:, i]
+        y = measured[:, i]
+        rms = float(np.sqrt(np.mean(r**2)))
+        span = float(np.max(y) - np.min(y))
+        channels[c] = {"unit": CHANNELS[c][1], "max_abs": float(np.max(np.abs(r))), "rms": rms,
+                       "nrmse": rms / span if span > 0 else math.inf,
+                       "noise_level": levels[c],
+                       "normalised_energy": float(np.mean(r**2)) / levels[c] ** 2}
+    checked = [c for c in CHECKED if c in channels]
+    J = float(np.mean([channels[c]["normalised_energy"] for c in checked]))
+    windows, alarm = _windows(log.t, residual, checked, levels, window)
+    info = {"rows": n, "period": T, "duration": float(log.t[-1] - log.t[0]),
+            "initial_state": x0, "sensors": sensors.enabled, "latency_periods": lat,
+            "observer_inputs": {c: ("log" if c in present else "twin") for c in CHANNELS},
+            "path": "compiled" if fast else "python",
+            "wall_open_loop_s": t_open, "wall_observer_s": t_obs,
+            "window": float(window), "plant": scenario.plant.variant,
+            "gains": gains.name, "source": dict(log.source)}
+    return ReplayResult(t=log.t, measured=measured, predicted=predicted, state=state,
+                        sigma_hat=sigma_hat, sigma_hat_twin_current=sigma_twin, v=log.v,
+                        channels=channels, statistic=J,
+                        threshold=CONSISTENCY_THRESHOLD,
+                        consistent=bool(J <= CONSISTENCY_THRESHOLD),
+                        alarm=alarm, windows=windows, info=info)
+
+
+def _check_observer(co, gains) -> None:
+    """The observer's error dynamics ε̂' = (M1 + L B* M2) ε̂ must be stable on this plant."""
+    eig = np.linalg.eigvals(np.asarray(co.Fo, dtype=float))
+    if eig.size and float(np.max(eig.real)) >= 0.0:
+        raise ConfigError(f"gains {gains.name!r} must give a stable observer (9) on the twin's "
+                          "plant (eigenvalues of M1 + L B* M2 in the left half-plane); got "
+                          f"max real part {float(np.max(eig.real)):.4g} [1/s]")
+
+
+def _windows(t, residual, checked, levels, window) -> tuple[list[dict[str, Any]], dict | None]:
+    edges = np.arange(t[0], t[-1] + window, window)
+    idx = np.searchsorted(t, edges)
+    out: list[dict[str, Any]] = []
+    alarm = None
+    for a, b, t0 in zip(idx[:-1], idx[1:], edges[:-1], strict=True):
+        if b <= a:
+            continue
+        row: dict[str, Any] = {"start": float(t0), "end": float(min(t0 + window, t[-1]))}
+        for c in checked:
+            i = CHANNELS[c][0]
+            rms = float(np.sqrt(np.mean(residual[a:b, i] ** 2)))
+            row[c] = rms / levels[c]
+            if alarm is None and rms > BAND_SIGMAS * levels[c]:
+                alarm = {"start": row["start"], "end": row["end"], "channel": c, "rms": rms,
+                         "band": BAND_SIGMAS * levels[c], "unit": CHANNELS[c][1]}
+        out.append(row)
+    return out, alarm
