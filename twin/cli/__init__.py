@@ -12,12 +12,14 @@ code  meaning
       that are not UTF-8 or nest too deep; damaged campaign state files; numbers that
       would overflow (beyond 1e15 steps; |y_d| or a disturbance peak >= 1e9); an
       output folder that is a file or not writable (checked before any work);
-      --rrd naming another output of the run; a resource cap exceeded (--max-steps,
+      --rrd or --log-out naming another output of the run; a log the loader refuses
+      (twin replay); a resource cap exceeded (--max-steps,
       --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, solver panic, failed
       verification, or a gains file failing the re-check on load (without --unverified)
 4     simulation failed: divergence, non-finite state, physics engine error
-5     a check failed: cross-check tolerance, reproduction or campaign acceptance
+5     a check failed: cross-check tolerance, reproduction or campaign acceptance, replay
+      --check consistency, the experiment's |x2| envelope
 6     recording failed: the Rerun recording process failed, died or did not finish
 130   interrupted (Ctrl-C); no partial file is left under a final name
 ====  ==================================================================
