@@ -95,7 +95,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gap-tolerance", type=float_arg, default=0.5,
                    help="a step longer than (1 + this)·dt is refused as a gap [0.5]")
     p.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=True,
-                   help="write replay.rrd (measured/... and twin/... on one timeline) [on]")
+                   help="write replay.rrd (/measured/... and /twin/... on one timeline) [on]")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--fast", action=argparse.BooleanOptionalAction, default=None,
                    help="compiled passes (numba) [when installed]")

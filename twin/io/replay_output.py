@@ -66,8 +66,8 @@ def replay_figures(result) -> dict:
 
 
 def write_replay_recording(path: Path, result, *, recording_id: str = "twin-replay") -> Path:
-    """A Rerun recording: ``measured/<c>``, ``twin/<c>``, ``residual/<c>``, ``measured/v``,
-    ``twin/sigma_hat`` on the timeline ``log_time``; written to a temporary name and renamed
+    """A Rerun recording: ``/measured/<c>``, ``/twin/<c>``, ``/residual/<c>``, ``/measured/v``,
+    ``/twin/sigma_hat`` on the timeline ``log_time``; written to a temporary name and renamed
     when complete (twin.io.files.atomic_path)."""
     import rerun as rr
 
@@ -85,12 +85,12 @@ def write_replay_recording(path: Path, result, *, recording_id: str = "twin-repl
 
             for c in result.channels:
                 i = _INDEX[c]
-                send(f"measured/{c}", result.measured[:, i])
-                send(f"twin/{c}", result.predicted[:, i])
-                send(f"residual/{c}", result.measured[:, i] - result.predicted[:, i])
-            send("measured/v", result.v)
-            send("twin/sigma_hat", result.sigma_hat)
-            send("twin/sigma_hat_twin_current", result.sigma_hat_twin_current)
+                send(f"/measured/{c}", result.measured[:, i])
+                send(f"/twin/{c}", result.predicted[:, i])
+                send(f"/residual/{c}", result.measured[:, i] - result.predicted[:, i])
+            send("/measured/v", result.v)
+            send("/twin/sigma_hat", result.sigma_hat)
+            send("/twin/sigma_hat_twin_current", result.sigma_hat_twin_current)
             stream.flush()
         finally:
             stream.disconnect()
