@@ -16,7 +16,8 @@ code  meaning
       (twin replay); a resource cap exceeded (--max-steps,
       --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, solver panic, failed
-      verification, or a gains file failing the re-check on load (without --unverified)
+      verification, or a gains file failing the re-check on load (without --unverified);
+      a calibration that did not converge from any start
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance, replay
       --check consistency, the experiment's |x2| envelope
@@ -26,9 +27,8 @@ code  meaning
 
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
-:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.experiment`,
-:mod:`.replay`),
-each with
+:mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`,
+:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`, :mod:`.replay`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -42,10 +42,13 @@ from collections.abc import Sequence
 
 from twin.cli import (
     bench,
+    calibrate,
     campaign,
     crosscheck,
     experiment,
+    export_fmu,
     limits,
+    linearize,
     replay,
     reproduce,
     simulate,
@@ -65,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
     for command in (simulate, synthesize, crosscheck, reproduce, campaign, bench, limits,
-                    experiment, replay):
+                    linearize, export_fmu, experiment, calibrate, replay):
         command.register(sub)
     return parser
 
