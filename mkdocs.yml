@@ -58,6 +58,8 @@ nav:
       - Planning: planning.md
       - Sensors: sensors.md
       - Log format: log-format.md
+      - Experiment: experiment.md
+      - Replay: replay.md
   - Python API:
       - Overview: api/index.md
       - Configuration: api/config.md

@@ -12,14 +12,16 @@ code  meaning
       that are not UTF-8 or nest too deep; damaged campaign state files; numbers that
       would overflow (beyond 1e15 steps; |y_d| or a disturbance peak >= 1e9); an
       output folder that is a file or not writable (checked before any work);
-      --rrd naming another output of the run; a resource cap exceeded (--max-steps,
+      --rrd or --log-out naming another output of the run; a log the loader refuses
+      (twin replay); a resource cap exceeded (--max-steps,
       --max-noise-samples, --max-runs, --max-config-bytes; checked before allocating)
 3     synthesis or planning failed: infeasible LMI or move, inaccurate solve, solver panic, failed
       verification, or a gains file failing the re-check on load (without --unverified);
       a calibration that did not converge from any start
 4     simulation failed: divergence, non-finite state, physics engine error
 5     a check failed: cross-check tolerance, reproduction or campaign acceptance, the
-      verdict of ``simulate --check``
+      verdict of ``simulate --check``, replay --check consistency, the experiment's
+      |x2| envelope
 6     the environment failed: the Rerun recording process failed, died or did not finish;
       a write failed for want of space, on a read-only filesystem, without permission or
       with an I/O error (ENOSPC, EDQUOT, EROFS, EACCES, EPERM, EIO) after the run started;
@@ -32,7 +34,8 @@ code  meaning
 Package layout: :mod:`twin.cli.common` (exit codes, the parser class, shared options and run
 files) and one module per command (:mod:`.simulate`, :mod:`.synthesize`, :mod:`.crosscheck`,
 :mod:`.reproduce`, :mod:`.campaign`, :mod:`.bench`, :mod:`.limits`, :mod:`.linearize`,
-:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`, :mod:`.scenario`), each with
+:mod:`.export_fmu`, :mod:`.experiment`, :mod:`.calibrate`, :mod:`.replay`,
+:mod:`.scenario`), each with
 ``register(sub)`` and its handler. Layer 7 (top): it may import every layer; nothing imports
 it. Importing it loads no heavy dependency (each command imports the library inside its
 handler).
@@ -57,6 +60,7 @@ from twin.cli import (
     export_fmu,
     limits,
     linearize,
+    replay,
     reproduce,
     scenario,
     simulate,
@@ -84,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
     for command in (simulate, scenario, synthesize, crosscheck, reproduce, campaign, bench,
-                    limits, linearize, export_fmu, experiment, calibrate):
+                    limits, linearize, export_fmu, experiment, calibrate, replay):
         command.register(sub)
     return parser
 
