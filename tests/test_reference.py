@@ -66,7 +66,8 @@ def test_scenario_kinds_dispatch():
     plant = make_plant(s.plant)
     step = dataclasses.replace(s, reference=dataclasses.replace(s.reference, kind="step"))
     assert realize_reference(step, plant).kind == "step"
-    ramp = realize_reference(s, plant)
+    ramp = realize_reference(dataclasses.replace(
+        s, reference=dataclasses.replace(s.reference, kind="ramp")), plant)
     assert ramp.kind == "ramp"
     assert ramp.r[0] == s.simulation.x0[0]
     with pytest.raises(ConfigError, match=r"reference\.kind must be one of"):
@@ -117,3 +118,42 @@ def test_a_given_reference_runs_identically_on_both_loops():
     # negative control: the plain ramp (no x2 reference, no feedforward) differs
     plain = simulate(s, gains=gains, fast=False)
     assert np.max(np.abs(plain.u - py.u)) > 1e-3
+
+
+# ----------------------------------------------------------------------------------------
+# the planned reference
+# ----------------------------------------------------------------------------------------
+#: Margin on the plan's own limits: the convex solve meets |v| <= v_limit to its
+#: feasibility tolerance (~1e-9 relative on the scaled problem); 1e-7 V / rad/s is far
+#: below any physical effect and far above that round-off.
+PLAN_LIMIT_TOL = 1e-7
+
+
+@pytest.mark.parametrize("case", ["ah", "itw", "wn"])
+def test_shipped_scenarios_track_a_shipped_plan_inside_its_limits(case):
+    s = load_scenario(f"paper-{case}")
+    assert s.reference.kind == "planned"
+    ref = realize_reference(s)
+    assert ref.kind == "planned"
+    assert ref.info["source"] == "shipped"  # no solve: scripts/ship_plans.py wrote it
+    # every control sample inside the margined limits the plan was solved under
+    assert np.max(np.abs(ref.feedforward)) <= ref.info["v_limit"] + PLAN_LIMIT_TOL
+    assert ref.info["v_limit"] == pytest.approx(s.reference.voltage_margin * 1.0)
+    assert np.max(np.abs(ref.r_dot)) <= ref.info["x2_limit"] + PLAN_LIMIT_TOL
+    assert np.array_equal(ref.r_dot, ref.state[:, 1])
+    # it starts at x0 and ends at rest at y_d (the table then holds its last row)
+    assert np.allclose(ref.state[0], s.simulation.x0, atol=1e-9)  # solver equality accuracy
+    assert ref.r[-1] == pytest.approx(s.reference.y_d, abs=1e-7)
+    assert ref.n_samples == round(ref.info["horizon"] / s.simulation.control_period) + 1
+    # the horizon is horizon_factor times the bound, on the planning grid
+    assert ref.info["horizon"] == pytest.approx(
+        s.reference.horizon_factor * ref.info["min_time_bound"], abs=s.reference.planning_dt)
+
+
+def test_a_planned_reference_on_a_plant_that_cannot_hold_the_link_is_one_clear_error():
+    from twin.config import PlantParams
+
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, plant=PlantParams.for_variant("paper"))
+    with pytest.raises(ConfigError, match=r"holds the link .* \(reference\.kind = .planned.;"):
+        realize_reference(s)

@@ -128,8 +128,9 @@ def test_values_are_normalised_and_behave_as_frozen_dataclasses():
         scenario.name = "x"  # type: ignore[misc]
     with pytest.raises(ParameterError, match=r"plant\.inductance must be positive"):
         dataclasses.replace(scenario.plant, inductance=0.0)
-    assert [f.name for f in dataclasses.fields(ReferenceParams)] == ["y_d", "x2d", "ramp_rate",
-                                                                     "kind"]
+    assert [f.name for f in dataclasses.fields(ReferenceParams)] == [
+        "y_d", "x2d", "ramp_rate", "kind", "voltage_margin", "velocity_margin",
+        "horizon_factor", "planning_dt"]
 
 
 def test_json_schema_carries_units_and_descriptions():

@@ -20,9 +20,11 @@ from twin.sim.simulate import simulate
 @pytest.mark.parametrize("case", ["ah", "itw", "wn"])
 def test_paper_scenarios_with_printed_gains_run_to_completion(variant, case):
     s = load_scenario(f"paper-{case}")
+    # the printed plants cannot hold the link at 1 V (no planned move exists): the ramp
     s = with_sim(dataclasses.replace(
         s, plant=PlantParams.for_variant(variant),
-        controller=dataclasses.replace(s.controller, gains="paper")), duration=3.0)
+        controller=dataclasses.replace(s.controller, gains="paper"),
+        reference=dataclasses.replace(s.reference, kind="ramp")), duration=3.0)
     traj = simulate(s)
     assert traj.t[-1] == pytest.approx(3.0)
     assert np.all(np.isfinite(traj.x))

@@ -56,6 +56,8 @@ def float_arg(text: str) -> float:
 
 
 def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    from twin.config import REFERENCE_KINDS
+
     g = p.add_argument_group("scenario")
     g.add_argument("--scenario", default="paper-ah",
                    help="shipped scenario name (paper-ah, paper-itw, paper-wn) [paper-ah]")
@@ -83,6 +85,9 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--record-period", type=float_arg, help="recording period [s]")
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
     g.add_argument("--y-d", type=float, dest="y_d", help="reference y_d [rad]")
+    g.add_argument("--reference", choices=REFERENCE_KINDS,
+                   help="reference kind: step (as printed), ramp (at reference.ramp_rate), "
+                        "planned (a move inside margined limits with feedforward)")
     add_limit_options(p)
 
 
@@ -156,6 +161,8 @@ def scenario_from_args(args: argparse.Namespace):
     reference = s.reference
     if args.y_d is not None:
         reference = dataclasses.replace(reference, y_d=args.y_d)
+    if getattr(args, "reference", None) is not None:
+        reference = dataclasses.replace(reference, kind=args.reference)
     s = dataclasses.replace(s, controller=controller, reference=reference,
                             simulation=dataclasses.replace(s.simulation, **sim_changes))
     from twin.sim.limits import check_run

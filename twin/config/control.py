@@ -26,7 +26,7 @@ __all__ = [
 
 ObserverVariant = Literal["printed", "saturation-aware"]
 AlephSign = Literal["printed", "consistent"]
-ReferenceKind = Literal["step", "ramp"]
+ReferenceKind = Literal["step", "ramp", "planned"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
@@ -92,4 +92,20 @@ class ReferenceParams:
     kind: Annotated[ReferenceKind, spec(
         description="step: r = y_d from t = 0, as printed in (6); ramp: r ramps from the "
                     "initial link angle to y_d at ramp_rate (departure, errata E22; ramp_rate "
-                    "0 is the step).", toml="optional")] = "ramp"
+                    "0 is the step); planned: a smooth move inside margined limits, tracked "
+                    "with its state as the feedback reference and its voltage as feedforward "
+                    "(departure, errata E24; docs/planning.md).", toml="optional")] = "ramp"
+    voltage_margin: Annotated[float, spec(
+        description="planned: fraction of the voltage limit the planned move may use (the "
+                    "rest is the feedback's authority).", gt=0.0, le=1.0,
+        allow_inf_nan=False, rule="in (0, 1]", toml="optional")] = 0.9
+    velocity_margin: Annotated[float, spec(
+        description="planned: fraction of x2d the planned link speed may reach.", gt=0.0,
+        le=1.0, allow_inf_nan=False, rule="in (0, 1]", toml="optional")] = 1.0
+    horizon_factor: Annotated[float, spec(
+        description="planned: duration of the move over the minimum-time bound under the "
+                    "full limits (>= 1; the margins need room).", ge=1.0, allow_inf_nan=False,
+        rule=">= 1", toml="optional")] = 1.2
+    planning_dt: Annotated[float, positive(
+        "s", "planned: step of the planning grid (the voltage is held over each); an integer "
+             "multiple of simulation.control_period.", toml="optional")] = 0.05

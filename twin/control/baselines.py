@@ -1,7 +1,8 @@
 """Baseline controllers to compare the DOBC with, behind the same :class:`Controller` interface.
 
 All of them command the q-axis voltage u, which the plant receives as sat(u + σ2), and track
-the same reference r(t) as the DOBC (a step to y_d, or the ramp of ``reference.ramp_rate``).
+the same sampled reference as the DOBC (:mod:`twin.control.reference`: the step, the ramp of
+``reference.ramp_rate`` or the planned move, whose feedforward voltage every controller adds).
 Every tuning below is derived from the plant parameters, not fitted to a scenario:
 
 ``k-only``
@@ -31,8 +32,16 @@ import numpy as np
 import scipy.linalg as sl
 
 from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
-from twin.control.controller import Controller, DobcController, dobc_coefficients, reference_value
+from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
+from twin.control.reference import (
+    REF_FF,
+    REF_R,
+    REF_R_DDOT,
+    REF_R_DOT,
+    SampledReference,
+    scenario_reference,
+)
 from twin.errors import ConfigError
 from twin.plant.model import extended_system, make_plant, saturate
 
@@ -82,15 +91,17 @@ def _rigid_body(p: PlantParams) -> tuple[float, float]:
 class PidController(Controller):
     """PID on the link angle with back-calculation anti-windup (see the module docstring).
 
-    u = -(k_p e + k_i ∫e + k_d q̇), e = q - r, with ∫e driven by e + (sat(u) - u)/(k_i T_t),
-    T_t = sqrt(T_i T_d) (the usual tracking time).
+    u = v_ff - (k_p e + k_i ∫e + k_d (q̇ - ṙ_d)), e = q - r, with ∫e driven by
+    e + (sat(u) - u)/(k_i T_t), T_t = sqrt(T_i T_d) (the usual tracking time). ṙ_d is the
+    reference's ṙ when it carries a feedforward (the planned move) and 0 otherwise (the
+    derivative acts on the measured q̇, as before).
 
     Parameters
     ----------
     kp, ki, kd
         Gains on e [V/rad], ∫e [V/(rad·s)], q̇ [V·s/rad].
-    y_d, ramp_rate
-        Reference target [rad] and ramp rate [rad/s] (0: step).
+    reference
+        The sampled reference (:mod:`twin.control.reference`).
     limit
         Voltage limit the anti-windup assumes. [V]
     period
@@ -99,10 +110,12 @@ class PidController(Controller):
 
     name = "pid"
 
-    def __init__(self, *, kp: float, ki: float, kd: float, y_d: float, ramp_rate: float,
+    def __init__(self, *, kp: float, ki: float, kd: float, reference: SampledReference,
                  limit: float, period: float):
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
-        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.reference_samples = reference
+        self._table = reference.table()
+        self._rate_ref = 1.0 if reference.kind == "planned" else 0.0
         self.limit, self.period = float(limit), float(period)
         self.tracking_time = math.sqrt((kp / ki) * (kd / kp)) if ki > 0 and kd > 0 else 1.0
         self.reset()
@@ -114,27 +127,26 @@ class PidController(Controller):
         w = PID_CROSSOVER
         kp = w * math.hypot(w, a) / b0  # |k_p G(jω_c)| = 1 for G = b0 / (s (s + a))
         return cls(kp=kp, ki=kp / PID_INTEGRAL_TIME, kd=kp * PID_DERIVATIVE_TIME,
-                   y_d=scenario.reference.y_d, ramp_rate=scenario.reference.ramp_rate,
-                   limit=scenario.plant.voltage_limit,
+                   reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
 
     def reset(self) -> None:
         self._z = 0.0
         self._k = 0
-        self._start = math.nan
         self._r = math.nan
         self._aw = 0.0
 
     def sample(self, x) -> float:
-        if self._k == 0:
-            self._start = x[0]
-        else:
+        if self._k > 0:
             self._z += self.period * self._aw
-        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        row = self._table[min(self._k, self._table.shape[0] - 1)].tolist()
+        r = row[REF_R]
         self._k += 1
         self._r = r
         e = x[0] - r
         u = -(self.kp * e + self.ki * self._z + self.kd * x[1])
+        if self._rate_ref:
+            u += self.kd * row[REF_R_DOT] + row[REF_FF]  # derivative on q̇ - ṙ, feedforward
         windup = (saturate(u, self.limit) - u) / (self.ki * self.tracking_time) if self.ki else 0
         self._aw = e - windup  # integrand held until the next sample
         return u
@@ -153,7 +165,10 @@ class AdrcController(Controller):
 
     ESO: ẑ1' = ẑ2 + β1 (q - ẑ1), ẑ2' = ẑ3 + b0 ū + β2 (q - ẑ1), ẑ3' = β3 (q - ẑ1), with
     (β1, β2, β3) = (3ω_o, 3ω_o², ω_o³) and ū = sat(u) the command as the controller knows it;
-    u = (ω_c² (r - ẑ1) - 2ω_c ẑ2 - ẑ3)/b0. The ESO is advanced by forward Euler.
+    u = (ω_c² (r - ẑ1) - 2ω_c ẑ2 - ẑ3)/b0, and about a planned reference
+    u = (ω_c² (r - ẑ1) + 2ω_c (ṙ - ẑ2) + r̈ - ẑ3)/b0 (the usual reference derivatives; the
+    ESO's ẑ3 absorbs what the rigid-body model misses, so no separate feedforward). The ESO
+    is advanced by forward Euler.
 
     The recorded ``sigma_hat`` is ẑ3/b0: the total disturbance expressed as an input voltage.
     """
@@ -161,10 +176,12 @@ class AdrcController(Controller):
     name = "adrc"
 
     def __init__(self, *, b0: float, control_bandwidth: float, observer_bandwidth: float,
-                 y_d: float, ramp_rate: float, limit: float, period: float):
+                 reference: SampledReference, limit: float, period: float):
         self.b0 = float(b0)
         self.wc, self.wo = float(control_bandwidth), float(observer_bandwidth)
-        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.reference_samples = reference
+        self._table = reference.table()
+        self._rate_ref = 1.0 if reference.kind == "planned" else 0.0
         self.limit, self.period = float(limit), float(period)
         self.reset()
 
@@ -173,21 +190,19 @@ class AdrcController(Controller):
         """b0 from the rigid-body model; bandwidths as documented in the module."""
         b0, _ = _rigid_body(scenario.plant)
         return cls(b0=b0, control_bandwidth=ADRC_CONTROL_BANDWIDTH,
-                   observer_bandwidth=ADRC_OBSERVER_BANDWIDTH, y_d=scenario.reference.y_d,
-                   ramp_rate=scenario.reference.ramp_rate, limit=scenario.plant.voltage_limit,
+                   observer_bandwidth=ADRC_OBSERVER_BANDWIDTH,
+                   reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
 
     def reset(self) -> None:
         self._z = [0.0, 0.0, 0.0]
         self._k = 0
-        self._start = math.nan
         self._r = math.nan
         self._u = 0.0
 
     def sample(self, x) -> float:
         z1, z2, z3 = self._z
         if self._k == 0:
-            self._start = x[0]
             z1, z2 = x[0], x[1]
         else:
             T, wo, y = self.period, self.wo, x[0]
@@ -197,10 +212,15 @@ class AdrcController(Controller):
                                     + 3.0 * wo * wo * err),
                           z3 + T * wo**3 * err)
         self._z = [z1, z2, z3]
-        r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
+        row = self._table[min(self._k, self._table.shape[0] - 1)].tolist()
+        r = row[REF_R]
         self._k += 1
         self._r = r
-        u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
+        if self._rate_ref:
+            u = (self.wc**2 * (r - z1) + 2.0 * self.wc * (row[REF_R_DOT] - z2)
+                 + row[REF_R_DDOT] - z3) / self.b0
+        else:
+            u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
         self._u = u
         return u
 
@@ -276,8 +296,8 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
         g = {"dobc": gains, "k-only": without_observer(gains),
              "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
         co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period)
-        ctl = DobcController(co, g.design_model.order, name=name)
-        return ctl
+        return DobcController(co, g.design_model.order, name=name,
+                              reference_samples=scenario_reference(scenario, plant))
     if name == "pid":
         return PidController.tuned(scenario)
     if name == "adrc":

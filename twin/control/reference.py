@@ -23,15 +23,17 @@ SampledReference`` and register it in :data:`REFERENCE_BUILDERS`. Layer 3 (contr
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from twin.config import ReferenceParams
-from twin.errors import ConfigError
-from twin.plant.model import Plant
+from twin.config import ReferenceParams, Scenario
+from twin.errors import ConfigError, ParameterError, PlanningError
+from twin.plant.model import Plant, make_plant
 
 __all__ = [
     "REFERENCE_BUILDERS",
@@ -43,9 +45,11 @@ __all__ = [
     "REF_WIDTH",
     "ReferenceContext",
     "SampledReference",
+    "planned_reference",
     "ramp_reference",
     "reference_value",
     "sample_reference",
+    "scenario_reference",
     "step_reference",
 ]
 
@@ -202,6 +206,127 @@ class ReferenceContext:
 ReferenceBuilder = Callable[[ReferenceParams, ReferenceContext], SampledReference]
 
 
+#: Planned references kept in this process, by request (a plan costs seconds of convex
+#: solves; campaigns and tests run the same nominal scenario many times).
+_PLAN_CACHE: dict[tuple, SampledReference] = {}
+#: Plans kept at most (each holds ~10 arrays of one row per control sample).
+_PLAN_CACHE_SIZE = 8
+#: Format tag of a shipped plan file (``twin/control/data/plans/*.json``).
+PLAN_FORMAT = "twin-plan-1"
+
+
+def plan_request(plant: Plant, x0: Sequence[float], y_d: float, *, x2_max: float,
+                 voltage_margin: float, velocity_margin: float, horizon_factor: float,
+                 planning_dt: float) -> dict:
+    """The request a plan answers, as JSON-able data (what a shipped plan is matched on)."""
+    return json.loads(json.dumps({
+        "plant": dataclasses.asdict(plant.params), "x0": [float(v) for v in x0],
+        "y_d": float(y_d), "x2_max": float(x2_max), "voltage_margin": float(voltage_margin),
+        "velocity_margin": float(velocity_margin), "horizon_factor": float(horizon_factor),
+        "planning_dt": float(planning_dt)}))
+
+
+def plan_record(plan, request: dict) -> dict:
+    """A solved plan (:class:`twin.control.planning.PlannedReference`) as a shippable record.
+
+    The knots, their voltage and held gravity are what :func:`_from_record` samples again on
+    any control grid; floats are written with ``repr`` precision, so they load back exactly.
+    """
+    return {
+        "format": PLAN_FORMAT, "request": request,
+        "knots": plan.knots.tolist(), "voltage": plan.knot_voltage.tolist(),
+        "gravity": plan.knot_gravity.tolist(), "v_final": float(plan.v_final),
+        "h_rest": float(plan.rest_gravity),
+        "info": _plan_info(plan),
+    }
+
+
+def _plan_info(plan) -> dict:
+    from twin.control.planning import check_reference
+
+    check = check_reference(plan)
+    return {"min_time_bound": plan.bound.time, "min_time_bound_gravity": plan.bound.gravity,
+            "horizon": plan.horizon, "planning_dt": plan.dt, "v_limit": plan.v_limit,
+            "x2_limit": plan.x2_limit, "horizon_factor": plan.horizon_factor,
+            "scp_iterations": plan.iterations,
+            "max_abs_jerk": float(np.max(np.abs(plan.jerk))),
+            "voltage_excess": check.voltage_excess, "velocity_excess": check.velocity_excess,
+            "terminal_error": check.terminal_error}
+
+
+def _shipped_plans() -> list[dict]:
+    from importlib import resources
+
+    out = []
+    folder = resources.files("twin.control.data").joinpath("plans")
+    if folder.is_dir():
+        for f in sorted(folder.iterdir(), key=lambda f: f.name):
+            if f.name.endswith(".json"):
+                out.append(json.loads(f.read_text(encoding="utf-8")))
+    return out
+
+
+def _from_record(plant: Plant, rec: dict, period: float, source: str) -> SampledReference:
+    from twin.control.planning import sample_knots
+
+    info = dict(rec["info"])
+    states, volts, r_ddot, _ = sample_knots(
+        plant, np.asarray(rec["knots"], dtype=float), np.asarray(rec["voltage"], dtype=float),
+        np.asarray(rec["gravity"], dtype=float), dt=info["planning_dt"], control_period=period,
+        v_final=rec["v_final"], h_rest=rec["h_rest"])
+    info["source"] = source
+    return SampledReference(kind="planned", period=float(period), r=states[:, 0].copy(),
+                            r_dot=states[:, 1].copy(), r_ddot=r_ddot, state=states,
+                            feedforward=volts, info=info)
+
+
+def planned_reference(plant: Plant, x0: Sequence[float], y_d: float, *, x2_max: float,
+                      period: float, voltage_margin: float, velocity_margin: float,
+                      horizon_factor: float, planning_dt: float) -> SampledReference:
+    """The planned move of :func:`twin.control.planning.plan_reference` as a reference.
+
+    The plan (least squared jerk inside |v| <= voltage_margin·v_max and |x2| <=
+    velocity_margin·x2_max, on horizon_factor times the minimum-time bound under the full
+    limits) gives r = x1, ṙ = x2, r̈, the state reference x_ref = the planned state and the
+    feedforward v_ff = the planned voltage at every control sample; after the horizon it
+    holds the rest state at y_d and its holding voltage. ``info`` carries the bound
+    (``min_time_bound`` [s]), the horizon [s], the margined limits and ``source``
+    (``shipped`` when the request is one of ``twin/control/data/plans/*.json``, written by
+    ``scripts/ship_plans.py``; ``solved`` otherwise). Cached per request in the process.
+
+    Raises
+    ------
+    PlanningError
+        The plan (or its bound) could not be solved (exit code 3).
+    """
+    request = plan_request(plant, x0, y_d, x2_max=x2_max, voltage_margin=voltage_margin,
+                           velocity_margin=velocity_margin, horizon_factor=horizon_factor,
+                           planning_dt=planning_dt)
+    key = (json.dumps(request, sort_keys=True), float(period))
+    hit = _PLAN_CACHE.get(key)
+    if hit is not None:
+        return hit
+    shipped = next((r for r in _shipped_plans() if r.get("format") == PLAN_FORMAT
+                    and r["request"] == request), None)
+    if shipped is not None:
+        ref = _from_record(plant, shipped, period, "shipped")
+    else:
+        from twin.control.planning import plan_reference
+
+        plan = plan_reference(plant, x0, y_d, v_max=plant.voltage_limit, x2_max=x2_max,
+                              dt=planning_dt, control_period=period,
+                              voltage_margin=voltage_margin, velocity_margin=velocity_margin,
+                              horizon_factor=horizon_factor)
+        ref = SampledReference(kind="planned", period=float(period), r=plan.r,
+                               r_dot=plan.r_dot, r_ddot=plan.r_ddot, state=plan.states,
+                               feedforward=plan.voltage,
+                               info={**_plan_info(plan), "source": "solved"})
+    if len(_PLAN_CACHE) >= _PLAN_CACHE_SIZE:
+        _PLAN_CACHE.pop(next(iter(_PLAN_CACHE)))
+    _PLAN_CACHE[key] = ref
+    return ref
+
+
 def _build_step(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
     return step_reference(params.y_d, ctx.period)
 
@@ -212,10 +337,28 @@ def _build_ramp(params: ReferenceParams, ctx: ReferenceContext) -> SampledRefere
     return ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, ctx.period)
 
 
+def _build_planned(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
+    # Departs from (6) and (10) as printed: the reference is a planned move inside margined
+    # limits and u gains its voltage as feedforward, so that the loop is not saturated for
+    # most of the move and ∫e does not wind up (errata E24)
+    hint = "(reference.kind = \"planned\"; --reference ramp or step run without a plan)"
+    try:
+        return planned_reference(ctx.plant, ctx.x0, params.y_d, x2_max=params.x2d,
+                                 period=ctx.period, voltage_margin=params.voltage_margin,
+                                 velocity_margin=params.velocity_margin,
+                                 horizon_factor=params.horizon_factor,
+                                 planning_dt=params.planning_dt)
+    except ParameterError as e:
+        raise ConfigError(f"{e} {hint}") from e
+    except PlanningError as e:
+        raise PlanningError(f"{e} {hint}", status=e.status) from e
+
+
 #: Builders by ``reference.kind``.
 REFERENCE_BUILDERS: dict[str, ReferenceBuilder] = {
     "step": _build_step,
     "ramp": _build_ramp,
+    "planned": _build_planned,
 }
 
 
@@ -230,3 +373,16 @@ def sample_reference(params: ReferenceParams, *, x0: Sequence[float], period: fl
     ctx = ReferenceContext(x0=tuple(float(v) for v in x0), period=float(period),
                            n_samples=int(n_samples), plant=plant)
     return build(params, ctx)
+
+
+def scenario_reference(scenario: Scenario, plant: Plant | None = None) -> SampledReference:
+    """The reference of ``scenario`` at its control samples j·control_period, j = 0..n.
+
+    ``plant`` is the model a planned reference is designed on (default: the scenario's; a
+    controller built for a nominal plant passes that one). The ramp starts at
+    ``simulation.x0[0]``.
+    """
+    sim = scenario.simulation
+    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
+                            n_samples=sim.n_steps // sim.control_steps + 1,
+                            plant=make_plant(scenario.plant) if plant is None else plant)

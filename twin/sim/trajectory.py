@@ -17,7 +17,7 @@ import numpy as np
 
 from twin.config import Scenario
 from twin.control.gains import Gains
-from twin.control.reference import SampledReference, sample_reference
+from twin.control.reference import SampledReference, scenario_reference
 from twin.errors import SimulationError
 from twin.plant.disturbance import realize
 
@@ -135,17 +135,11 @@ def realize_disturbance(scenario: Scenario):
 
 
 def realize_reference(scenario: Scenario, plant=None) -> SampledReference:
-    """The reference of ``scenario`` at its control samples j·control_period, j = 0..n.
+    """The reference of ``scenario`` at its control samples, computed once before the run.
 
-    ``plant`` (a :class:`twin.plant.model.Plant`; default: the scenario's) is the model a
-    planned reference is designed on. The ramp starts at ``simulation.x0[0]``.
+    See :func:`twin.control.reference.scenario_reference`.
     """
-    from twin.plant.model import make_plant
-
-    sim = scenario.simulation
-    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
-                            n_samples=sim.n_steps // sim.control_steps + 1,
-                            plant=make_plant(scenario.plant) if plant is None else plant)
+    return scenario_reference(scenario, plant)
 
 
 def divergence_error(k: int, dt: float, bound: float, x, partial) -> SimulationError:

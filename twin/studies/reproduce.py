@@ -304,10 +304,12 @@ class RunSpec:
         s = load_scenario(f"paper-{self.case}")
         plant = PlantParams.for_variant(self.plant, gravity=self.gravity)
         controller = dataclasses.replace(s.controller, gains=self.gains)
-        reference = s.reference
+        # the report's runs track the 1 rad/s ramp (its numbers predate the planned reference,
+        # the shipped scenarios' default)
+        reference = dataclasses.replace(s.reference, kind="ramp")
         if self.printed_form:
             # as printed: step reference, observer input u, raw coordinates of the gains
-            reference = dataclasses.replace(reference, ramp_rate=0.0)
+            reference = dataclasses.replace(reference, kind="step", ramp_rate=0.0)
             controller = dataclasses.replace(controller, observer=ObserverParams(
                 variant="printed", aleph_sign="printed",
                 adaptation_rate=s.controller.observer.adaptation_rate))

@@ -51,6 +51,7 @@ from twin.control.planning.reference import (
     ReferenceCheck,
     check_reference,
     plan_reference,
+    sample_knots,
 )
 
 __all__ = [
@@ -64,4 +65,5 @@ __all__ = [
     "min_time_discrete",
     "plan_reference",
     "rest_state",
+    "sample_knots",
 ]

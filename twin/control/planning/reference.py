@@ -26,7 +26,8 @@ from twin.control.planning.problem import (
 from twin.errors import ParameterError, PlanningError
 from twin.plant.model import N_STATE, Plant, step_matrices
 
-__all__ = ["PlannedReference", "ReferenceCheck", "check_reference", "plan_reference"]
+__all__ = ["PlannedReference", "ReferenceCheck", "check_reference", "plan_reference",
+           "sample_knots"]
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class PlannedReference:
@@ -68,6 +69,11 @@ class PlannedReference:
         Status of every solve of the planned move (after the bound's own).
     iterations
         SCP iterations of the planned move (0 without gravity).
+    knots, knot_voltage, knot_gravity : ndarray, shapes (N + 1, 5), (N,), (N,)
+        The solved move on the planning grid (what :func:`sample_knots` samples). [SI], [V],
+        [N·m]
+    rest_gravity
+        h at rest at y_d under the planning model (0 when planned without gravity). [N·m]
     """
 
     t: np.ndarray
@@ -88,6 +94,10 @@ class PlannedReference:
     horizon_factor: float
     statuses: tuple[str, ...]
     iterations: int
+    knots: np.ndarray
+    knot_voltage: np.ndarray
+    knot_gravity: np.ndarray
+    rest_gravity: float
 
 
 def fine_grid(plant: Plant, knots: np.ndarray, voltage: np.ndarray, hbar: np.ndarray,
@@ -106,6 +116,27 @@ def fine_grid(plant: Plant, knots: np.ndarray, voltage: np.ndarray, hbar: np.nda
         out[j:n * sub:sub] = (knots[:-1] @ np.asarray(m.Phi).T
                               + np.outer(voltage, m.Gamma_B) + np.outer(hbar, m.Gamma_C))
     return out
+
+
+def sample_knots(plant: Plant, knots: np.ndarray, voltage: np.ndarray, hbar: np.ndarray, *,
+                 dt: float, control_period: float, v_final: float, h_rest: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A plan's knots sampled on the control grid: (states, voltage, r̈, jerk).
+
+    ``knots`` (N + 1, 5) and ``voltage`` (N,) on the planning grid, ``hbar`` (N,) the
+    planning model's gravity held over each step, ``h_rest`` the gravity at rest at y_d and
+    ``v_final`` its holding voltage (the entries after the last knot). States by exact ZOH
+    sub-steps (:func:`fine_grid`); r̈ = ẋ2 and the jerk are the derivatives of the samples
+    under the same model, eq. (4).
+    """
+    sub = round(dt / control_period)
+    fine = fine_grid(plant, knots, voltage, hbar, dt, control_period)
+    volts = np.append(np.repeat(voltage, sub), v_final)
+    A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
+    h = np.append(np.repeat(hbar, sub), h_rest)
+    xdot = fine @ A.T + np.outer(volts, B) + np.outer(h, C)  # eq. (4)
+    jerk = xdot @ A[1]  # d/dt (A x + C h̄)[1] with h̄ held
+    return fine, volts, xdot[:, 1].copy(), jerk
 
 
 def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: float,
@@ -145,7 +176,7 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
             raise ParameterError(f"{name} must be in (0, 1]; got {value}")
     if not (math.isfinite(horizon_factor) and horizon_factor >= 1.0):
         raise ParameterError(f"horizon_factor must be >= 1; got {horizon_factor}")
-    sub = substeps(dt, control_period, "control_period")
+    substeps(dt, control_period, "control_period")  # dt must be a multiple of it
     v_lim, x2_lim = v_max * voltage_margin, x2_max * velocity_margin
     if bound is None:
         bound = min_time(plant, x0, y_d, v_max=v_max, x2_max=x2_max, dt=dt, gravity=gravity,
@@ -184,20 +215,17 @@ def plan_reference(plant: Plant, x0: Sequence[float], y_d: float, *, v_max: floa
                                      fixed_horizon=True)
     a, b, c = gravity_terms(move, sol.states[:, 0] if use_gravity else None, n)
     hbar = a + b * sol.states[:-1, 0] + c * sol.states[1:, 0]
-    fine = fine_grid(plant, sol.states, sol.voltage, hbar, dt, control_period)
-    voltage = np.append(np.repeat(sol.voltage, sub), bound.v_final)
-    A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
-    # the planning model's gravity: h̄_k held over step k (what the samples were propagated
-    # with), h(y_d) at rest; so r̈ and the jerk are the derivatives of the samples
     h_rest = -move.gravity_torque * math.sin(y_d)  # eq. (4)
-    h = np.append(np.repeat(hbar, sub), h_rest)
-    xdot = fine @ A.T + np.outer(voltage, B) + np.outer(h, C)  # eq. (4)
-    jerk = xdot @ A[1]  # d/dt (A x + C h̄)[1] with h̄ held
+    fine, voltage, r_ddot, jerk = sample_knots(plant, sol.states, sol.voltage, hbar, dt=dt,
+                                               control_period=control_period,
+                                               v_final=bound.v_final, h_rest=h_rest)
     return PlannedReference(
         t=np.arange(fine.shape[0]) * control_period, r=fine[:, 0].copy(),
-        r_dot=fine[:, 1].copy(), r_ddot=xdot[:, 1].copy(), states=fine, voltage=voltage,
-        jerk=jerk, horizon=n * dt, dt=dt, control_period=control_period, v_limit=v_lim,
-        x2_limit=x2_lim, x_final=bound.x_final, v_final=bound.v_final, bound=bound,
+        r_dot=fine[:, 1].copy(), r_ddot=r_ddot, states=fine, voltage=voltage, jerk=jerk,
+        knots=sol.states, knot_voltage=sol.voltage, knot_gravity=hbar, rest_gravity=h_rest,
+        horizon=n * dt, dt=dt,
+        control_period=control_period, v_limit=v_lim, x2_limit=x2_lim, x_final=bound.x_final,
+        v_final=bound.v_final, bound=bound,
         horizon_factor=horizon_factor, statuses=tuple(s.status for s in log),
         iterations=iterations,
     )
