@@ -218,8 +218,12 @@ def main():
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for case in args.cases:
         sc = load_scenario(f"paper-{case}")
+        # the shipped law before the planned reference: the 1 rad/s ramp, no anti-windup
         sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation,
-                                                                    duration=args.duration))
+                                                                    duration=args.duration),
+                                 reference=dataclasses.replace(sc.reference, kind="ramp"),
+                                 controller=dataclasses.replace(sc.controller,
+                                                                anti_windup="none"))
         plant = make_plant(sc.plant)
         x0, y_d, x2d = list(sc.simulation.x0), sc.reference.y_d, sc.reference.x2d
         vmax = plant.voltage_limit

@@ -56,7 +56,7 @@ def float_arg(text: str) -> float:
 
 
 def add_scenario_options(p: argparse.ArgumentParser) -> None:
-    from twin.config import REFERENCE_KINDS
+    from twin.config import ANTI_WINDUP, REFERENCE_KINDS
 
     g = p.add_argument_group("scenario")
     g.add_argument("--scenario", default="paper-ah",
@@ -78,6 +78,9 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                         "'unverified'")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
+    g.add_argument("--anti-windup", choices=ANTI_WINDUP, dest="anti_windup",
+                   help="on the controller's integral: none (as printed), conditional "
+                        "integration or back-calculation")
     g.add_argument("--engine", help="reference, mujoco, dcmotor")
     g.add_argument("--duration", type=float_arg, help="simulated time [s]")
     g.add_argument("--dt", type=float_arg, help="physics step [s]")
@@ -154,6 +157,8 @@ def scenario_from_args(args: argparse.Namespace):
     if args.observer is not None:
         controller = dataclasses.replace(
             controller, observer=dataclasses.replace(controller.observer, variant=args.observer))
+    if getattr(args, "anti_windup", None) is not None:
+        controller = dataclasses.replace(controller, anti_windup=args.anti_windup)
     sim_changes = {k: v for k, v in (
         ("engine", args.engine), ("duration", args.duration), ("dt", args.dt),
         ("control_period", args.control_period), ("record_period", args.record_period),
@@ -237,6 +242,8 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "gains": None if traj.gains is None else traj.gains.name,
         "controller": traj.controller,
         "observer": s.controller.observer.variant,
+        "reference": s.reference.kind,
+        "anti_windup": s.controller.anti_windup,
         "engine": traj.engine,
         "duration_s": s.simulation.duration,
         "simulated_s": traj.duration,

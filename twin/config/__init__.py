@@ -13,6 +13,7 @@ modules (``from twin.config import load_scenario, PlantParams``). Layer 1: it ma
 
 from twin.config.control import (
     ALEPH_SIGNS,
+    ANTI_WINDUP,
     OBSERVER_VARIANTS,
     REFERENCE_KINDS,
     ControllerParams,
@@ -49,6 +50,7 @@ from twin.config.synthesis import (
 __all__ = [
     "ACTIVATIONS",
     "ALEPH_SIGNS",
+    "ANTI_WINDUP",
     "CBAR_COLUMNS",
     "CONSISTENT_LINK_MASS",
     "DISTURBANCE_KINDS",

@@ -17,6 +17,7 @@ from twin.config.schema import finite, nonnegative, positive, schema_dataclass, 
 
 __all__ = [
     "ALEPH_SIGNS",
+    "ANTI_WINDUP",
     "OBSERVER_VARIANTS",
     "REFERENCE_KINDS",
     "ControllerParams",
@@ -26,10 +27,12 @@ __all__ = [
 
 ObserverVariant = Literal["printed", "saturation-aware"]
 AlephSign = Literal["printed", "consistent"]
+AntiWindup = Literal["none", "conditional", "back-calculation"]
 ReferenceKind = Literal["step", "ramp", "planned"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
+ANTI_WINDUP: tuple[str, ...] = get_args(AntiWindup)
 
 
 # ----------------------------------------------------------------------------------------
@@ -72,6 +75,16 @@ class ControllerParams:
     observer: Annotated[ObserverParams, spec(
         description="Observer options (keys of the same table).",
         toml="flatten")] = dataclasses.field(default_factory=ObserverParams)
+    anti_windup: Annotated[AntiWindup, spec(
+        description="none: the controller integrates e = y - r as printed; conditional: it "
+                    "skips an increment of its integral that would push a saturated command "
+                    "(u + σ̂2 beyond the voltage limit) further; back-calculation: it bleeds "
+                    "the saturation excess back into its integral with time constant "
+                    "tracking_time (departures, errata E25). The observer keeps the pure ∫e.",
+        toml="optional")] = "none"
+    tracking_time: Annotated[float, positive(
+        "s", "back-calculation: tracking time constant T_t of the anti-windup.",
+        toml="optional")] = 0.05
 
 
 @schema_dataclass("reference")

@@ -295,7 +295,9 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     if name in ("dobc", "k-only", "lqr"):
         g = {"dobc": gains, "k-only": without_observer(gains),
              "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
-        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period)
+        c = scenario.controller
+        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period,
+                               anti_windup=c.anti_windup, tracking_time=c.tracking_time)
         return DobcController(co, g.design_model.order, name=name,
                               reference_samples=scenario_reference(scenario, plant))
     if name == "pid":

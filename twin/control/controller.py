@@ -41,6 +41,7 @@ from twin.control.reference import (
     ramp_reference,
     reference_value,
 )
+from twin.errors import ConfigError
 from twin.plant.disturbance import ACTIVATION_CODES
 from twin.plant.model import Plant, extended_system
 
@@ -66,7 +67,12 @@ MEM_STARTED = 6  # 0 before the first sample, 1 after
 MEM_R = 7  # reference r at the last sample [rad]
 MEM_R0 = 8  # unused (was the ramp's start before the reference was sampled); kept in place
 MEM_K = 9  # samples taken so far
-MEM_SIZE = 10
+MEM_ZC = 10  # the controller's integral (∫e unless anti-windup acts) [rad·s]
+MEM_EXCESS = 11  # sat(u + σ̂2) - (u + σ̂2) at the last sample [V]
+MEM_SIZE = 12
+
+#: Codes of ``controller.anti_windup`` in :class:`DobcCoefficients`.
+ANTI_WINDUP_CODES = {"none": 0, "conditional": 1, "back-calculation": 2}
 
 
 class DobcCoefficients(NamedTuple):
@@ -113,6 +119,10 @@ class DobcCoefficients(NamedTuple):
         Rate of the reference ramp; 0 for the printed step (the same fallback). [rad/s]
     gravity_torque
         M g l of the model's h(x). [N·m]
+    anti_windup
+        :data:`ANTI_WINDUP_CODES` of ``controller.anti_windup`` (0: none, as printed).
+    aw_gain
+        1/(K_I T_t) of back-calculation (0 when K_I = 0 or another mode). [1/(V·s)]
     """
 
     K: Any
@@ -134,11 +144,23 @@ class DobcCoefficients(NamedTuple):
     y_d: float
     ramp_rate: float
     gravity_torque: float
+    anti_windup: float = 0.0
+    aw_gain: float = 0.0
 
 
 def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
-                      reference: ReferenceParams, control_period: float) -> DobcCoefficients:
-    """Precompute the controller's coefficients (as nested lists) for one scenario."""
+                      reference: ReferenceParams, control_period: float, *,
+                      anti_windup: str = "none", tracking_time: float = 0.05
+                      ) -> DobcCoefficients:
+    """Precompute the controller's coefficients (as nested lists) for one scenario.
+
+    ``anti_windup`` and ``tracking_time`` as ``controller.anti_windup`` and
+    ``controller.tracking_time`` (:class:`twin.config.ControllerParams`).
+    """
+    if anti_windup not in ANTI_WINDUP_CODES:
+        raise ConfigError(f"controller.anti_windup must be one of "
+                          f"{', '.join(ANTI_WINDUP_CODES)}; got {anti_windup!r}")
+    k_i = float(gains.K[5])
     ext = extended_system(plant)
     model = gains.design_model
     L = gains.L_matrix
@@ -171,6 +193,9 @@ def dobc_coefficients(plant: Plant, gains: Gains, observer: ObserverParams,
         y_d=float(reference.y_d),
         ramp_rate=float(reference.ramp_rate),
         gravity_torque=float(plant.gravity_torque),
+        anti_windup=float(ANTI_WINDUP_CODES[anti_windup]),
+        aw_gain=(1.0 / (k_i * tracking_time)
+                 if anti_windup == "back-calculation" and k_i != 0.0 else 0.0),
     )
 
 
@@ -196,12 +221,22 @@ def build_dobc_sample(jit=None):
         r_new = row[REF_R]
         e_new = x0 - r_new  # e = y - r (r = y_d as printed), eq. (6)
         h_new = -co.gravity_torque * math.sin(x0)  # h = -M g l sin(x1), eq. (4)
+        inc = 0.0
         if mem[MEM_STARTED] > 0.0:
-            z_new = mem[MEM_Z] + 0.5 * co.T * (mem[MEM_E] + e_new)  # ∫e, trapezoid
+            inc = 0.5 * co.T * (mem[MEM_E] + e_new)
+            z_new = mem[MEM_Z] + inc  # ∫e, trapezoid: the observer's, always the pure ∫e
             observer_step(eps_hat, aleph_hat, work, chi, x, z_new, mem[MEM_W],
                           mem[MEM_H] + h_new, 0.5 * (mem[MEM_R] + r_new), co)
+            if co.anti_windup == 2.0:
+                # Departs from (10) as printed (back-calculation): the controller's integral
+                # also integrates the last sample's saturation excess / (K_I T_t), so that it
+                # stops growing while the command is clipped (errata E25)
+                zc_new = mem[MEM_ZC] + inc + co.T * mem[MEM_EXCESS] * co.aw_gain
+            else:
+                zc_new = mem[MEM_ZC] + inc
         else:
             z_new = mem[MEM_Z]
+            zc_new = mem[MEM_ZC]
             mem[MEM_STARTED] = 1.0
         mem[MEM_K] += 1.0
         mem[MEM_R] = r_new
@@ -226,9 +261,19 @@ def build_dobc_sample(jit=None):
         # linear region
         u = (K[0] * (x0 - c[0] * row[s]) + K[1] * (x[1] - c[1] * row[s + 1])
              + K[2] * (x[2] - c[2] * row[s + 2]) + K[3] * (x[3] - c[3] * row[s + 3])
-             + K[4] * (x[4] - c[4] * row[s + 4]) + K[5] * (z_new - c[5] * r_new) - sigma_hat)
+             + K[4] * (x[4] - c[4] * row[s + 4]) + K[5] * (zc_new - c[5] * r_new) - sigma_hat)
         # + v_ff: the reference's feedforward (0 for step and ramp, so (10) as printed)
         u += row[REF_FF]
+        if co.anti_windup == 1.0 and inc != 0.0:
+            # Departs from (10) as printed (conditional integration): an increment of the
+            # controller's integral that pushes a saturated command u + σ̂2 further beyond the
+            # limit is skipped (errata E25)
+            cmd = u + sigma_hat
+            push = K[5] * inc
+            if (cmd > co.limit and push > 0.0) or (cmd < -co.limit and push < 0.0):
+                u -= push
+                zc_new = mem[MEM_ZC]
+        mem[MEM_ZC] = zc_new
         w = u
         if co.aware > 0.0:
             # Departs from (9) as printed: the model input is the input the plant receives,
@@ -239,6 +284,13 @@ def build_dobc_sample(jit=None):
             elif sat < -co.limit:
                 sat = -co.limit
             w = sat - sigma_hat
+        cmd = u + sigma_hat
+        clipped = cmd
+        if clipped > co.limit:
+            clipped = co.limit
+        elif clipped < -co.limit:
+            clipped = -co.limit
+        mem[MEM_EXCESS] = clipped - cmd
         mem[MEM_W] = w
         mem[MEM_U] = u
         mem[MEM_SIGMA_HAT] = sigma_hat
@@ -348,6 +400,7 @@ class DobcController(Controller):
         n = self.n_eps
         self.mem = [0.0] * MEM_SIZE
         self.mem[MEM_Z] = self.z0
+        self.mem[MEM_ZC] = self.z0
         self.chi = [0.0] * 6
         self._eps_hat = [0.0] * n
         self._aleph_hat = [[0.0] * n for _ in range(n)]
@@ -380,8 +433,8 @@ class DobcController(Controller):
 
     @property
     def integral(self) -> float:
-        """∫e at the last sample. [rad·s]"""
-        return self.mem[MEM_Z]
+        """The controller's integral at the last sample (∫e without anti-windup). [rad·s]"""
+        return self.mem[MEM_ZC]
 
     @property
     def reference(self) -> float:

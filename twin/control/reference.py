@@ -50,6 +50,7 @@ __all__ = [
     "reference_value",
     "sample_reference",
     "scenario_reference",
+    "shipped_bound",
     "step_reference",
 ]
 
@@ -278,6 +279,23 @@ def _from_record(plant: Plant, rec: dict, period: float, source: str) -> Sampled
     return SampledReference(kind="planned", period=float(period), r=states[:, 0].copy(),
                             r_dot=states[:, 1].copy(), r_ddot=r_ddot, state=states,
                             feedforward=volts, info=info)
+
+
+def shipped_bound(plant: Plant, x0: Sequence[float], y_d: float, x2_max: float
+                  ) -> float | None:
+    """The minimum-time bound of a shipped plan for this move, if one was shipped. [s]
+
+    Matches plant parameters, x0, y_d and x2_max (the bound does not depend on the plan's
+    margins); None when no shipped plan has this move.
+    """
+    want = plan_request(plant, x0, y_d, x2_max=x2_max, voltage_margin=1.0,
+                        velocity_margin=1.0, horizon_factor=1.0, planning_dt=1.0)
+    keys = ("plant", "x0", "y_d", "x2_max")
+    for rec in _shipped_plans():
+        req = rec.get("request", {})
+        if rec.get("format") == PLAN_FORMAT and all(req.get(k) == want[k] for k in keys):
+            return float(rec["info"]["min_time_bound"])
+    return None
 
 
 def planned_reference(plant: Plant, x0: Sequence[float], y_d: float, *, x2_max: float,

@@ -274,8 +274,9 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
     if gains is None:
         gains = load_checked_gains(scenario.controller.gains,
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
-    co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
-                           sim.control_period)
+    c = scenario.controller
+    co = dobc_coefficients(plant, gains, c.observer, scenario.reference, sim.control_period,
+                           anti_windup=c.anti_windup, tracking_time=c.tracking_time)
     if reference is None:
         reference = realize_reference(scenario, plant)
     return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,

@@ -61,6 +61,7 @@ from twin.control.controller import (
     MEM_SIGMA_HAT,
     MEM_SIZE,
     MEM_Z,
+    MEM_ZC,
     DobcCoefficients,
     build_dobc_sample,
 )
@@ -261,8 +262,8 @@ def _dobc_state_size(n: int) -> int:
 
 
 def _dobc_coef_size(n: int) -> int:
-    # K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, 9 scalars
-    return 6 + 6 + n + n * n + n + 6 * n + 6 * n + n + n + n * n + 9
+    # K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, 11 scalars
+    return 6 + 6 + n + n * n + n + 6 * n + 6 * n + n + n + n * n + 11
 
 
 def buffer_size(n: int) -> int:
@@ -300,10 +301,11 @@ def pack_common(buf: np.ndarray, *, co: DobcCoefficients, n: int, n_steps: int, 
     buf[H_X:H_X + 5] = [float(v) for v in x0]
     o = HEADER
     buf[o + MEM_Z] = z0  # mem; χ̄, ε̂, ℵ̂, scratch stay zero
+    buf[o + MEM_ZC] = z0
     o += _dobc_state_size(n)
     parts = [co.K, co.chi_ref, co.M2, co.Fo, co.LB, co.Lm, co.Lp, co.LCh, co.LCbar, co.P2,
              [co.zeta, co.aleph_sign, float(co.act_code), co.aware, co.limit, co.T, co.y_d,
-              co.ramp_rate, co.gravity_torque]]
+              co.ramp_rate, co.gravity_torque, co.anti_windup, co.aw_gain]]
     flat = [v for p in parts for v in _flat(p)]
     if len(flat) != _dobc_coef_size(n):
         raise ValueError(f"DOBC coefficients must pack into {_dobc_coef_size(n)} numbers for "
@@ -385,7 +387,7 @@ def build_views(jit_fn):
         o += n * n
         co = DobcCoefficients(K, chi_ref, M2, Fo, LB, Lm, Lp, LCh, LCbar, P2, buf[o],
                               buf[o + 1], int(buf[o + 2]), buf[o + 3], buf[o + 4], buf[o + 5],
-                              buf[o + 6], buf[o + 7], buf[o + 8])
+                              buf[o + 6], buf[o + 7], buf[o + 8], buf[o + 9], buf[o + 10])
         return mem, chi, eps_hat, aleph_hat, work, co
 
     return jit_fn(dobc_views)
@@ -428,7 +430,7 @@ def build_tick(jit_fn):
             row[3] = x[2]
             row[4] = x[3]
             row[5] = x[4]
-            row[6] = mem[MEM_Z]
+            row[6] = mem[MEM_ZC]
             row[7] = u
             row[8] = v
             row[9] = sig_k

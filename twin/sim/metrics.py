@@ -11,12 +11,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SETTLING_BAND", "TAIL_FRACTION", "saturated_mask", "settling_time", "summarize"]
+__all__ = ["REFERENCE_GRACE", "SETTLING_BAND", "TAIL_FRACTION", "saturated_mask",
+           "settling_time", "summarize"]
 
 #: Settling band, fraction of |y_d| (the 2 % criterion).
 SETTLING_BAND = 0.02
 #: Fraction of the run at its end used for steady-state ("tail") metrics.
 TAIL_FRACTION = 0.2
+#: ``max_abs_error_to_reference`` ignores the first seconds of a run: x0 is off the
+#: reference (the printed x0 has q̇ = -2 rad/s and a 5 rad spring deflection) and the
+#: feedback needs that long to pull the state onto it. [s]
+REFERENCE_GRACE = 2.0
 #: |applied| >= limit·(1 - SAT_TOL) counts as saturated: the clip returns the limit exactly,
 #: so a relative 1e-9 only absorbs round-off of limits read from text.
 SAT_TOL = 1e-9
@@ -42,8 +47,16 @@ def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else math.nan
 
 
-def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
+def summarize(traj, *, limit: float | None = None,
+              min_time_bound: float | None = None) -> dict[str, Any]:
     """Metrics of a :class:`twin.sim.trajectory.Trajectory` as a JSON-able dict.
+
+    Windup and limits: ``max_abs_u_command`` [V] (max |u| before saturation),
+    ``max_abs_integral`` [rad·s] (the controller's integral), ``max_abs_error_to_reference``
+    [rad] (max |y - r| after the first :data:`REFERENCE_GRACE` s), ``min_time_bound`` [s]
+    (the plant's minimum move time: ``min_time_bound`` if given, else the one the run's
+    planned reference carries in ``traj.extras["reference"]``, else None) and
+    ``settling_ratio`` = settling_time / min_time_bound (None when either is unknown).
 
     Keys: ``final_abs_error`` [rad], ``max_abs_x2`` [rad/s], ``max_abs_u_applied`` [V],
     ``saturated_fraction``, ``settling_time`` [s] (2 % band, None if never), ``iae``,
@@ -63,12 +76,23 @@ def summarize(traj, *, limit: float | None = None) -> dict[str, Any]:
     sat = saturated_mask(traj.applied, limit)
     est_err = traj.sigma - traj.sigma_hat
     band = SETTLING_BAND * abs(y_d) if y_d != 0 else SETTLING_BAND
+    settle = settling_time(t, e, band)
+    if min_time_bound is None:
+        min_time_bound = traj.extras.get("reference", {}).get("min_time_bound")
+    late = t >= t[0] + REFERENCE_GRACE
+    to_ref = traj.x[late, 0] - traj.reference[late]
     return {
+        "max_abs_u_command": float(np.max(np.abs(traj.u))),
+        "max_abs_integral": float(np.max(np.abs(traj.integral))),
+        "max_abs_error_to_reference": float(np.max(np.abs(to_ref))) if to_ref.size else None,
+        "min_time_bound": None if min_time_bound is None else float(min_time_bound),
+        "settling_ratio": (None if settle is None or not min_time_bound
+                           else settle / float(min_time_bound)),
         "final_abs_error": float(abs(e[-1])),
         "max_abs_x2": float(np.max(np.abs(traj.x[:, 1]))),
         "max_abs_u_applied": float(np.max(np.abs(traj.applied))),
         "saturated_fraction": float(np.mean(sat)),
-        "settling_time": settling_time(t, e, band),
+        "settling_time": settle,
         "iae": float(np.trapezoid(np.abs(e), t)),
         "ise": float(np.trapezoid(e**2, t)),
         "itae": float(np.trapezoid((t - t[0]) * np.abs(e), t)),

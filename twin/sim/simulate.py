@@ -108,13 +108,16 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
     if choice.compiled:
         if controller is not None:
             controller.reset()
-        return compiled.run(scenario, plant=plant, gains=gains, disturbance=dist, engine=engine,
-                            controller=controller, progress=progress, on_chunk=on_chunk,
-                            chunk_size=max(1, int(chunk_size)), reason=choice.reason,
-                            reference=reference)
+        traj = compiled.run(scenario, plant=plant, gains=gains, disturbance=dist,
+                            engine=engine, controller=controller, progress=progress,
+                            on_chunk=on_chunk, chunk_size=max(1, int(chunk_size)),
+                            reason=choice.reason, reference=reference)
+        return _with_reference_info(traj, reference, controller, plant)
     if controller is None:
-        co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference,
-                               sim.control_period)
+        c = scenario.controller
+        co = dobc_coefficients(plant, gains, c.observer, scenario.reference,
+                               sim.control_period, anti_windup=c.anti_windup,
+                               tracking_time=c.tracking_time)
         controller = DobcController(co, gains.design_model.order, name=f"dobc:{gains.name}",
                                     reference_samples=reference)
     else:
@@ -130,6 +133,28 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
             engine.close()
     reason = choice.reason if sensor is None else "sensors are on (Python loop only so far)"
     traj.extras.update(path="python", path_reason=reason)
+    return _with_reference_info(traj, reference, controller, plant)
+
+
+def _with_reference_info(traj: Trajectory, reference, controller, plant) -> Trajectory:
+    """Record what the controller tracked in ``traj.extras["reference"]`` (kind, plan facts).
+
+    The minimum-time bound comes with a planned reference; for other kinds it is taken
+    from a shipped plan of the same move when there is one
+    (:func:`twin.control.reference.shipped_bound`).
+    """
+    from twin.control.reference import shipped_bound
+
+    ref = reference if reference is not None else getattr(controller, "reference_samples",
+                                                           None)
+    if ref is None:
+        return traj
+    info = {"kind": ref.kind, **ref.info}
+    if "min_time_bound" not in info:
+        s = traj.scenario
+        info["min_time_bound"] = shipped_bound(plant, s.simulation.x0, s.reference.y_d,
+                                               s.reference.x2d)
+    traj.extras["reference"] = info
     return traj
 
 

@@ -303,7 +303,7 @@ class RunSpec:
         """The scenario this spec runs."""
         s = load_scenario(f"paper-{self.case}")
         plant = PlantParams.for_variant(self.plant, gravity=self.gravity)
-        controller = dataclasses.replace(s.controller, gains=self.gains)
+        controller = dataclasses.replace(s.controller, gains=self.gains, anti_windup="none")
         # the report's runs track the 1 rad/s ramp (its numbers predate the planned reference,
         # the shipped scenarios' default)
         reference = dataclasses.replace(s.reference, kind="ramp")

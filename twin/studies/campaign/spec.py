@@ -48,7 +48,7 @@ __all__ = [
 
 CAMPAIGN_FORMAT = "twin-campaign/1"
 #: Version tag hashed into every run id: bump it when a change of `twin` changes results.
-RUN_ID_FORMAT = "twin-run/1"
+RUN_ID_FORMAT = "twin-run/2"  # 2: planned reference default, windup metrics
 #: Hex digits of a run id (64 bits: a collision among a million runs has odds ~3e-8).
 RUN_ID_LENGTH = 16
 
@@ -98,6 +98,11 @@ METRICS = (
     ("control_energy", "∫sat(u + σ2)² dt [V²·s]"),
     ("sigma_est_rms_error", "RMS(σ2 - σ̂2) [V] (σ̂2 = 0 without an observer)"),
     ("tail_sigma_est_rms_error", "RMS(σ2 - σ̂2) over the last 20 % [V]"),
+    ("max_abs_u_command", "max |u| before saturation [V]"),
+    ("max_abs_integral", "max |controller integral| [rad·s]"),
+    ("max_abs_error_to_reference", "max |y - r| after the first 2 s [rad]"),
+    ("min_time_bound", "minimum move time of the plant (planned reference) [s]"),
+    ("settling_ratio", "settling_time / min_time_bound; empty if either is"),
 )
 
 #: Columns of a result row, in order: (name, type, meaning). ``wall_time_s`` is the only

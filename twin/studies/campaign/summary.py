@@ -51,13 +51,17 @@ SUMMARY_METRICS = (
     ("control_energy", "energy [V²·s]"),
     ("sigma_est_rms_error", "σ est. RMS err. [V]"),
     ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
+    ("max_abs_u_command", "peak u [V]"),
+    ("max_abs_integral", "peak ∫ [rad·s]"),
+    ("max_abs_error_to_reference", "max|y-r| t>2 s [rad]"),
+    ("settling_ratio", "settling ratio"),
 )
 
 
 def _median(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
     """Median over finished runs; a settling time of None (never settled) counts as +inf."""
     values = [r[column] for r in rows if r["status"] == STATUS_OK]
-    if column == "settling_time":
+    if column in ("settling_time", "settling_ratio"):
         values = [math.inf if v is None else v for v in values]
     values = [v for v in values if v is not None]
     return float(np.median(values)) if values else None
