@@ -66,10 +66,11 @@ def test_unknown_controller_is_a_config_error():
 @pytest.mark.parametrize("name", ["pid", "adrc"])
 def test_baselines_track_the_decaying_ah_disturbance(name):
     s = with_sim(load_scenario("paper-ah"), duration=40.0)
-    # the ramp: these tunings come from the rigid-body model and do not follow the planned
-    # move of the default scenario closely enough (the fair tuning does)
+    # the ramp, which these rule-of-thumb tunings were made for
     s = dataclasses.replace(s, reference=dataclasses.replace(s.reference, kind="ramp"))
     g = lqr_observer_gains(s.plant, s.disturbance)
-    m = summarize(simulate(s, gains=g, controller=make_controller(name, s, g)))
+    # the rule-of-thumb tunings of the module (the fair ones are tuned on the planned move)
+    ctl = make_controller(name, s, g, tuning="rule")
+    m = summarize(simulate(s, gains=g, controller=ctl))
     assert m["tail_max_abs_error"] < 0.01 * 25.0  # the 1 % acceptance band of the DOBC
     assert m["max_abs_x2"] < 30.0

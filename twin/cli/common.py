@@ -89,8 +89,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
     g.add_argument("--y-d", type=float, dest="y_d", help="reference y_d [rad]")
     g.add_argument("--reference", choices=REFERENCE_KINDS,
-                   help="reference kind: step (as printed), ramp (at reference.ramp_rate), "
-                        "planned (a move inside margined limits with feedforward)")
+                   help="reference kind: step (as printed; also the printed law without "
+                        "anti-windup unless --anti-windup is given), ramp (at "
+                        "reference.ramp_rate), planned (a move inside margined limits with "
+                        "feedforward)")
     add_limit_options(p)
 
 
@@ -159,6 +161,9 @@ def scenario_from_args(args: argparse.Namespace):
             controller, observer=dataclasses.replace(controller.observer, variant=args.observer))
     if getattr(args, "anti_windup", None) is not None:
         controller = dataclasses.replace(controller, anti_windup=args.anti_windup)
+    elif getattr(args, "reference", None) == "step":
+        # the printed case: the step of (6) with the law (10) as printed, no anti-windup
+        controller = dataclasses.replace(controller, anti_windup="none")
     sim_changes = {k: v for k, v in (
         ("engine", args.engine), ("duration", args.duration), ("dt", args.dt),
         ("control_period", args.control_period), ("record_period", args.record_period),

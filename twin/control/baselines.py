@@ -26,6 +26,8 @@ Every tuning below is derived from the plant parameters, not fitted to a scenari
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 
 import numpy as np
@@ -49,6 +51,7 @@ __all__ = [
     "BASELINES",
     "AdrcController",
     "PidController",
+    "fair_tuning",
     "lqr_gains",
     "lqr_observer_gains",
     "make_controller",
@@ -121,10 +124,10 @@ class PidController(Controller):
         self.reset()
 
     @classmethod
-    def tuned(cls, scenario: Scenario) -> PidController:
-        """Gains from the rigid-body model at :data:`PID_CROSSOVER` (module docstring)."""
+    def tuned(cls, scenario: Scenario, crossover: float = PID_CROSSOVER) -> PidController:
+        """Gains from the rigid-body model at ``crossover`` [rad/s] (module docstring)."""
         b0, a = _rigid_body(scenario.plant)
-        w = PID_CROSSOVER
+        w = float(crossover)
         kp = w * math.hypot(w, a) / b0  # |k_p G(jω_c)| = 1 for G = b0 / (s (s + a))
         return cls(kp=kp, ki=kp / PID_INTEGRAL_TIME, kd=kp * PID_DERIVATIVE_TIME,
                    reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
@@ -186,11 +189,12 @@ class AdrcController(Controller):
         self.reset()
 
     @classmethod
-    def tuned(cls, scenario: Scenario) -> AdrcController:
-        """b0 from the rigid-body model; bandwidths as documented in the module."""
+    def tuned(cls, scenario: Scenario, control_bandwidth: float = ADRC_CONTROL_BANDWIDTH,
+              observer_bandwidth: float = ADRC_OBSERVER_BANDWIDTH) -> AdrcController:
+        """b0 from the rigid-body model; bandwidths [rad/s] as documented in the module."""
         b0, _ = _rigid_body(scenario.plant)
-        return cls(b0=b0, control_bandwidth=ADRC_CONTROL_BANDWIDTH,
-                   observer_bandwidth=ADRC_OBSERVER_BANDWIDTH,
+        return cls(b0=b0, control_bandwidth=control_bandwidth,
+                   observer_bandwidth=observer_bandwidth,
                    reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
 
@@ -277,11 +281,33 @@ def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
                                             "poles": list(poles)})
 
 
-def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
+#: Where the fair tuning of :func:`fair_tuning` is shipped (``scripts/tune_baselines.py``).
+TUNING_FILE = "baseline-tuning.json"
+
+
+@functools.cache
+def fair_tuning() -> dict:
+    """The shipped fair tuning of the baselines (``twin/control/data/baseline-tuning.json``).
+
+    Written by ``scripts/tune_baselines.py``: each baseline's one design knob (PID crossover,
+    ADRC controller bandwidth with the observer at 4x, LQR input weight R) minimises the IAE
+    of y - r of the nominal ``paper-ah`` run (planned reference, AH disturbance, 60 s)
+    subject to |x2| <= x_2d; ``k-only`` has no knob (it is the DOBC's K). Empty when the
+    file is absent (then the rule-of-thumb constants of this module apply).
+    """
+    from importlib import resources
+
+    f = resources.files("twin.control.data").joinpath(TUNING_FILE)
+    return json.loads(f.read_text(encoding="utf-8")) if f.is_file() else {}
+
+
+def make_controller(name: str, scenario: Scenario, gains: Gains, *,
+                    tuning: str = "fair") -> Controller:
     """Build controller ``name`` (one of :data:`BASELINES`) for ``scenario``.
 
     ``gains`` are the DOBC's (``dobc`` uses them, ``k-only`` drops their observer, the others
-    only read the exogenous design model for shape).
+    only read the exogenous design model for shape). ``tuning``: ``"fair"`` (default) uses
+    the shipped tuning of :func:`fair_tuning`, ``"rule"`` the module's constants.
 
     Every tuning reads ``scenario.plant`` (the DOBC's observer model A*, B*, C*; the LQR's
     (7); the rigid-body b0 of PID and ADRC): to study model error, build the controller from
@@ -289,19 +315,27 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     ``simulate(perturbed, controller=make_controller(name, nominal, gains))``, as
     :mod:`twin.studies.campaign` does.
     """
+    if tuning not in ("fair", "rule"):
+        raise ConfigError(f"tuning must be fair or rule; got {tuning!r}")
+    knobs = fair_tuning() if tuning == "fair" else {}
     plant = make_plant(scenario.plant)
     sim = scenario.simulation
     observer: ObserverParams = scenario.controller.observer
     if name in ("dobc", "k-only", "lqr"):
-        g = {"dobc": gains, "k-only": without_observer(gains),
-             "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
+        g = {"dobc": lambda: gains, "k-only": lambda: without_observer(gains),
+             "lqr": lambda: lqr_gains(scenario.plant, gains.design_model,
+                                      R=knobs.get("lqr", {}).get("R", LQR_R))}[name]()
         c = scenario.controller
         co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period,
                                anti_windup=c.anti_windup, tracking_time=c.tracking_time)
         return DobcController(co, g.design_model.order, name=name,
                               reference_samples=scenario_reference(scenario, plant))
     if name == "pid":
-        return PidController.tuned(scenario)
+        return PidController.tuned(scenario, knobs.get("pid", {}).get("crossover",
+                                                                      PID_CROSSOVER))
     if name == "adrc":
-        return AdrcController.tuned(scenario)
+        k = knobs.get("adrc", {})
+        return AdrcController.tuned(
+            scenario, k.get("control_bandwidth", ADRC_CONTROL_BANDWIDTH),
+            k.get("observer_bandwidth", ADRC_OBSERVER_BANDWIDTH))
     raise ConfigError(f"controller must be one of {', '.join(BASELINES)}; got {name!r}")

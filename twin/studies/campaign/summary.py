@@ -60,7 +60,7 @@ SUMMARY_METRICS = (
 
 def _median(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
     """Median over finished runs; a settling time of None (never settled) counts as +inf."""
-    values = [r[column] for r in rows if r["status"] == STATUS_OK]
+    values = [r.get(column) for r in rows if r["status"] == STATUS_OK]
     if column in ("settling_time", "settling_ratio"):
         values = [math.inf if v is None else v for v in values]
     values = [v for v in values if v is not None]
