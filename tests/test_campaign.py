@@ -150,14 +150,20 @@ levels = [0.2]
     ctl = controller_for(resist)
     args = (resist.gains, resist.design.controller.observer, resist.design.reference,
             resist.design.simulation.control_period)
-    assert ctl.co == dobc_coefficients(make_plant(nominal), *args)
+    c = resist.design.controller
+    aw = {"anti_windup": c.anti_windup, "tracking_time": c.tracking_time}
+    assert ctl.co == dobc_coefficients(make_plant(nominal), *args, **aw)
     # ... and a controller built on the perturbed plant would differ (negative control)
-    assert ctl.co != dobc_coefficients(make_plant(resist.simulated.plant), *args)
+    assert ctl.co != dobc_coefficients(make_plant(resist.simulated.plant), *args, **aw)
 
-    # PID is tuned on the nominal rigid-body model; R_s enters its tuning
+    # PID is tuned on the nominal rigid-body model (at the shipped fair crossover); R_s
+    # enters its tuning
+    from twin.control.baselines import fair_tuning
+
+    w = fair_tuning()["pid"]["crossover"]
     slow = runs["pid", "ah", 0, "R_s+20%"]
-    assert controller_for(slow).kp == PidController.tuned(slow.design).kp
-    assert controller_for(slow).kp != PidController.tuned(slow.simulated).kp
+    assert controller_for(slow).kp == PidController.tuned(slow.design, w).kp
+    assert controller_for(slow).kp != PidController.tuned(slow.simulated, w).kp
 
     # the recorded row is the nominal design run on the perturbed plant ...
     for run in (stiff, resist):
