@@ -36,7 +36,10 @@ def _same(a, b):
 
 
 @pytest.mark.parametrize("name", ["pid", "adrc"])
-@pytest.mark.parametrize("reference", [{}, {"ramp_rate": 0.0}], ids=["ramp", "step"])
+@pytest.mark.parametrize("reference", [{"kind": "planned"}, {"kind": "ramp"},
+                                       {"kind": "step", "ramp_rate": 0.0},
+                                       {"kind": "sine", "amplitude": 0.5, "frequency_hz": 0.5}],
+                         ids=["planned", "ramp", "step", "sine"])
 def test_compiled_baselines_match_the_python_loop_bit_for_bit(name, reference):
     s = _scenario(**reference)
     g = lqr_observer_gains(s.plant, s.disturbance)  # only recorded (the baselines ignore it)
@@ -56,8 +59,8 @@ def test_a_diverging_baseline_raises_the_python_loops_error():
                                                               divergence_limit=5.0))
     tuned = PidController.tuned(s)
     # a destabilising sign: the loop runs away and leaves |x| < 5 within 2 s
-    kw = dict(kp=-tuned.kp, ki=tuned.ki, kd=tuned.kd, y_d=s.reference.y_d,
-              ramp_rate=s.reference.ramp_rate, limit=1.0, period=s.simulation.control_period)
+    kw = dict(kp=-tuned.kp, ki=tuned.ki, kd=tuned.kd, reference=tuned.reference_samples,
+              limit=1.0, period=s.simulation.control_period)
     with pytest.raises(SimulationError) as py:
         simulate(s, controller=PidController(**kw), fast=False)
     (cc,) = simulate_baselines([s], [PidController(**kw)], [realize_disturbance(s)])

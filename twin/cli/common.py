@@ -64,6 +64,8 @@ def float_arg(text: str) -> float:
 
 def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = ()) -> None:
     """The scenario flags; ``skip`` leaves out flags a command does not accept (``engine``)."""
+    from twin.config import ANTI_WINDUP, REFERENCE_KINDS
+
     g = p.add_argument_group("scenario")
     add = g.add_argument
 
@@ -93,6 +95,9 @@ def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = 
                         "'unverified'")
     g.add_argument("--observer", choices=("printed", "saturation-aware"),
                    help="observer model input: u as printed in (9), or sat(u+σ̂2)-σ̂2")
+    g.add_argument("--anti-windup", choices=ANTI_WINDUP, dest="anti_windup",
+                   help="on the controller's integral: none (as printed), conditional "
+                        "integration or back-calculation")
     only("engine", "--engine", help="reference, mujoco, dcmotor")
     only("duration", "--duration", type=float_arg, help="simulated time [s]")
     g.add_argument("--dt", type=float_arg,
@@ -101,6 +106,11 @@ def add_scenario_options(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = 
     g.add_argument("--record-period", type=float_arg, help="recording period [s]")
     g.add_argument("--seed", type=int, help="random seed (noise disturbances)")
     g.add_argument("--y-d", type=float, dest="y_d", help="reference y_d [rad]")
+    g.add_argument("--reference", choices=REFERENCE_KINDS,
+                   help="reference kind: step (as printed; also the printed law without "
+                        "anti-windup unless --anti-windup is given), ramp (at "
+                        "reference.ramp_rate), planned (a move inside margined limits with "
+                        "feedforward)")
     add_limit_options(p)
 
 
@@ -170,6 +180,11 @@ def scenario_from_args(args: argparse.Namespace):
     if args.observer is not None:
         controller = dataclasses.replace(
             controller, observer=dataclasses.replace(controller.observer, variant=args.observer))
+    if getattr(args, "anti_windup", None) is not None:
+        controller = dataclasses.replace(controller, anti_windup=args.anti_windup)
+    elif getattr(args, "reference", None) == "step":
+        # the printed case: the step of (6) with the law (10) as printed, no anti-windup
+        controller = dataclasses.replace(controller, anti_windup="none")
     sim_changes = {k: v for k, v in (
         ("engine", getattr(args, "engine", None)),
         ("duration", getattr(args, "duration", None)), ("dt", args.dt),
@@ -181,6 +196,8 @@ def scenario_from_args(args: argparse.Namespace):
     reference = s.reference
     if args.y_d is not None:
         reference = dataclasses.replace(reference, y_d=args.y_d)
+    if getattr(args, "reference", None) is not None:
+        reference = dataclasses.replace(reference, kind=args.reference)
     s = dataclasses.replace(s, controller=controller, reference=reference,
                             simulation=dataclasses.replace(s.simulation, **sim_changes))
     from twin.sim.limits import check_run
@@ -263,6 +280,8 @@ def run_summary(traj, *, diverged: bool, error: str | None = None) -> dict[str, 
         "gains": None if traj.gains is None else traj.gains.name,
         "controller": traj.controller,
         "observer": s.controller.observer.variant,
+        "reference": s.reference.kind,
+        "anti_windup": s.controller.anti_windup,
         "engine": traj.engine,
         "sensors": s.sensors.enabled,
         "duration_s": s.simulation.duration,

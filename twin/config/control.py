@@ -26,6 +26,7 @@ from twin.errors import ParameterError
 
 __all__ = [
     "ALEPH_SIGNS",
+    "ANTI_WINDUP",
     "OBSERVER_VARIANTS",
     "REFERENCE_KINDS",
     "ControllerParams",
@@ -35,11 +36,13 @@ __all__ = [
 
 ObserverVariant = Literal["printed", "saturation-aware"]
 AlephSign = Literal["printed", "consistent"]
-ReferenceKind = Literal["step", "ramp", "sine", "trajectory", "multi_step"]
+AntiWindup = Literal["none", "conditional", "back-calculation"]
+ReferenceKind = Literal["step", "ramp", "planned", "sine", "trajectory", "multi_step"]
 ReferenceFeedforward = Literal["none", "model"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
+ANTI_WINDUP: tuple[str, ...] = get_args(AntiWindup)
 
 
 # ----------------------------------------------------------------------------------------
@@ -83,6 +86,16 @@ class ControllerParams:
     observer: Annotated[ObserverParams, spec(
         description="Observer options (keys of the same table).",
         toml="flatten")] = dataclasses.field(default_factory=ObserverParams)
+    anti_windup: Annotated[AntiWindup, spec(
+        description="none: the controller integrates e = y - r as printed; conditional: it "
+                    "skips an increment of its integral that would push a saturated command "
+                    "(u + σ̂2 beyond the voltage limit) further; back-calculation: it bleeds "
+                    "the saturation excess back into its integral with time constant "
+                    "tracking_time (departures, errata E25). The observer keeps the pure ∫e.",
+        toml="optional")] = "none"
+    tracking_time: Annotated[float, positive(
+        "s", "back-calculation: tracking time constant T_t of the anti-windup.",
+        toml="optional")] = 0.05
 
 
 @schema_dataclass("reference")
@@ -103,10 +116,27 @@ class ReferenceParams:
     kind: Annotated[ReferenceKind, spec(
         description="step: r = y_d from t = 0, as printed in (6); ramp: r ramps from the "
                     "initial link angle to y_d at ramp_rate (departure, errata E22; ramp_rate "
-                    "0 is the step); sine: the ramp to y_d + offset plus amplitude·sin(2π f "
-                    "t); trajectory: r (and ṙ, r̈) from the CSV at path; multi_step: the ramp "
-                    "to y_d, then set_points[i] from step_times[i] on (docs/references.md).",
+                    "0 is the step); planned: a smooth move inside margined limits, tracked "
+                    "with its state as the feedback reference and its voltage as feedforward "
+                    "(departure, errata E24; docs/planning.md); sine: the ramp to y_d + offset "
+                    "plus amplitude·sin(2π f t); trajectory: r (and ṙ, r̈) from the CSV at "
+                    "path; multi_step: the ramp to y_d, then set_points[i] from step_times[i] "
+                    "on (docs/references.md).",
         toml="optional")] = "ramp"
+    voltage_margin: Annotated[float, spec(
+        description="planned: fraction of the voltage limit the planned move may use (the "
+                    "rest is the feedback's authority).", gt=0.0, le=1.0,
+        allow_inf_nan=False, rule="in (0, 1]", toml="optional")] = 0.9
+    velocity_margin: Annotated[float, spec(
+        description="planned: fraction of x2d the planned link speed may reach.", gt=0.0,
+        le=1.0, allow_inf_nan=False, rule="in (0, 1]", toml="optional")] = 1.0
+    horizon_factor: Annotated[float, spec(
+        description="planned: duration of the move over the minimum-time bound under the "
+                    "full limits (>= 1; the margins need room).", ge=1.0, allow_inf_nan=False,
+        rule=">= 1", toml="optional")] = 1.2
+    planning_dt: Annotated[float, positive(
+        "s", "planned: step of the planning grid (the voltage is held over each); an integer "
+             "multiple of simulation.control_period.", toml="optional")] = 0.05
     amplitude: Annotated[float, finite("rad", "sine: amplitude A of the sine.",
                                        toml="optional")] = 0.5
     frequency_hz: Annotated[float, positive("Hz", "sine: frequency f.", toml="optional")] = 0.1

@@ -1,10 +1,10 @@
 """Baseline controllers to compare the DOBC with, behind the same :class:`Controller` interface.
 
 All of them command the q-axis voltage u, which the plant receives as sat(u + σ2), and track
-the same reference r(t) as the DOBC (a step to y_d, or the ramp of ``reference.ramp_rate``;
-for the moving kinds sine, trajectory and multi_step the sampled table of
-:mod:`twin.control.reference`, with its feedforward: the DOBC-type laws read x_ref and v_ff,
-the PID ṙ on its derivative term, the ADRC ṙ and r̈ in its law).
+the same sampled reference as the DOBC (:mod:`twin.control.reference`: the step, the ramp of
+``reference.ramp_rate``, the planned move, or the moving kinds sine, trajectory and
+multi_step), with its feedforward: the DOBC-type laws read x_ref and v_ff, the PID ṙ on
+its derivative term plus v_ff, the ADRC ṙ and r̈ in its law).
 Every tuning below is derived from the plant parameters, not fitted to a scenario:
 
 ``k-only``
@@ -28,20 +28,23 @@ Every tuning below is derived from the plant parameters, not fitted to a scenari
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 
 import numpy as np
 import scipy.linalg as sl
 
 from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
-from twin.control.controller import Controller, DobcController, dobc_coefficients, reference_value
+from twin.control.controller import Controller, DobcController, dobc_coefficients
 from twin.control.gains import Gains
 from twin.control.reference import (
+    REF_FF,
     REF_R,
     REF_R_DDOT,
     REF_R_DOT,
     SampledReference,
-    sample_reference,
+    scenario_reference,
 )
 from twin.errors import ConfigError
 from twin.plant.model import extended_system, make_plant, saturate
@@ -50,10 +53,10 @@ __all__ = [
     "BASELINES",
     "AdrcController",
     "PidController",
+    "fair_tuning",
     "lqr_gains",
     "lqr_observer_gains",
     "make_controller",
-    "moving_reference",
     "without_observer",
 ]
 
@@ -93,15 +96,18 @@ def _rigid_body(p: PlantParams) -> tuple[float, float]:
 class PidController(Controller):
     """PID on the link angle with back-calculation anti-windup (see the module docstring).
 
-    u = -(k_p e + k_i ∫e + k_d q̇), e = q - r, with ∫e driven by e + (sat(u) - u)/(k_i T_t),
-    T_t = sqrt(T_i T_d) (the usual tracking time).
+    u = v_ff - (k_p e + k_i ∫e + k_d (q̇ - ṙ_d)), e = q - r, with ∫e driven by
+    e + (sat(u) - u)/(k_i T_t), T_t = sqrt(T_i T_d) (the usual tracking time). ṙ_d is the
+    reference's ṙ for the kinds of :data:`RATE_KINDS` (the planned move, sine, trajectory,
+    multi_step) and 0 for the step and the ramp (the derivative acts on the measured q̇, as
+    before).
 
     Parameters
     ----------
     kp, ki, kd
         Gains on e [V/rad], ∫e [V/(rad·s)], q̇ [V·s/rad].
-    y_d, ramp_rate
-        Reference target [rad] and ramp rate [rad/s] (0: step).
+    reference
+        The sampled reference (:mod:`twin.control.reference`).
     limit
         Voltage limit the anti-windup assumes. [V]
     period
@@ -110,52 +116,43 @@ class PidController(Controller):
 
     name = "pid"
 
-    def __init__(self, *, kp: float, ki: float, kd: float, y_d: float, ramp_rate: float,
+    def __init__(self, *, kp: float, ki: float, kd: float, reference: SampledReference,
                  limit: float, period: float):
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
-        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.reference_samples = reference
+        self._table = reference.table()
+        self._rate_ref = 1.0 if reference.kind in RATE_KINDS else 0.0
         self.limit, self.period = float(limit), float(period)
         self.tracking_time = math.sqrt((kp / ki) * (kd / kp)) if ki > 0 and kd > 0 else 1.0
         self.reset()
 
     @classmethod
-    def tuned(cls, scenario: Scenario) -> PidController:
-        """Gains from the rigid-body model at :data:`PID_CROSSOVER` (module docstring)."""
+    def tuned(cls, scenario: Scenario, crossover: float = PID_CROSSOVER) -> PidController:
+        """Gains from the rigid-body model at ``crossover`` [rad/s] (module docstring)."""
         b0, a = _rigid_body(scenario.plant)
-        w = PID_CROSSOVER
+        w = float(crossover)
         kp = w * math.hypot(w, a) / b0  # |k_p G(jω_c)| = 1 for G = b0 / (s (s + a))
         return cls(kp=kp, ki=kp / PID_INTEGRAL_TIME, kd=kp * PID_DERIVATIVE_TIME,
-                   y_d=scenario.reference.y_d, ramp_rate=scenario.reference.ramp_rate,
-                   limit=scenario.plant.voltage_limit,
+                   reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
-
-    #: A sampled moving reference (sine, trajectory, multi_step) or None (step, ramp).
-    reference_samples: SampledReference | None = None
 
     def reset(self) -> None:
         self._z = 0.0
         self._k = 0
-        self._start = math.nan
         self._r = math.nan
         self._aw = 0.0
-        ref = self.reference_samples
-        self._table = None if ref is None else ref.table().tolist()
 
     def sample(self, x) -> float:
-        if self._k == 0:
-            self._start = x[0]
-        else:
+        if self._k > 0:
             self._z += self.period * self._aw
-        r_dot = 0.0
-        if self._table is None:
-            r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
-        else:  # a moving reference: its r and, on the derivative term, ṙ
-            row = _row(self._table, self._k)
-            r, r_dot = row[REF_R], row[REF_R_DOT]
+        row = self._table[min(self._k, self._table.shape[0] - 1)].tolist()
+        r = row[REF_R]
         self._k += 1
         self._r = r
         e = x[0] - r
-        u = -(self.kp * e + self.ki * self._z + self.kd * (x[1] - r_dot))
+        u = -(self.kp * e + self.ki * self._z + self.kd * x[1])
+        if self._rate_ref:
+            u += self.kd * row[REF_R_DOT] + row[REF_FF]  # derivative on q̇ - ṙ, feedforward
         windup = (saturate(u, self.limit) - u) / (self.ki * self.tracking_time) if self.ki else 0
         self._aw = e - windup  # integrand held until the next sample
         return u
@@ -174,7 +171,10 @@ class AdrcController(Controller):
 
     ESO: ẑ1' = ẑ2 + β1 (q - ẑ1), ẑ2' = ẑ3 + b0 ū + β2 (q - ẑ1), ẑ3' = β3 (q - ẑ1), with
     (β1, β2, β3) = (3ω_o, 3ω_o², ω_o³) and ū = sat(u) the command as the controller knows it;
-    u = (ω_c² (r - ẑ1) - 2ω_c ẑ2 - ẑ3)/b0. The ESO is advanced by forward Euler.
+    u = (ω_c² (r - ẑ1) - 2ω_c ẑ2 - ẑ3)/b0, and about a planned reference
+    u = (ω_c² (r - ẑ1) + 2ω_c (ṙ - ẑ2) + r̈ - ẑ3)/b0 (the usual reference derivatives; the
+    ESO's ẑ3 absorbs what the rigid-body model misses, so no separate feedforward). The ESO
+    is advanced by forward Euler.
 
     The recorded ``sigma_hat`` is ẑ3/b0: the total disturbance expressed as an input voltage.
     """
@@ -182,38 +182,34 @@ class AdrcController(Controller):
     name = "adrc"
 
     def __init__(self, *, b0: float, control_bandwidth: float, observer_bandwidth: float,
-                 y_d: float, ramp_rate: float, limit: float, period: float):
+                 reference: SampledReference, limit: float, period: float):
         self.b0 = float(b0)
         self.wc, self.wo = float(control_bandwidth), float(observer_bandwidth)
-        self.y_d, self.ramp_rate = float(y_d), float(ramp_rate)
+        self.reference_samples = reference
+        self._table = reference.table()
+        self._rate_ref = 1.0 if reference.kind in RATE_KINDS else 0.0
         self.limit, self.period = float(limit), float(period)
         self.reset()
 
     @classmethod
-    def tuned(cls, scenario: Scenario) -> AdrcController:
-        """b0 from the rigid-body model; bandwidths as documented in the module."""
+    def tuned(cls, scenario: Scenario, control_bandwidth: float = ADRC_CONTROL_BANDWIDTH,
+              observer_bandwidth: float = ADRC_OBSERVER_BANDWIDTH) -> AdrcController:
+        """b0 from the rigid-body model; bandwidths [rad/s] as documented in the module."""
         b0, _ = _rigid_body(scenario.plant)
-        return cls(b0=b0, control_bandwidth=ADRC_CONTROL_BANDWIDTH,
-                   observer_bandwidth=ADRC_OBSERVER_BANDWIDTH, y_d=scenario.reference.y_d,
-                   ramp_rate=scenario.reference.ramp_rate, limit=scenario.plant.voltage_limit,
+        return cls(b0=b0, control_bandwidth=control_bandwidth,
+                   observer_bandwidth=observer_bandwidth,
+                   reference=scenario_reference(scenario), limit=scenario.plant.voltage_limit,
                    period=scenario.simulation.control_period)
-
-    #: A sampled moving reference (sine, trajectory, multi_step) or None (step, ramp).
-    reference_samples: SampledReference | None = None
 
     def reset(self) -> None:
         self._z = [0.0, 0.0, 0.0]
         self._k = 0
-        self._start = math.nan
         self._r = math.nan
         self._u = 0.0
-        ref = self.reference_samples
-        self._table = None if ref is None else ref.table().tolist()
 
     def sample(self, x) -> float:
         z1, z2, z3 = self._z
         if self._k == 0:
-            self._start = x[0]
             z1, z2 = x[0], x[1]
         else:
             T, wo, y = self.period, self.wo, x[0]
@@ -223,19 +219,15 @@ class AdrcController(Controller):
                                     + 3.0 * wo * wo * err),
                           z3 + T * wo**3 * err)
         self._z = [z1, z2, z3]
-        if self._table is None:
-            r = reference_value(self._k * self.period, self._start, self.y_d, self.ramp_rate)
-            self._k += 1
-            self._r = r
-            u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
-        else:
-            # a moving reference: the ADRC law with its ṙ and r̈ (the usual feedforward)
-            row = _row(self._table, self._k)
-            r = row[REF_R]
-            self._k += 1
-            self._r = r
+        row = self._table[min(self._k, self._table.shape[0] - 1)].tolist()
+        r = row[REF_R]
+        self._k += 1
+        self._r = r
+        if self._rate_ref:
             u = (self.wc**2 * (r - z1) + 2.0 * self.wc * (row[REF_R_DOT] - z2)
                  + row[REF_R_DDOT] - z3) / self.b0
+        else:
+            u = (self.wc**2 * (r - z1) - 2.0 * self.wc * z2 - z3) / self.b0
         self._u = u
         return u
 
@@ -292,30 +284,37 @@ def lqr_observer_gains(plant_params: PlantParams, model: ExogenousParams,
                                             "poles": list(poles)})
 
 
-#: Reference kinds the baselines read from the sampled table (the step and the ramp keep
-#: their own formula, bit for bit as before the table existed).
-MOVING_KINDS = ("sine", "trajectory", "multi_step")
+#: Reference kinds whose ṙ (and r̈) and feedforward voltage the baselines use: the planned
+#: move and the moving kinds (the step and the ramp keep the printed-style laws bit for bit).
+RATE_KINDS = ("planned", "sine", "trajectory", "multi_step")
+
+#: Where the fair tuning of :func:`fair_tuning` is shipped (``scripts/tune_baselines.py``).
+TUNING_FILE = "baseline-tuning.json"
 
 
-def moving_reference(scenario: Scenario, plant) -> SampledReference | None:
-    """The sampled reference of a sine, trajectory or multi_step scenario, else None."""
-    if getattr(scenario.reference, "kind", "ramp") not in MOVING_KINDS:
-        return None
-    sim = scenario.simulation
-    return sample_reference(scenario.reference, x0=sim.x0, period=sim.control_period,
-                            n_samples=sim.n_steps // sim.control_steps + 1, plant=plant)
+@functools.cache
+def fair_tuning() -> dict:
+    """The shipped fair tuning of the baselines (``twin/control/data/baseline-tuning.json``).
+
+    Written by ``scripts/tune_baselines.py``: each baseline's one design knob (PID crossover,
+    ADRC controller bandwidth with the observer at 4x, LQR input weight R) minimises the IAE
+    of y - r of the nominal ``paper-ah`` run (planned reference, AH disturbance, 60 s)
+    subject to |x2| <= x_2d; ``k-only`` has no knob (it is the DOBC's K). Empty when the
+    file is absent (then the rule-of-thumb constants of this module apply).
+    """
+    from importlib import resources
+
+    f = resources.files("twin.control.data").joinpath(TUNING_FILE)
+    return json.loads(f.read_text(encoding="utf-8")) if f.is_file() else {}
 
 
-def _row(table, k: int):
-    """Row min(k, last) of a reference table (held after its end)."""
-    return table[min(k, len(table) - 1)]
-
-
-def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
+def make_controller(name: str, scenario: Scenario, gains: Gains, *,
+                    tuning: str = "fair") -> Controller:
     """Build controller ``name`` (one of :data:`BASELINES`) for ``scenario``.
 
     ``gains`` are the DOBC's (``dobc`` uses them, ``k-only`` drops their observer, the others
-    only read the exogenous design model for shape).
+    only read the exogenous design model for shape). ``tuning``: ``"fair"`` (default) uses
+    the shipped tuning of :func:`fair_tuning`, ``"rule"`` the module's constants.
 
     Every tuning reads ``scenario.plant`` (the DOBC's observer model A*, B*, C*; the LQR's
     (7); the rigid-body b0 of PID and ADRC): to study model error, build the controller from
@@ -323,24 +322,27 @@ def make_controller(name: str, scenario: Scenario, gains: Gains) -> Controller:
     ``simulate(perturbed, controller=make_controller(name, nominal, gains))``, as
     :mod:`twin.studies.campaign` does.
     """
+    if tuning not in ("fair", "rule"):
+        raise ConfigError(f"tuning must be fair or rule; got {tuning!r}")
+    knobs = fair_tuning() if tuning == "fair" else {}
     plant = make_plant(scenario.plant)
     sim = scenario.simulation
     observer: ObserverParams = scenario.controller.observer
-    samples = moving_reference(scenario, plant)
     if name in ("dobc", "k-only", "lqr"):
-        g = {"dobc": gains, "k-only": without_observer(gains),
-             "lqr": lqr_gains(scenario.plant, gains.design_model)}[name]
-        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period)
-        ctl = DobcController(co, g.design_model.order, name=name, reference_samples=samples)
-        return ctl
+        g = {"dobc": lambda: gains, "k-only": lambda: without_observer(gains),
+             "lqr": lambda: lqr_gains(scenario.plant, gains.design_model,
+                                      R=knobs.get("lqr", {}).get("R", LQR_R))}[name]()
+        c = scenario.controller
+        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period,
+                               anti_windup=c.anti_windup, tracking_time=c.tracking_time)
+        return DobcController(co, g.design_model.order, name=name,
+                              reference_samples=scenario_reference(scenario, plant))
     if name == "pid":
-        ctl = PidController.tuned(scenario)
-    elif name == "adrc":
-        ctl = AdrcController.tuned(scenario)
-    else:
-        ctl = None
-    if ctl is not None:
-        ctl.reference_samples = samples
-        ctl.reset()
-        return ctl
+        return PidController.tuned(scenario, knobs.get("pid", {}).get("crossover",
+                                                                      PID_CROSSOVER))
+    if name == "adrc":
+        k = knobs.get("adrc", {})
+        return AdrcController.tuned(
+            scenario, k.get("control_bandwidth", ADRC_CONTROL_BANDWIDTH),
+            k.get("observer_bandwidth", ADRC_OBSERVER_BANDWIDTH))
     raise ConfigError(f"controller must be one of {', '.join(BASELINES)}; got {name!r}")

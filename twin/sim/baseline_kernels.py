@@ -27,6 +27,7 @@ import numpy as np
 
 from twin.config import Scenario
 from twin.control.baselines import AdrcController, PidController
+from twin.control.reference import REF_FF, REF_R, REF_R_DDOT, REF_R_DOT
 from twin.errors import SimulationError
 from twin.plant.engines.reference import ReferenceStepCoefficients, reference_step_coefficients
 from twin.plant.model import make_plant
@@ -36,7 +37,8 @@ __all__ = ["simulate_baselines", "supported"]
 
 KIND_PID = 1
 KIND_ADRC = 2
-#: Controller constants per scenario (see :func:`_params`).
+#: Controller constants per scenario (see :func:`_params`): kind, gains, the reference's
+#: rate flag (ṙ, r̈ and feedforward used), limit, period and the powers Python computes.
 N_PARAMS = 10
 #: Loop constants per scenario: n_steps, control steps, record steps, dt, limit, bound.
 N_LOOP = 6
@@ -58,9 +60,8 @@ def supported(scenario: Scenario, controller: Any) -> str | None:
     sensors = getattr(scenario, "sensors", None)
     if sensors is not None and getattr(sensors, "enabled", False):
         return "sensors are on"
-    kind = getattr(scenario.reference, "kind", None)
-    if kind not in (None, "step", "ramp"):
-        return f"reference.kind = {kind!r}"
+    if getattr(scenario.disturbance, "kind", None) == "payload":
+        return "a payload disturbance (the plant changes during the run)"
     channel = getattr(scenario.disturbance, "channel", "voltage")
     if channel != "voltage":
         return f"disturbance.channel = {channel!r}"
@@ -69,11 +70,11 @@ def supported(scenario: Scenario, controller: Any) -> str | None:
 
 def _params(ctl: PidController | AdrcController) -> list[float]:
     if type(ctl) is PidController:
-        return [KIND_PID, ctl.kp, ctl.ki, ctl.kd, ctl.y_d, ctl.ramp_rate, ctl.limit,
+        return [KIND_PID, ctl.kp, ctl.ki, ctl.kd, ctl._rate_ref, 0.0, ctl.limit,
                 ctl.period, ctl.tracking_time, 0.0]
     wc, wo = ctl.wc, ctl.wo
     # wc**2 and wo**3 as Python computes them in AdrcController.sample
-    return [KIND_ADRC, ctl.b0, wc, wo, ctl.y_d, ctl.ramp_rate, ctl.limit, ctl.period,
+    return [KIND_ADRC, ctl.b0, wc, wo, ctl._rate_ref, 0.0, ctl.limit, ctl.period,
             wc**2, wo**3]
 
 
@@ -81,17 +82,6 @@ def _build(jit):
     from twin.plant.engines.reference import build_reference_step
 
     step = build_reference_step(jit)
-
-    @jit
-    def reference_value(t, start, target, rate):
-        # twin.control.controller.reference_value, operation for operation
-        if rate <= 0.0:
-            return target
-        distance = target - start
-        travelled = rate * t
-        if travelled >= abs(distance):
-            return target
-        return start + math.copysign(travelled, distance)
 
     @jit
     def sat(w, limit):
@@ -102,7 +92,7 @@ def _build(jit):
         return w
 
     @jit
-    def run_one(p, lp, x, sig, rco, rec, out):
+    def run_one(p, lp, x, sig, rtab, rco, rec, out):
         n_steps, c_steps, r_steps = int(lp[0]), int(lp[1]), int(lp[2])
         dt, limit, bound = lp[3], lp[4], lp[5]
         kind = int(p[0])
@@ -113,8 +103,9 @@ def _build(jit):
         z2 = 0.0
         z3 = 0.0
         uprev = 0.0
-        start = math.nan
         r = math.nan
+        rows = rtab.shape[0]
+        rate = p[4] != 0.0
         kc = 0
         u = 0.0
         c_count = 0
@@ -125,14 +116,15 @@ def _build(jit):
                 if kind == 1:
                     kp, ki, kd = p[1], p[2], p[3]
                     period = p[7]
-                    if kc == 0:
-                        start = x[0]
-                    else:
+                    if kc > 0:
                         z += period * aw
-                    r = reference_value(kc * period, start, p[4], p[5])
+                    row = rtab[min(kc, rows - 1)]
+                    r = row[REF_R]
                     kc += 1
                     e = x[0] - r
                     u = -(kp * e + ki * z + kd * x[1])
+                    if rate:
+                        u += kd * row[REF_R_DOT] + row[REF_FF]
                     windup = 0.0
                     if ki != 0.0:
                         windup = (sat(u, p[6]) - u) / (ki * p[8])
@@ -140,7 +132,6 @@ def _build(jit):
                 else:
                     b0, wc, wo, period = p[1], p[2], p[3], p[7]
                     if kc == 0:
-                        start = x[0]
                         z1, z2 = x[0], x[1]
                     else:
                         err = x[0] - z1
@@ -148,9 +139,14 @@ def _build(jit):
                         n2 = z2 + period * (z3 + b0 * sat(uprev, p[6]) + 3.0 * wo * wo * err)
                         n3 = z3 + period * p[9] * err
                         z1, z2, z3 = n1, n2, n3
-                    r = reference_value(kc * period, start, p[4], p[5])
+                    row = rtab[min(kc, rows - 1)]
+                    r = row[REF_R]
                     kc += 1
-                    u = (p[8] * (r - z1) - 2.0 * wc * z2 - z3) / b0
+                    if rate:
+                        u = (p[8] * (r - z1) + 2.0 * wc * (row[REF_R_DOT] - z2)
+                             + row[REF_R_DDOT] - z3) / b0
+                    else:
+                        u = (p[8] * (r - z1) - 2.0 * wc * z2 - z3) / b0
                     uprev = u
                 c_count = c_steps
             c_count -= 1
@@ -231,8 +227,9 @@ def simulate_baselines(scenarios: Sequence[Scenario], controllers: Sequence[Any]
         rec = np.zeros((sim.n_steps // sim.record_steps + 1, ROW))
         out = np.zeros(3)
         sig = np.ascontiguousarray(dist.sigma, dtype=float)
+        rtab = np.ascontiguousarray(ctl.reference_samples.table(), dtype=float)
         t0 = time.perf_counter()
-        kernel(p, lp, x, sig, co, rec, out)
+        kernel(p, lp, x, sig, rtab, co, rec, out)
         wall = time.perf_counter() - t0
         count = int(out[2])
         cols = columns_from_array(rec[:count], dist.eps, sim.record_steps, scenario, 0)

@@ -52,14 +52,17 @@ SUMMARY_METRICS = (
     ("tail_sigma_est_rms_error", "tail σ est. RMS err. [V]"),
     ("tracking_rms_error", "RMS(y - r) [rad]"),
     ("tail_max_abs_tracking_error", "tail max|y - r| [rad]"),
+    ("max_abs_u_command", "peak u [V]"),
+    ("max_abs_integral", "peak ∫ [rad·s]"),
+    ("max_abs_error_to_reference", "max|y-r| t>2 s [rad]"),
+    ("settling_ratio", "settling ratio"),
 )
 
 
 def _median(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
     """Median over finished runs; a settling time of None (never settled) counts as +inf."""
-    # .get: rows of part files written before a metric existed have no such column
     values = [r.get(column) for r in rows if r["status"] == STATUS_OK]
-    if column == "settling_time":
+    if column in ("settling_time", "settling_ratio"):
         values = [math.inf if v is None else v for v in values]
     values = [v for v in values if v is not None]
     return float(np.median(values)) if values else None
