@@ -31,7 +31,13 @@ from twin.control.reference import REF_FF, REF_R, REF_R_DDOT, REF_R_DOT
 from twin.errors import SimulationError
 from twin.plant.engines.reference import ReferenceStepCoefficients, reference_step_coefficients
 from twin.plant.model import make_plant
-from twin.sim.trajectory import Trajectory, columns_from_array, divergence_error
+from twin.sim.trajectory import (
+    Trajectory,
+    columns_from_array,
+    divergence_error,
+    with_disturbance_channel,
+    with_reference_info,
+)
 
 __all__ = ["simulate_baselines", "supported"]
 
@@ -241,6 +247,7 @@ def simulate_baselines(scenarios: Sequence[Scenario], controllers: Sequence[Any]
             err: SimulationError = divergence_error(int(out[1]), sim.dt, sim.divergence_limit,
                                                     x.tolist(), traj)
             results.append(err)
-        else:
-            results.append(traj)
+        else:  # what simulate() adds to a finished run
+            results.append(with_reference_info(with_disturbance_channel(traj, dist), None,
+                                               ctl, plant))
     return results

@@ -62,6 +62,8 @@ from twin.sim.trajectory import (
     divergence_error,
     realize_disturbance,
     realize_reference,
+    with_disturbance_channel,
+    with_reference_info,
 )
 
 __all__ = [
@@ -796,16 +798,25 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
     for engine in COMPILED_ENGINES:
         idx = [i for i, s in enumerate(scenarios) if s.simulation.engine == engine]
         for group in _groups(idx, scenarios):
-            setups = [prepare_scenario(scenarios[i], gains=gains_list[i],
-                                       controller=controllers[i],
-                                       disturbance=disturbances[i]) for i in group]
+            # as simulate(): the DOBC of the gains tracks the scenario's reference; a given
+            # controller carries its own
+            plants = [make_plant(scenarios[i].plant) for i in group]
+            refs = [None if controllers[i] is not None else realize_reference(scenarios[i], p)
+                    for i, p in zip(group, plants, strict=True)]
+            setups = [prepare_scenario(scenarios[i], plant=p, gains=gains_list[i],
+                                       controller=controllers[i], disturbance=disturbances[i],
+                                       reference=ref)
+                      for i, p, ref in zip(group, plants, refs, strict=True)]
             if engine == "reference":
                 batch = prepare_reference_batch(setups)
                 bufs, wall = batch.run(threads, progress)
                 outs = _reference_results(batch, bufs, wall)
             else:
                 outs = _mujoco_results(setups, threads, progress)
-            for i, r in zip(group, outs, strict=True):
+            for i, r, s, ref in zip(group, outs, setups, refs, strict=True):
+                if isinstance(r, Trajectory):  # what simulate() adds to a finished run
+                    r = with_reference_info(with_disturbance_channel(r, s.dist), ref,
+                                            controllers[i], s.plant)
                 results[i] = r
     if errors == "raise":
         for r in results:

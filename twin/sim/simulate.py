@@ -32,6 +32,7 @@ from twin.sim.trajectory import (
     realize_disturbance,
     realize_reference,
     with_disturbance_channel,
+    with_reference_info,
 )
 
 __all__ = ["simulate"]
@@ -130,7 +131,7 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
                                 engine=engine, controller=controller, progress=progress,
                                 on_chunk=on_chunk, chunk_size=max(1, int(chunk_size)),
                                 reason=choice.reason, reference=reference)
-            return _with_reference_info(with_disturbance_channel(traj, dist),
+            return with_reference_info(with_disturbance_channel(traj, dist),
                                         reference, controller, plant)
         except PhysicsError as e:
             if e.trajectory is not None:
@@ -170,35 +171,5 @@ def simulate(scenario: Scenario, *, gains: Gains | None = None, engine: Engine |
         if own_engine:
             engine.close()
     traj.extras.update(path="python", path_reason=choice.reason)
-    return _with_reference_info(with_disturbance_channel(traj, dist), reference,
+    return with_reference_info(with_disturbance_channel(traj, dist), reference,
                                 controller, plant)
-
-
-def _with_reference_info(traj: Trajectory, reference, controller, plant) -> Trajectory:
-    """Record what the controller tracked in ``traj.extras["reference"]`` (kind, plan facts).
-
-    The minimum-time bound comes with a planned reference; for other kinds it is taken
-    from a shipped plan of the same move when there is one
-    (:func:`twin.control.reference.shipped_bound`).
-    """
-    from twin.control.reference import shipped_bound
-
-    ref = reference if reference is not None else getattr(controller, "reference_samples",
-                                                           None)
-    if ref is None:
-        return traj
-    info = {"kind": ref.kind, **ref.info}
-    if "min_time_bound" not in info:
-        s = traj.scenario
-        info["min_time_bound"] = shipped_bound(plant, s.simulation.x0, s.reference.y_d,
-                                               s.reference.x2d)
-    traj.extras["reference"] = info
-    return traj
-
-
-
-
-
-
-
-

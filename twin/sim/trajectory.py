@@ -208,3 +208,25 @@ def with_disturbance_channel(traj: Trajectory, dist) -> Trajectory:
     idx = np.arange(traj.t.size) * traj.scenario.simulation.record_steps
     return dataclasses.replace(traj, channel=dist.channel,
                                disturbance_torque=dist.torque_samples[idx])
+
+
+def with_reference_info(traj: Trajectory, reference, controller, plant) -> Trajectory:
+    """Record what the controller tracked in ``traj.extras["reference"]`` (kind, plan facts).
+
+    The minimum-time bound comes with a planned reference; for other kinds it is taken
+    from a shipped plan of the same move when there is one
+    (:func:`twin.control.reference.shipped_bound`).
+    """
+    from twin.control.reference import shipped_bound
+
+    ref = reference if reference is not None else getattr(controller, "reference_samples",
+                                                           None)
+    if ref is None:
+        return traj
+    info = {"kind": ref.kind, **ref.info}
+    if "min_time_bound" not in info:
+        s = traj.scenario
+        info["min_time_bound"] = shipped_bound(plant, s.simulation.x0, s.reference.y_d,
+                                               s.reference.x2d)
+    traj.extras["reference"] = info
+    return traj
