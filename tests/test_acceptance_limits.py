@@ -14,6 +14,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import planned_scenario
 
 from twin.config import load_scenario
 from twin.sim.metrics import summarize
@@ -27,7 +28,7 @@ TAIL_BAND = 0.01  # fraction of y_d
 
 
 def _run(case: str, engine: str):
-    s = load_scenario(f"paper-{case}")
+    s = planned_scenario(f"paper-{case}")
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, engine=engine))
     return s, simulate(s)
 
@@ -65,7 +66,7 @@ def test_the_ramp_of_before_misses_the_targets_the_plan_meets():
 
 def test_planned_runs_identically_on_both_loops():
     pytest.importorskip("numba", reason="the compiled path needs numba (twin[fast])")
-    s = load_scenario("paper-wn")
+    s = planned_scenario("paper-wn")
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=1.0))
     py = simulate(s, fast=False)
     fa = simulate(s, fast=True)

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import lqr_observer_gains, with_sim
+from helpers import lqr_observer_gains, planned_scenario, with_sim
 
 from twin.config import ReferenceParams, load_scenario
 from twin.control.controller import DobcController, dobc_coefficients
@@ -131,7 +131,7 @@ PLAN_LIMIT_TOL = 1e-7
 
 @pytest.mark.parametrize("case", ["ah", "itw", "wn"])
 def test_shipped_scenarios_track_a_shipped_plan_inside_its_limits(case):
-    s = load_scenario(f"paper-{case}")
+    s = planned_scenario(f"paper-{case}")
     assert s.reference.kind == "planned"
     ref = realize_reference(s)
     assert ref.kind == "planned"
@@ -153,7 +153,7 @@ def test_shipped_scenarios_track_a_shipped_plan_inside_its_limits(case):
 def test_a_planned_reference_on_a_plant_that_cannot_hold_the_link_is_one_clear_error():
     from twin.config import PlantParams
 
-    s = load_scenario("paper-ah")
+    s = planned_scenario("paper-ah")
     s = dataclasses.replace(s, plant=PlantParams.for_variant("paper"))
     with pytest.raises(ConfigError, match=r"holds the link .* \(reference\.kind = .planned.;"):
         realize_reference(s)

@@ -66,7 +66,7 @@ from twin.plant.engines.reference import (
 )
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
-from twin.sim.trajectory import realize_disturbance
+from twin.sim.trajectory import realize_disturbance, realize_reference
 from twin.studies.campaign.expansion import error_sets, perturbed_plant
 from twin.studies.campaign.spec import ParameterErrors
 
@@ -291,8 +291,12 @@ class FlexJointEnv(gym.Env):
         s = self.scenario
         design = make_plant(s.plant)  # the controller's model is the nominal plant
         co = dobc_coefficients(design, self.gains, s.controller.observer, s.reference,
-                               s.simulation.control_period)
-        return DobcController(co, self.gains.design_model.order, name=f"dobc:{self.gains.name}")
+                               s.simulation.control_period,
+                               anti_windup=s.controller.anti_windup,
+                               tracking_time=s.controller.tracking_time)
+        # the reference sampled before the run, as twin simulate does (from the true x0)
+        return DobcController(co, self.gains.design_model.order, name=f"dobc:{self.gains.name}",
+                              reference_samples=realize_reference(s, design))
 
     def dobc_policy(self):
         """A fresh DOBC as a policy ``policy(observation) -> action`` for the voltage mode.

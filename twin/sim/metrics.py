@@ -132,12 +132,15 @@ def summarize(traj, *, limit: float | None = None,
     band = SETTLING_BAND * abs(y_d) if y_d != 0 else SETTLING_BAND
     settle = settling_time(t, e, band)
     if min_time_bound is None:
-        min_time_bound = traj.extras.get("reference", {}).get("min_time_bound")
+        min_time_bound = getattr(traj, "extras", {}).get("reference", {}).get("min_time_bound")
     late = t >= t[0] + REFERENCE_GRACE
-    to_ref = traj.x[late, 0] - traj.reference[late]
+    # a record without the tracked reference (a duck-typed trajectory) has no such error
+    r = getattr(traj, "reference", None)
+    to_ref = traj.x[late, 0] - r[late] if r is not None else np.zeros(0)
     return {
         "max_abs_u_command": float(np.max(np.abs(traj.u))),
-        "max_abs_integral": float(np.max(np.abs(traj.integral))),
+        "max_abs_integral": float(np.max(np.abs(traj.integral)))
+        if getattr(traj, "integral", None) is not None else None,
         "max_abs_error_to_reference": float(np.max(np.abs(to_ref))) if to_ref.size else None,
         "min_time_bound": None if min_time_bound is None else float(min_time_bound),
         "settling_ratio": (None if settle is None or not min_time_bound
