@@ -81,3 +81,34 @@ def test_cli_export_fmu_writes_the_fmu_and_refuses_a_bad_name(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--out must name a .fmu file" in err
     assert not (tmp_path / "twin.zip").exists()
+
+
+def _rewritten(path, out, *, flip: bool):
+    """A copy of the FMU, its gains' K_P sign-flipped (an unstable K) when ``flip``."""
+    import pickle
+
+    from twin.fmu.flexjoint_slave import CONFIG_FILE
+
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename.endswith(CONFIG_FILE):
+                config = pickle.loads(data)  # the test's own export
+                assert config["gains_verified"] is True
+                if flip:  # claimed as the verified design
+                    config["gains"] = dataclasses.replace(
+                        config["gains"], K_P=tuple(-k for k in config["gains"].K_P))
+                data = pickle.dumps(config)
+            dst.writestr(item, data)
+    return out
+
+
+def test_an_fmu_whose_gains_were_changed_after_export_refuses_to_load(exported, tmp_path):
+    _, _, path = exported
+    tampered = _rewritten(path, tmp_path / "tampered.fmu", flip=True)
+    with pytest.raises(Exception):  # noqa: B017, PT011 - FMPy wraps the slave's refusal
+        fmpy.simulate_fmu(str(tampered), stop_time=0.01, step_size=1e-3, output=STATE)
+    # positive control: the same rewrite without the change loads and runs
+    same = _rewritten(path, tmp_path / "same.fmu", flip=False)
+    assert fmpy.simulate_fmu(str(same), stop_time=0.01, step_size=1e-3,
+                             output=STATE)["q"].size > 0

@@ -52,9 +52,14 @@ def build_fmu(scenario: Scenario, gains: Gains, out: str | Path, *, dobc: bool =
     with tempfile.TemporaryDirectory(prefix="twin-fmu-") as tmp:
         tmp = Path(tmp)
         config = tmp / flexjoint_slave.CONFIG_FILE
+        from twin.control.integrity import integrity_report
+
+        # what the gains passed at export: the FMU re-checks them when it loads
+        checked = integrity_report(gains, scenario.plant)
         with open(config, "wb") as f:
             pickle.dump({"twin_version": twin.__version__, "scenario": scenario,
-                         "gains": gains, "dobc": bool(dobc)}, f)
+                         "gains": gains, "dobc": bool(dobc),
+                         "gains_verified": bool(checked["passed"])}, f)
         script = tmp / "flexjoint_slave.py"
         shutil.copyfile(flexjoint_slave.__file__, script)
         built = FmuBuilder.build_FMU(script, dest=tmp / f"{MODEL_NAME}.fmu",

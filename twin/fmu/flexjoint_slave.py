@@ -97,6 +97,15 @@ class TwinFlexJoint(Fmi2Slave):
                                f"exported this FMU); got {twin.__version__}")
         self._scenario = config["scenario"]
         self._gains = config["gains"]
+        # Nothing is trusted because the file says so: the gains are re-checked (eigenvalues,
+        # LMI residuals, shapes) and must pass as they did at export
+        from twin.control.integrity import integrity_report
+
+        checked = integrity_report(self._gains, self._scenario.plant)
+        if config.get("gains_verified", False) and not checked["passed"]:
+            raise RuntimeError(f"gains {self._gains.name!r} must pass the re-check on load, as "
+                               f"they did at export; got a failed {checked['failed']!r} check "
+                               "(a changed FMU)")
         sim = self._scenario.simulation
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=sim.duration,
                                                     step_size=sim.record_period)
