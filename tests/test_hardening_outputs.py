@@ -190,3 +190,18 @@ def test_a_log_and_its_side_car_are_written_as_one_set(tmp_path, monkeypatch):
     # neither file changed: not a new log beside the old side-car
     assert (path.read_bytes(), logs.sidecar_path(path).read_bytes()) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.csv.json"]
+
+
+def test_the_commands_added_later_commit_their_folder_as_a_set(tmp_path, capsys):
+    # linearize (like experiment, replay and calibrate) stages its folder: a second run into
+    # the same --out is refused without --force and replaces the first as a whole with it
+    pytest.importorskip("control")
+    out = tmp_path / "lin"
+    assert main(["linearize", "--out", str(out), "--no-plots", "--quiet"]) == 0
+    assert (out / ".twin-outputs.json").is_file()
+    assert (out / "linear.json").is_file()
+    capsys.readouterr()
+    assert main(["linearize", "--out", str(out), "--no-plots", "--quiet"]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["linearize", "--out", str(out), "--no-plots", "--quiet", "--force"]) == 0
+    assert not list(tmp_path.glob(".lin.*"))  # no staging folder left beside it

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from twin.cli.common import EXIT_OK, float_arg, prepare_out
+from twin.cli.common import EXIT_OK, float_arg
 from twin.errors import ConfigError
 
 __all__ = ["register"]
@@ -29,7 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "identifiability check. Writes calibration.json, plant.toml (for twin "
                     "simulate --config and twin synthesize --config), report.md and figures.")
     p.add_argument("logs", nargs="+", metavar="LOG", help="logs to fit (.csv or .parquet)")
-    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="output folder, new or empty (see --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--config", metavar="START.toml",
                    help="scenario TOML whose [plant] is the start (default: the consistent "
                         "plant)")
@@ -79,7 +82,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if not 0.0 < rse < 1.0:
         raise ConfigError(f"--rse-max must be in (0, 1); got {rse}")
     start = load_scenario(args.config).plant if args.config else PlantParams()
-    out = prepare_out(Path(args.out))
 
     def load(paths: list[str], kind: str):
         data, seen = [], set()
@@ -104,33 +106,40 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
-    result = calibrate(fit_logs, start, free=args.free, friction=args.friction,
-                       offsets=not args.no_offsets, seed=args.seed, restarts=args.restarts,
-                       max_iterations=args.max_iter, rse_max=rse, progress=progress)
-    validation = validate(result, held) if held else None
+    from twin.io.outputs import staged_folder
 
-    def at(name: str) -> Path:
-        return inside(out, out / name)
+    # checked and locked before the fit; renamed into place when every file is written
+    with staged_folder(args.out, force=args.force,
+                       known=("calibration.json", "plant.toml", "report.md", "*.png")
+                       ) as folder:
+        out, stage = folder.final, folder.path
+        result = calibrate(fit_logs, start, free=args.free, friction=args.friction,
+                           offsets=not args.no_offsets, seed=args.seed, restarts=args.restarts,
+                           max_iterations=args.max_iter, rse_max=rse, progress=progress)
+        validation = validate(result, held) if held else None
 
-    figures = []
-    if not args.no_plots:
-        from twin.io.figures import overlay_figure
-        from twin.studies.calibration.validation import predict_log
+        def at(name: str) -> Path:
+            return inside(stage, stage / name)
 
-        for kind, logs in (("fit", fit_logs), ("validate", held)):
-            for d in logs:
-                Y = predict_log(result, d)
-                cols = [c for c in range(3) if d.y[0, c] == d.y[0, c]]
-                labels = tuple(("q [rad]", "q_m [rad]", "i_q [A]")[c] for c in cols)
-                fig = overlay_figure({"measured": (d.t, d.y[:, cols]),
-                                      "calibrated twin": (d.t, Y[:, cols])}, labels=labels,
-                                     title=f"{kind}: {d.name}")
-                name = f"{kind}-{Path(d.name).stem}.png"
-                write_with(at(name), lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
-                figures.append(name)
-    write_json(at("calibration.json"), calibration_record(result, validation))
-    write_text(at("plant.toml"), plant_toml(result))
-    write_text(at("report.md"), report_markdown(result, validation, figures))
+        figures = []
+        if not args.no_plots:
+            from twin.io.figures import overlay_figure
+            from twin.studies.calibration.validation import predict_log
+
+            for kind, logs in (("fit", fit_logs), ("validate", held)):
+                for d in logs:
+                    Y = predict_log(result, d)
+                    cols = [c for c in range(3) if d.y[0, c] == d.y[0, c]]
+                    labels = tuple(("q [rad]", "q_m [rad]", "i_q [A]")[c] for c in cols)
+                    fig = overlay_figure({"measured": (d.t, d.y[:, cols]),
+                                          "calibrated twin": (d.t, Y[:, cols])}, labels=labels,
+                                         title=f"{kind}: {d.name}")
+                    name = f"{kind}-{Path(d.name).stem}.png"
+                    write_with(at(name), lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
+                    figures.append(name)
+        write_json(at("calibration.json"), calibration_record(result, validation))
+        write_text(at("plant.toml"), plant_toml(result))
+        write_text(at("report.md"), report_markdown(result, validation, figures))
     if not args.quiet:
         print(_summary(result, validation))
     print(f"results written to {out}")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from twin.cli.common import (
     EXIT_CHECK_FAILED,
@@ -14,7 +13,6 @@ from twin.cli.common import (
     default_out,
     float_arg,
     limits_from_args,
-    prepare_out,
 )
 from twin.errors import ConfigError
 
@@ -56,13 +54,18 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         if importlib.util.find_spec("pyarrow") is None:
             raise ConfigError("--log-format parquet must have pyarrow installed (pip install "
                               "'twin[parquet]'); got no pyarrow module")
-    out = Path(args.out) if args.out else default_out("experiment", truth)
-    prepare_out(out)
-    progress = Progress(f"experiment {truth.name}", quiet=args.quiet)
-    result = run_experiment(truth, excitation=ex, duration=args.duration,
-                            controller=args.controller, fast=args.fast, progress=progress)
-    log_path = write_trajectory_log(inside(out, out / f"{LOG_STEM}.{suffix}"), result.trajectory)
-    write_json(inside(out, out / TRUTH_NAME), result.truth())
+    from twin.io.outputs import staged_folder
+
+    # checked and locked before the run; renamed into place when every file is written
+    with staged_folder(args.out, default=default_out("experiment", truth), force=args.force,
+                       known=(f"{LOG_STEM}.*", TRUTH_NAME)) as folder:
+        out, stage = folder.final, folder.path
+        progress = Progress(f"experiment {truth.name}", quiet=args.quiet)
+        result = run_experiment(truth, excitation=ex, duration=args.duration,
+                                controller=args.controller, fast=args.fast, progress=progress)
+        write_trajectory_log(inside(stage, stage / f"{LOG_STEM}.{suffix}"), result.trajectory)
+        write_json(inside(stage, stage / TRUTH_NAME), result.truth())
+    log_path = out / f"{LOG_STEM}.{suffix}"
     env = result.truth()["envelope"]
     if not args.quiet:
         print(f"experiment {truth.name}: {args.duration:g} s on mujoco, sensors on, controller "
@@ -90,7 +93,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="shipped scenario whose plant is the 'true' one [paper-ah]")
     p.add_argument("--config", metavar="FILE.toml",
                    help="scenario TOML of the true plant (and [sensors]; overrides --scenario)")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/experiment/<name>]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/experiment/<name>/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--duration", type=float_arg, default=20.0, help="log length [s] [20]")
     p.add_argument("--seed", type=int, help="seed of the sensor noise [the scenario's]")
     p.add_argument("--amplitude", type=float_arg, default=d.amplitude,

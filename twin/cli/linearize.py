@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
 from twin.cli.common import (
     EXIT_OK,
     add_scenario_options,
     default_out,
     float_arg,
-    prepare_out,
     scenario_from_args,
 )
 from twin.errors import ConfigError
@@ -39,30 +37,35 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
-    out = prepare_out(Path(args.out) if args.out else default_out("linearize", scenario))
-    rep = linear_report(scenario, gains, angle=args.angle)
-    write_json(inside(out, out / "linear.json"), rep.data)
-    if not args.no_plots:
-        from twin.io.figures import bode_figure
+    from twin.io.outputs import staged_folder
 
-        T = scenario.simulation.control_period
-        nyquist = math.pi / T
-        w_plant = np.logspace(-2, math.log10(nyquist) + 1, 600)
-        w_loop = np.logspace(-2, math.log10(nyquist) - 1e-3, 600)
-        head = (f"{scenario.name}: plant {scenario.plant.variant}, gains {gains.name}, "
-                f"angle {args.angle:g} rad")
-        figs = {
-            "bode-plant": bode_figure({"plant v -> q": (w_plant, *bode_data(rep.plant,
-                                                                          w_plant))},
-                                      title=f"Plant (4), linearised — {head}"),
-            "bode-loop": bode_figure({"return ratio at v": (w_loop, *bode_data(rep.loop_gain,
-                                                                             w_loop))},
-                                     title=f"Sampled DOBC loop cut at the plant input, T = "
-                                           f"{T:g} s — {head}", nyquist=nyquist),
-        }
-        for stem, fig in figs.items():
-            write_with(inside(out, out / f"{stem}.png"),
-                       lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
+    # checked and locked before the work; renamed into place when every file is written
+    with staged_folder(args.out, default=default_out("linearize", scenario), force=args.force,
+                       known=("linear.json", "*.png")) as folder:
+        out, stage = folder.final, folder.path
+        rep = linear_report(scenario, gains, angle=args.angle)
+        write_json(inside(stage, stage / "linear.json"), rep.data)
+        if not args.no_plots:
+            from twin.io.figures import bode_figure
+
+            T = scenario.simulation.control_period
+            nyquist = math.pi / T
+            w_plant = np.logspace(-2, math.log10(nyquist) + 1, 600)
+            w_loop = np.logspace(-2, math.log10(nyquist) - 1e-3, 600)
+            head = (f"{scenario.name}: plant {scenario.plant.variant}, gains {gains.name}, "
+                    f"angle {args.angle:g} rad")
+            figs = {
+                "bode-plant": bode_figure({"plant v -> q": (w_plant, *bode_data(rep.plant,
+                                                                              w_plant))},
+                                          title=f"Plant (4), linearised — {head}"),
+                "bode-loop": bode_figure({"return ratio at v": (w_loop, *bode_data(rep.loop_gain,
+                                                                                 w_loop))},
+                                         title=f"Sampled DOBC loop cut at the plant input, T = "
+                                               f"{T:g} s — {head}", nyquist=nyquist),
+            }
+            for stem, fig in figs.items():
+                write_with(inside(stage, stage / f"{stem}.png"),
+                           lambda p, fig=fig: fig.savefig(p, format="png", dpi=100))
     if not args.quiet:
         m = rep.data["margins"]
         cl = rep.data["closed_loop"]
@@ -89,7 +92,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("linearize")
     g.add_argument("--angle", type=float_arg, default=0.0,
                    help="link angle the gravity term is linearised about [rad] [0]")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/linearize/<scenario>]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/linearize/<scenario>/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--no-plots", action="store_true", help="skip the Bode PNG figures")
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(handler=_cmd_linearize)

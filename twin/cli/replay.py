@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from twin.cli.common import EXIT_CHECK_FAILED, EXIT_OK, float_arg, prepare_out
+from twin.cli.common import EXIT_CHECK_FAILED, EXIT_OK, float_arg
 
 __all__ = ["register"]
 
@@ -25,24 +25,28 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     # every refusal of the loader is one line and exit 2; the plant's limit is enforced too
     log = read_log(args.log, voltage_limit=scenario.plant.voltage_limit,
                    gap_tolerance=args.gap_tolerance, resample=args.resample)
-    out = Path(args.out) if args.out else Path("twin-runs") / "replay" / path_component(
-        Path(args.log).stem)
-    prepare_out(out)
-    result = replay(log, scenario, window=args.window, fast=args.fast)
-    summary = result.summary()
-    summary["log"] = str(args.log)
-    summary["config"] = args.config or args.scenario
-    written = [write_json(inside(out, out / REPLAY_JSON), summary)]
-    if not args.no_plots:
-        from twin.io.replay_output import replay_figures
+    from twin.io.outputs import staged_folder
 
-        for name, fig in replay_figures(result).items():
-            written.append(write_with(inside(out, out / f"{name}.png"),
-                                      lambda p, fig=fig: fig.savefig(p, format="png", dpi=110)))
-    if args.rerun:
-        from twin.io.replay_output import RRD_NAME, write_replay_recording
+    # checked and locked before the replay; renamed into place when every file is written
+    with staged_folder(args.out, default=Path("twin-runs") / "replay" / path_component(
+            Path(args.log).stem), force=args.force,
+            known=(REPLAY_JSON, "*.png", "*.rrd")) as folder:
+        out, stage = folder.final, folder.path
+        result = replay(log, scenario, window=args.window, fast=args.fast)
+        summary = result.summary()
+        summary["log"] = str(args.log)
+        summary["config"] = args.config or args.scenario
+        written = [write_json(inside(stage, stage / REPLAY_JSON), summary)]
+        if not args.no_plots:
+            from twin.io.replay_output import replay_figures
 
-        written.append(write_replay_recording(inside(out, out / RRD_NAME), result))
+            for name, fig in replay_figures(result).items():
+                written.append(write_with(inside(stage, stage / f"{name}.png"),
+                                          lambda p, fig=fig: fig.savefig(p, format="png", dpi=110)))
+        if args.rerun:
+            from twin.io.replay_output import RRD_NAME, write_replay_recording
+
+            written.append(write_replay_recording(inside(stage, stage / RRD_NAME), result))
     if not args.quiet:
         print(_format(summary))
     print(f"results written to {out}")
@@ -85,7 +89,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE.toml",
                    help="scenario of the twin: plant, [sensors] of the drive, gains")
     p.add_argument("--scenario", default="paper-ah", help="shipped scenario [paper-ah]")
-    p.add_argument("--out", metavar="DIR", help="output folder [twin-runs/replay/<log name>]")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder, new or empty (see --force) [a new folder per run: "
+                        "twin-runs/replay/<log name>/<run id>, and the link latest]")
+    p.add_argument("--force", action="store_true",
+                   help="replace the earlier run in --out (as a whole; only twin's outputs)")
     p.add_argument("--check", action="store_true",
                    help="exit 5 when the consistency check fails")
     p.add_argument("--window", type=float_arg, default=1.0,
