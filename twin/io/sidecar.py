@@ -49,6 +49,7 @@ __all__ = [
     "SidecarRecorder",
     "fork_unsafe_reason",
     "sidecar_recording",
+    "sigint_blocked",
 ]
 
 #: Modules whose native threads or global state are not made to survive ``fork``: Rerun's
@@ -154,7 +155,7 @@ class SidecarRecorder(ChunkSink):
             self._process = ctx.Process(
                 target=_child_main, name=PROCESS_NAME, daemon=True,
                 args=(data_r, result_w, scenario, target, self._tmp, recording_id, inherited))
-            with _sigint_blocked():
+            with sigint_blocked():
                 self._process.start()
             data_r.close()
             result_w.close()
@@ -327,8 +328,10 @@ def _widen(conn) -> None:
 
 
 @contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT while the child starts: it inherits the mask and ignores SIGINT first."""
+def sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this (main) thread while a child process starts: the child inherits
+    the blocked mask and can set SIGINT to be ignored before a Ctrl-C prints a traceback in
+    its imports (the recording process here, the campaign's pool workers)."""
     if not hasattr(signal, "pthread_sigmask") or \
             threading.current_thread() is not threading.main_thread():
         yield

@@ -20,6 +20,7 @@ from typing import Any
 from twin.control.baselines import make_controller
 from twin.control.controller import Controller
 from twin.errors import ConfigError, SimulationError, TwinError
+from twin.io.sidecar import sigint_blocked
 from twin.sim.metrics import summarize
 from twin.sim.simulate import simulate
 from twin.studies.campaign.spec import (
@@ -286,25 +287,6 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="twin-parent-watchdog", daemon=True).start()
 
 
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread; a process spawned meanwhile inherits the blocked mask.
-
-    A spawn worker imports this module (numpy, scipy, the engines) before its initializer
-    runs; a Ctrl-C in those seconds would print its KeyboardInterrupt traceback. Blocked, the
-    signal waits until :func:`_worker_init` has set it to be ignored.
-    """
-    if not hasattr(signal, "pthread_sigmask") or \
-            threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def _worker_init(parent: int) -> None:
     """Initializer of a :class:`LocalExecutor` pool worker.
 
@@ -314,7 +296,7 @@ def _worker_init(parent: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see _sigint_blocked
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see sigint_blocked
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent)
 
@@ -365,7 +347,9 @@ class LocalExecutor:
                                    mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_worker_init, initargs=(os.getpid(),))
         try:
-            with _sigint_blocked():  # submit spawns the workers: they start with it blocked
+            # submit spawns the workers: they start with SIGINT blocked (a Ctrl-C during
+            # their imports waits until _worker_init ignores it)
+            with sigint_blocked():
                 futures = [pool.submit(fn, item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
