@@ -287,3 +287,21 @@ def test_concurrent_compiled_mujoco_runs_share_the_callback(base, gains):
     import mujoco
 
     assert mujoco.get_mjcb_control() is None  # the last run uninstalled it
+
+
+def test_a_short_run_carries_only_the_reference_rows_it_can_read(base, gains):
+    """A 23 s ramp sampled at 10 kHz is 230,001 rows; a 0.02 s run reads at most 202 of them.
+
+    Before the table was cut to the run, ``twin bench --quick`` (1000 runs of 0.02 s) packed
+    16 GB of reference rows and CI's machine killed it.
+    """
+    short = with_sim(base, duration=0.02)
+    full = fast.realize_reference(short, make_plant(short.plant))
+    prepared = fast.prepare_scenario(short, gains=gains)
+    assert full.n_samples > 100_000  # the ramp itself is long
+    assert prepared.rtab.shape[0] == 202
+    np.testing.assert_array_equal(prepared.rtab, full.table()[:202])
+    batch = fast.prepare_reference_batch([prepared] * 50)
+    assert batch.rtabs.nbytes < 1_000_000
+    single = simulate(short, gains=gains, fast=False)
+    assert _max_rel_diff(single, fast.simulate_batch([short], gains=gains)[0]) <= ORACLE_RTOL

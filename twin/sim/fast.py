@@ -253,6 +253,20 @@ class PreparedScenario:
         return self.n_steps // self.scenario.simulation.record_steps + 1
 
 
+def _run_table(ref: SampledReference, sim) -> np.ndarray:
+    """The rows of ``ref`` a run of ``sim`` can read (the kernels hold the last row after).
+
+    A ramp or plan is sampled to its own end, which may lie far beyond a short run's: a
+    0.02 s run of a 23 s ramp would carry 230,001 rows (16 MB), and a batch of a thousand
+    such runs 16 GB. Sample j of a run reads row min(j, rows - 1), and j never exceeds the
+    run's last control sample, so the rows after it are never read.
+    """
+    rows = int(math.ceil(sim.duration / sim.control_period)) + 2
+    if ref.n_samples <= rows:
+        return ref.table()
+    return np.ascontiguousarray(ref.table()[:rows].copy())
+
+
 def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                      gains: Gains | None = None, disturbance=None,
                      controller=None, reference: SampledReference | None = None
@@ -274,7 +288,7 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
                                  controller.co.T)
         return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist,
                                 co=controller.co, n=controller.n_eps, label=controller.name,
-                                z0=controller.z0, rtab=ref.table())
+                                z0=controller.z0, rtab=_run_table(ref, sim))
     if gains is None:
         gains = load_checked_gains(scenario.controller.gains,
                                    disturbance=scenario.disturbance.name, plant=scenario.plant)
@@ -285,7 +299,7 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
         reference = realize_reference(scenario, plant)
     return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist, co=co,
                             n=gains.design_model.order, label=f"dobc:{gains.name}", z0=0.0,
-                            rtab=reference.table())
+                            rtab=_run_table(reference, sim))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
