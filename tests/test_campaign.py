@@ -212,6 +212,7 @@ levels = [1.0]   # R_s doubled: stall torque 0.405 N·m < m·g·l = 0.407 N·m, 
 # ----------------------------------------------------------------------------------------
 # executors and resume
 # ----------------------------------------------------------------------------------------
+@pytest.mark.slow  # ~15 s (a Dask LocalCluster starts); the real-cluster test is slow too
 def test_local_pool_and_dask_local_cluster_give_identical_rows(tmp_path, gains_file):
     spec = load_campaign(write_config(tmp_path, gains_file))
     serial = run_campaign(spec, tmp_path / "serial", executor=LocalExecutor(workers=1))

@@ -115,6 +115,7 @@ def _survivors(procs) -> list:
     return left
 
 
+@pytest.mark.slow  # ~7 s each: a two-worker pool starts and is killed
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_no_pool_worker_survives_a_killed_campaign(tmp_path, sig):
     proc, _ = _campaign(tmp_path, workers=2, duration=3.0)
@@ -128,16 +129,20 @@ def test_no_pool_worker_survives_a_killed_campaign(tmp_path, sig):
         assert proc.returncode == 143
 
 
+@pytest.mark.slow  # ~30 s: the campaign must still be running when the signal lands
 def test_sigterm_flushes_the_finished_rows_like_ctrl_c(tmp_path):
     # one worker: the runs execute in the campaign's own process, one after the other; a
-    # batch of 100 is never full, so only the flush on SIGTERM writes rows. On MuJoCo the PID
-    # runs take the Python loop (~1 s each): the signal lands mid-campaign (on the reference
-    # engine the compiled tasks finish the 40 runs in about a second)
-    proc, out = _campaign(tmp_path, workers=1, duration=1.0, batch_size=100, engine="mujoco")
+    # batch of 100 is never full, so only the flush on SIGTERM writes rows. On MuJoCo a run
+    # costs ~0.13 s of CPU per simulated second here: with 30 s runs one seed's task (DOBC and
+    # PID) is ~8 s and the 20 seeds ~160 s, so at 25 s of CPU (imports ~3-8 s, then the first
+    # tasks) the signal lands mid-campaign (with 1 s runs an idle machine finished all 40
+    # before 10 s of CPU, and the test failed)
+    proc, out = _campaign(tmp_path, workers=1, duration=30.0, batch_size=100, engine="mujoco")
     deadline = time.monotonic() + START_TIMEOUT
     parent = psutil.Process(proc.pid)
-    while time.monotonic() < deadline and proc.poll() is None and _cpu(parent) < 10.0:
-        time.sleep(0.2)  # imports (~3-6 s of CPU) and then a few of the 40 runs
+    while time.monotonic() < deadline and proc.poll() is None and _cpu(parent) < 25.0:
+        time.sleep(0.2)  # imports (~3-6 s of CPU) and then the first tasks
+    assert proc.poll() is None, "the campaign ended before the signal: the test proves nothing"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=END_TIMEOUT + 30)
     assert proc.returncode == 143, err
