@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -54,8 +56,22 @@ def test_cli_warns_on_a_coarse_period_and_strict_refuses(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "twin: warning: observer pole -" in err
     assert "control period 0.01 s" in err
+    # the warning is in the run's summary too, not only on a terminal that scrolled away
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    warned = [w for w in summary["sample_rate_warnings"] if w["loop"] == "observer"]
+    assert warned and warned[0]["pole_times_period"] > POLE_PERIOD_LIMIT
+    assert warned[0]["period_s"] == 0.01
+    assert warned[0]["message"] in err
     assert main([*ITW_100HZ, "--strict", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "simulation.control_period must suit" in err
     assert not (tmp_path / "b").exists()  # refused before any folder is made
+
+
+def test_a_run_at_the_shipped_period_records_no_sample_rate_warning(tmp_path):
+    args = ["simulate", "--scenario", "paper-itw", "--duration", "0.2", "--no-plots", "--quiet",
+            "--out", str(tmp_path / "a")]
+    assert main(args) == 0
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["sample_rate_warnings"] == []

@@ -39,7 +39,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # refused here (exit 3) before any folder, recording or engine exists
     gains = load_checked_gains(scenario.controller.gains, disturbance=scenario.disturbance.name,
                                plant=scenario.plant, unverified=args.unverified)
-    _check_sample_rate(gains, scenario, strict=args.strict)
+    rate_warnings = _check_sample_rate(gains, scenario, strict=args.strict)
     mode = _recording_mode(args)  # a usage error here leaves no folder
     progress = Progress(f"simulate {scenario.name}", quiet=args.quiet)
     failure: SimulationError | None = None
@@ -71,15 +71,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 if failure is not None:
                     e = failure
                     if e.trajectory is not None and e.trajectory.t.size:
-                        write_run(folder.path, e.trajectory,
-                                  run_summary(e.trajectory, diverged=True, error=str(e)),
-                                  plots=not args.no_plots)
+                        partial = run_summary(e.trajectory, diverged=True, error=str(e))
+                        partial["sample_rate_warnings"] = rate_warnings
+                        write_run(folder.path, e.trajectory, partial, plots=not args.no_plots)
                         if log_out is not None:
                             _write_log(log_out, e.trajectory)
                         print(f"partial results of the diverged run written to {out}",
                               file=sys.stderr)
                 else:
                     summary = run_summary(traj, diverged=False)
+                    summary["sample_rate_warnings"] = rate_warnings
                     write_run(folder.path, traj, summary, plots=not args.no_plots)
                     if log_out is not None:
                         _write_log(log_out, traj)
@@ -138,16 +139,20 @@ def _write_log(path: Path, traj) -> None:
     write_trajectory_log(path, traj)
 
 
-def _check_sample_rate(gains, scenario, *, strict: bool) -> None:
-    """Warn on stderr (raise ConfigError with --strict) when the period is too long for a pole."""
+def _check_sample_rate(gains, scenario, *, strict: bool) -> list[dict]:
+    """Warn on stderr (raise ConfigError with --strict) when the period is too long for a pole.
+
+    Returns the findings as summary.json's ``sample_rate_warnings`` (empty when none).
+    """
     from twin.control.sampling import sample_rate_findings
 
-    for finding in sample_rate_findings(gains, scenario.plant,
-                                        scenario.simulation.control_period):
+    found = sample_rate_findings(gains, scenario.plant, scenario.simulation.control_period)
+    for finding in found:
         if strict:
             raise ConfigError(f"simulation.control_period must suit the fastest poles "
                               f"(--strict); got {finding.message()}")
         print(f"twin: warning: {finding.message()}", file=sys.stderr)
+    return [f.as_dict() for f in found]
 
 
 def _format_summary(s: dict[str, Any]) -> str:

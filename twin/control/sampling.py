@@ -44,6 +44,13 @@ class SampleRateFinding:
         """|λ|·T (dimensionless)."""
         return abs(self.pole) * self.period
 
+    def as_dict(self) -> dict:
+        """The finding as plain JSON values (summary.json's ``sample_rate_warnings``)."""
+        return {"loop": self.loop, "pole_re": float(self.pole.real),
+                "pole_im": float(self.pole.imag), "period_s": float(self.period),
+                "pole_times_period": float(self.product), "limit": POLE_PERIOD_LIMIT,
+                "message": self.message()}
+
     def message(self) -> str:
         z = self.pole
         pole = f"{z.real:.4g}" + (f"{z.imag:+.4g}j" if abs(z.imag) > 0 else "")
