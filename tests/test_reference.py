@@ -39,6 +39,36 @@ def test_ramp_table_equals_reference_value_bit_for_bit():
     assert ref.r_dot[-1] == 0.0
 
 
+def test_a_ramp_longer_than_the_run_is_sampled_only_while_the_run_lasts():
+    """A slow ramp to a far y_d (1e6 rad at 1e-3 rad/s: 1e13 samples) in a 1 s run.
+
+    Unbounded, the table would not fit in memory (a property test met 23 GB); capped at the
+    run's samples, every row the run reads is the uncapped ramp's, and end_time is the ramp's.
+    """
+    T = 1e-4
+    capped = ramp_reference(2.0, 1e6, 1e-3, T, n_max=10_001)
+    assert capped.n_samples == 10_001
+    want = [reference_value(j * T, 2.0, 1e6, 1e-3) for j in range(0, 10_001, 997)]
+    assert capped.r[::997].tolist() == want
+    assert capped.r_dot[-1] == 1e-3  # still moving when the run ends
+    assert capped.info["end_time"] == pytest.approx((1e6 - 2.0) / 1e-3, rel=1e-12)
+    # a cap the ramp ends within changes nothing, end_time included
+    full = ramp_reference(2.0, 25.0, 1.0, T)
+    same = ramp_reference(2.0, 25.0, 1.0, T, n_max=full.n_samples + 10)
+    assert np.array_equal(full.table(), same.table())
+    assert full.info == same.info
+    cut = ramp_reference(2.0, 25.0, 1.0, T, n_max=1000)
+    assert np.array_equal(cut.table(), full.table()[:1000])
+    assert cut.info["end_time"] == full.info["end_time"]
+    # through a scenario: the rows follow the run's length, not the ramp's
+    s = load_scenario("paper-ah")
+    s = dataclasses.replace(s, reference=dataclasses.replace(s.reference, y_d=1e6,
+                                                             ramp_rate=1e-3))
+    s = with_sim(s, duration=0.5)
+    ref = realize_reference(s)
+    assert ref.n_samples <= s.simulation.n_steps // s.simulation.control_steps + 1
+
+
 def test_downward_ramp_and_the_step():
     down = ramp_reference(5.0, -1.0, 2.0, 1e-3)
     assert down.r_dot[0] == -2.0

@@ -59,7 +59,8 @@ def test_cli_warns_on_a_coarse_period_and_strict_refuses(tmp_path, capsys):
     # the warning is in the run's summary too, not only on a terminal that scrolled away
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     warned = [w for w in summary["sample_rate_warnings"] if w["loop"] == "observer"]
-    assert warned and warned[0]["pole_times_period"] > POLE_PERIOD_LIMIT
+    assert warned
+    assert warned[0]["pole_times_period"] > POLE_PERIOD_LIMIT
     assert warned[0]["period_s"] == 0.01
     assert warned[0]["message"] in err
     assert main([*ITW_100HZ, "--strict", "--out", str(tmp_path / "b")]) == 2

@@ -158,28 +158,42 @@ def step_reference(y_d: float, period: float) -> SampledReference:
     return _tracking("step", float(period), np.array([float(y_d)]), np.zeros(1))
 
 
-def ramp_reference(start: float, y_d: float, rate: float, period: float) -> SampledReference:
+def ramp_reference(start: float, y_d: float, rate: float, period: float,
+                   n_max: int | None = None) -> SampledReference:
     """A ramp from ``start`` to ``y_d`` at ``rate`` [rad/s], sampled at j·period; ends at y_d.
 
     Sample j is :func:`reference_value` (j·T, start, y_d, rate), computed vectorised with the
     same IEEE operations (so equal to it bit for bit); ṙ is ±rate while moving and 0 from the
     first sample at y_d on (r̈ = 0: its impulses at the corners are not sampled). A rate <= 0
-    is the step.
+    is the step. ``n_max`` (the run's control samples) caps the rows: a ramp that ends after
+    the run is sampled only while the run lasts (a slow ramp to a far y_d would otherwise be
+    billions of rows); ``info["end_time"]`` is the ramp's own end either way.
     """
     start, y_d, rate, period = float(start), float(y_d), float(rate), float(period)
     if rate <= 0.0:
         return step_reference(y_d, period)
     distance = y_d - start
     n = math.ceil(abs(distance) / (rate * period)) + 2
+    if n_max is not None:
+        n = min(n, max(int(n_max), 1))
     travelled = rate * (np.arange(n, dtype=float) * period)
     done = travelled >= abs(distance)
-    last = int(np.argmax(done))  # the first sample at y_d (n has one spare sample)
+    reached = bool(done.any())
+    last = int(np.argmax(done)) if reached else n - 1  # the first sample at y_d
     r = start + np.copysign(travelled[:last + 1], distance)
-    r[last] = y_d
     r_dot = np.full(last + 1, math.copysign(rate, distance))
-    r_dot[last] = 0.0
+    if reached:
+        r[last] = y_d
+        r_dot[last] = 0.0
+        end = last
+    else:  # the first j with rate·(j·T) >= |distance|, as the vectorised test decides it
+        end = math.ceil(abs(distance) / (rate * period))
+        while end > 0 and rate * ((end - 1) * period) >= abs(distance):
+            end -= 1
+        while rate * (end * period) < abs(distance):
+            end += 1
     return _tracking("ramp", period, r, r_dot, {"start": start, "rate": rate,
-                                                "end_time": last * period})
+                                                "end_time": end * period})
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -352,7 +366,7 @@ def _build_step(params: ReferenceParams, ctx: ReferenceContext) -> SampledRefere
 def _build_ramp(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
     # Departs from (6) as printed when ramp_rate > 0: a ramp from x1(0) to y_d instead of the
     # step y_d, so that ∫e does not wind up in the long saturated transient (errata E22)
-    return ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, ctx.period)
+    return ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, ctx.period, ctx.n_samples)
 
 
 def _build_planned(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:

@@ -103,7 +103,7 @@ def sine_reference(params: ReferenceParams, ctx: ReferenceContext) -> SampledRef
     """``kind = "sine"``: the ramp to y_d + offset plus A sin(2π f t), every control sample."""
     n = ctx.n_samples
     T = ctx.period
-    centre = ramp_reference(ctx.x0[0], params.y_d + params.offset, params.ramp_rate, T)
+    centre = ramp_reference(ctx.x0[0], params.y_d + params.offset, params.ramp_rate, T, n)
     t = np.arange(n, dtype=float) * T
     w = 2.0 * math.pi * params.frequency_hz
     a = params.amplitude
@@ -143,7 +143,7 @@ def trajectory_reference(params: ReferenceParams, ctx: ReferenceContext) -> Samp
 def multi_step_reference(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
     """``kind = "multi_step"``: the ramp to y_d, then each set point from its time on."""
     T = ctx.period
-    base = ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, T)
+    base = ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, T, ctx.n_samples)
     times = np.asarray(params.step_times, dtype=float)
     n = min(ctx.n_samples, max(base.n_samples, math.ceil(times[-1] / T) + 1))
     t = np.arange(n, dtype=float) * T

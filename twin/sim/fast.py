@@ -261,7 +261,7 @@ def _run_table(ref: SampledReference, sim) -> np.ndarray:
     such runs 16 GB. Sample j of a run reads row min(j, rows - 1), and j never exceeds the
     run's last control sample, so the rows after it are never read.
     """
-    rows = int(math.ceil(sim.duration / sim.control_period)) + 2
+    rows = math.ceil(sim.duration / sim.control_period) + 2
     if ref.n_samples <= rows:
         return ref.table()
     return np.ascontiguousarray(ref.table()[:rows].copy())
@@ -285,7 +285,7 @@ def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
         ref = controller.reference_samples
         if ref is None:  # the controller's own step or ramp, from the first sample's angle
             ref = ramp_reference(sim.x0[0], controller.co.y_d, controller.co.ramp_rate,
-                                 controller.co.T)
+                                 controller.co.T, sim.n_steps // sim.control_steps + 1)
         return PreparedScenario(scenario=scenario, plant=plant, gains=gains, dist=dist,
                                 co=controller.co, n=controller.n_eps, label=controller.name,
                                 z0=controller.z0, rtab=_run_table(ref, sim))
