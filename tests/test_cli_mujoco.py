@@ -114,20 +114,30 @@ def test_first_order_verdict_rejects_a_difference_that_does_not_shrink_with_dt()
     assert _first_order(0.05, {"max": 0.005})["pass"] is False  # faster than O(h): not the model
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "open finding: since the closed case leaves saturation (y_d = q(0) + 2 rad), the dcmotor "
-    "engine's i_q differs from the reference engine's by 0.040 A (tolerance 0.029 A) at the "
-    "saturation exit (t = 5.37 s), and the gap does not shrink with dt (ratio 1.00)"))
+@pytest.mark.slow  # ~80 s (nine closed-loop runs of 10 s, three of them at dt/2)
 def test_default_crosscheck_passes_with_the_shipped_gains(tmp_path):
-    """The shipped design feeds the dcmotor's O(h) current error back: checked by its order."""
+    """The shipped design feeds the dcmotor's O(h) current error back: checked by its order,
+    and the closed case's current edge at the saturation exit by the exit's timing."""
+    from twin.studies.crosscheck import EVENT_SHIFT_RATIO, FIRST_ORDER_RATIO
+
     assert main(["crosscheck", "--no-plots", "--quiet", "--out", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "crosscheck.json").read_text())
-    ratios = [e["first_order_ratio"] for c in report["cases"].values()
-              for p in c["pairs"].values() for e in p["channels"].values()
-              if "first_order_ratio" in e]
-    assert ratios  # the convergence path was exercised
-    assert all(1.6 <= r <= 2.5 for r in ratios)
+    checked = [(case, pair, ch, e) for case, c in report["cases"].items()
+               for pair, p in c["pairs"].items() for ch, e in p["channels"].items()
+               if "first_order_ratio" in e]
+    assert checked  # the convergence path was exercised
+    lo, hi = FIRST_ORDER_RATIO
+    for case, pair, ch, e in checked:
+        if "event_shift_ratio" in e:  # passed by the timing of the saturation switch
+            assert EVENT_SHIFT_RATIO[0] <= e["event_shift_ratio"] <= EVENT_SHIFT_RATIO[1]
+            assert e["event_aligned_max"] <= e["tolerance"]
+        else:
+            assert lo <= e["first_order_ratio"] <= hi, (case, pair, ch)
+    # the closed case's i_q edge moves with the saturation exit: the max |difference| does
+    # not halve with dt, the exit instant does (the open finding this test recorded as xfail)
+    closed = report["cases"]["closed"]["pairs"]["reference-vs-dcmotor"]["channels"]["i_q"]
+    assert closed["first_order_ratio"] < lo
+    assert closed["pass"] and closed["event_shift_s"] > closed["event_shift_at_half_dt_s"] > 0
 
 
 def test_the_closed_case_leaves_saturation():

@@ -101,8 +101,15 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 def _cell(ch: str, v: dict[str, Any]) -> str:
     """``ch max/tolerance``; a channel beyond its bound that passes the first-order
-    convergence test (crosscheck.json ``first_order_ratio``) says so instead of looking failed."""
+    convergence test (crosscheck.json ``first_order_ratio``) or the event-timing test
+    (``event_shift_ratio``, ``event_aligned_max``) says so instead of looking failed."""
     text = f"{ch} {v['max']:.2e}/{v['tolerance']:.1e}"
+    if "event_shift_ratio" in v:
+        return text + (
+            f" (> tol, ratio {v['first_order_ratio']:.2f} at dt/2; a saturation switch moves "
+            f"{1e3 * v['event_shift_s']:.3g} ms, {1e3 * v['event_shift_at_half_dt_s']:.3g} ms "
+            f"at dt/2: ratio {v['event_shift_ratio']:.2f}; aligned on it "
+            f"{v['event_aligned_max']:.2e}/{v['tolerance']:.1e}{'' if v['pass'] else ', FAIL'})")
     if "first_order_ratio" in v:
         return text + (f" (> tol; converges at first order: halving dt gives ratio "
                        f"{v['first_order_ratio']:.2f}{'' if v['pass'] else ', FAIL'})")

@@ -23,6 +23,17 @@ Cases (all from the scenario's x0, on its physics and record grids):
     The same controller without disturbance from x0 = [y_d + 0.5, 0, y_d + 0.5, 0, 0]: the
     feedback is active and (for a reasonable design) unsaturated.
 
+Both closed cases pin the reference kind to ``ramp`` (:data:`CLOSED_REFERENCE_KIND`), whatever
+the scenario's kind: what they exercise (the saturated ramp, its exit) must not change with the
+scenario's default reference.
+
+A closed-loop difference beyond its tolerance on a pair with the dcmotor is judged by its
+order (:func:`_first_order`), and, where the engines leave or enter saturation at different
+instants, by the timing of that event (:func:`_event_timing`): the instant moves with the
+dcmotor's O(h) error in u, and the steep current edge that follows it is compared after
+aligning the two edges in time (:func:`event_aligned_max`); docs/physics.md, "How twin
+crosscheck judges a difference".
+
 Engines: ``reference``, ``mujoco`` (:class:`~twin.plant.engines.mujoco.MujocoEngine`, reduced q-axis
 model), ``dcmotor`` (:class:`~twin.plant.engines.mujoco.DcMotorEngine`) and ``mujoco-dq`` (the
 MuJoCo engine with the full dq model of eq. (1), which checks the reduction i_d = 0). The
@@ -61,7 +72,9 @@ __all__ = [
     "compare",
     "crosscheck",
     "drive",
+    "event_aligned_max",
     "mechanical_frequency",
+    "saturation_switches",
     "step_voltage",
     "tolerances",
 ]
@@ -91,11 +104,20 @@ STEP_START_FRACTION = 0.05
 CLOSED_TARGET_OFFSET = 2.0
 #: Initial offset from y_d of the closed-regulation case (link and rotor). [rad]
 REGULATION_OFFSET = 0.5
+#: Reference kind of both closed cases, pinned: the scenario's default kind (planned in the
+#: shipped scenarios) would change what they exercise (see the module docstring).
+CLOSED_REFERENCE_KIND = "ramp"
 #: First-order convergence test of the dcmotor's closed-loop u: the difference at h divided
 #: by the difference at h/2 (control period fixed) must lie in this band. An O(h) error
 #: gives 2; the band leaves room for the O(h²) remainder at h/τ = 0.24 and excludes an
 #: O(1) discrepancy (ratio ~1), which no refinement of h would remove.
 FIRST_ORDER_RATIO = (1.6, 2.5)
+#: The same band for the shift of a saturation switch between the engines (the instant the
+#: applied voltage enters or leaves the limit), measured on the record grid: an O(h) shift
+#: halves with h. The grid resolves a shift to one record period, so the ratio of shifts of
+#: s and s/2 periods carries an error of about ±2/s; at the default (19 and 9 periods) that
+#: is ±0.2 around 2.1, inside the band.
+EVENT_SHIFT_RATIO = FIRST_ORDER_RATIO
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -190,6 +212,52 @@ def compare(a: Run, b: Run) -> dict[str, dict[str, float]]:
     return {ch: {"max": float(np.max(np.abs(d[:, i]))),
                  "rms": float(np.sqrt(np.mean(d[:, i] ** 2)))}
             for i, ch in enumerate(CHANNELS)}
+
+
+def saturation_switches(run: Run, limit: float) -> np.ndarray:
+    """Record indices k at which the applied voltage enters or leaves saturation.
+
+    k is the first sample of the new state: the saturated mask
+    (:func:`twin.sim.metrics.saturated_mask`) differs between samples k - 1 and k.
+    """
+    sat = saturated_mask(run.applied, limit)
+    return np.flatnonzero(sat[1:] != sat[:-1]) + 1
+
+
+def event_aligned_max(a: np.ndarray, b: np.ndarray, events: np.ndarray, shift: int) -> float:
+    """Max |b - a| with a time shift of up to ``shift`` samples allowed near ``events``.
+
+    A local form of the (τ, ε)-closeness of conformance testing (Abbas, Hoxha, Fainekos et
+    al., "Conformance testing as falsification for cyber-physical systems", 2014): two
+    signals are (τ, ε)-close if each sample of one lies within ε of a sample of the other
+    at most τ away in time. Here τ = ``shift`` samples within ``shift`` samples of an event
+    (a saturation switch of either run) and τ = 0 elsewhere, so away from the events this is
+    the plain max |b - a|; the distance is symmetric (max over both directions).
+
+    Parameters
+    ----------
+    a, b : (n,)
+        One channel of two runs on the same grid.
+    events : (m,)
+        Sample indices of the events.
+    shift
+        Largest time shift allowed near an event. [samples]
+    """
+    n = a.size
+    near = np.zeros(n, dtype=bool)
+    for e in events:
+        near[max(0, int(e) - shift):min(n, int(e) + shift + 1)] = True
+
+    def directed(x: np.ndarray, y: np.ndarray) -> float:
+        best = np.abs(y - x)
+        for s in range(-shift, shift + 1):
+            lo, hi = max(0, -s), min(n, n - s)
+            d = np.full(n, np.inf)
+            d[lo:hi] = np.abs(y[lo:hi] - x[lo + s:hi + s])
+            best = np.where(near, np.minimum(best, d), best)
+        return float(np.max(best))
+
+    return max(directed(a, b), directed(b, a))
 
 
 def mechanical_frequency(plant: Plant) -> float:
@@ -338,15 +406,63 @@ def _first_order(at_h: float, at_half: dict[str, float], channel: str = "u") -> 
     }
 
 
+def _event_timing(channel: str, tolerance: float, at_h: tuple[Run, Run],
+                  at_half: tuple[Run, Run], limit: float) -> dict[str, Any] | None:
+    """Event-timing verdict for a dcmotor closed-loop difference that fails its order test.
+
+    Where the two runs enter or leave saturation at different instants, the steep current
+    edge after the switch is compared at different phases, and once the shift exceeds the
+    edge's width the max |difference| is the edge's height at every h (ratio ~1 under
+    :func:`_first_order`) although the shift itself is the dcmotor's O(h) error in u. The
+    difference is then accepted if (1) both runs switch as often at h and at h/2, (2) the
+    largest shift between matched switches halves with h (ratio in
+    :data:`EVENT_SHIFT_RATIO`) and (3) at h, the channel aligned over that shift near the
+    switches (:func:`event_aligned_max`) is within ``tolerance``.
+    """
+    shifts = []
+    for step, (a, b) in (("dt", at_h), ("dt/2", at_half)):
+        sa, sb = saturation_switches(a, limit), saturation_switches(b, limit)
+        if sa.size == sb.size == 0 and step == "dt":
+            return None  # no switch: the order verdict stands
+        if sa.size == 0 or sa.size != sb.size:
+            return {"pass": False, "reason": (
+                f"{channel} differs beyond its bound and does not halve with dt, and at "
+                f"{step} {a.engine} switches saturation {sa.size}x and {b.engine} "
+                f"{sb.size}x: no matched switch explains the difference")}
+        shifts.append((int(np.max(np.abs(sa - sb))), np.concatenate([sa, sb])))
+    (shift, events), (shift_half, _) = shifts
+    period = float(at_h[0].t[1] - at_h[0].t[0])
+    ratio = shift / shift_half if shift_half > 0 else math.inf
+    aligned = event_aligned_max(at_h[0].channels()[:, CHANNELS.index(channel)],
+                                at_h[1].channels()[:, CHANNELS.index(channel)], events, shift)
+    lo, hi = EVENT_SHIFT_RATIO
+    ok = bool(shift > 0 and lo <= ratio <= hi and aligned <= tolerance)
+    return {
+        "event_shift_s": shift * period,
+        "event_shift_at_half_dt_s": shift_half * period,
+        "event_shift_ratio": ratio,
+        "event_aligned_max": aligned,
+        "pass": ok,
+        "reason": (
+            f"{channel} does not converge in max |difference| because a saturation switch "
+            f"moves by {shift * period:.3g} s at dt ({shift_half * period:.3g} s at dt/2, ratio "
+            f"{ratio:.3g}, required {lo:g}..{hi:g}: the dcmotor's O(h) error in u moves the "
+            f"instant); aligned over that shift near the switches, max |difference| = "
+            f"{aligned:.3g} (tolerance {tolerance:.3g})"),
+    }
+
+
 def _closed_scenario(scenario: Scenario, case: str, duration: float) -> Scenario:
     sim = dataclasses.replace(scenario.simulation, duration=duration)
     if case == "closed":
-        target = dataclasses.replace(scenario.reference,
+        target = dataclasses.replace(scenario.reference, kind=CLOSED_REFERENCE_KIND,
                                      y_d=scenario.simulation.x0[0] + CLOSED_TARGET_OFFSET)
         return dataclasses.replace(scenario, reference=target, simulation=sim)
     y = scenario.reference.y_d + REGULATION_OFFSET
     sim = dataclasses.replace(sim, x0=(y, 0.0, y, 0.0, 0.0))
-    return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), simulation=sim)
+    return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), simulation=sim,
+                               reference=dataclasses.replace(scenario.reference,
+                                                             kind=CLOSED_REFERENCE_KIND))
 
 
 def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
@@ -441,6 +557,10 @@ def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,
                         half = _half_step_runs(s, gains, plant, dt, integrator, progress)
                     entry[ch].update(_first_order(d["max"], compare(half[a], half[b])[ch],
                                                   ch))
+                    if not entry[ch]["pass"]:
+                        entry[ch].update(_event_timing(
+                            ch, tol[ch]["value"], (runs[case][a], runs[case][b]),
+                            (half[a], half[b]), plant.voltage_limit) or {})
                     ok = entry[ch]["pass"]
                 if not ok:
                     failures.append(f"{case}/{a}-vs-{b}/{ch}")
