@@ -137,7 +137,8 @@ def test_default_crosscheck_passes_with_the_shipped_gains(tmp_path):
     # not halve with dt, the exit instant does (the open finding this test recorded as xfail)
     closed = report["cases"]["closed"]["pairs"]["reference-vs-dcmotor"]["channels"]["i_q"]
     assert closed["first_order_ratio"] < lo
-    assert closed["pass"] and closed["event_shift_s"] > closed["event_shift_at_half_dt_s"] > 0
+    assert closed["pass"]
+    assert closed["event_shift_s"] > closed["event_shift_at_half_dt_s"] > 0
 
 
 def test_the_closed_case_leaves_saturation():
