@@ -100,3 +100,19 @@ def test_campaign_boxes_draw_thresholds_and_use_log_only_for_wide_ranges():
 def test_the_heat_map_is_colour_blind_safe():
     fig = figures.success_grid_figure(["a", "b"], {"dobc": [(1, 2), (2, 2)]}, title="t")
     assert fig.axes[0].images[0].get_cmap().name == "cividis"
+
+
+def test_difference_overlay_of_runs_that_agree_exactly_draws_without_a_warning(tmp_path):
+    # an open-loop u difference is exactly 0 and every pair's tolerance is the same: the log
+    # panel has one value only (matplotlib warns of singular limits; the suite makes it an error)
+    t = np.linspace(0.0, 1.0, 11)
+    series = {"b - a": (t, np.column_stack([np.zeros(11), np.linspace(1e-4, 1e-3, 11)])),
+              "c - a": (t, np.column_stack([np.zeros(11), np.linspace(2e-4, 2e-3, 11)]))}
+    tols = {"b - a": [0.01, 1e-3], "c - a": [0.01, 1e-3]}
+    fig = figures.overlay_figure(series, labels=("u [V]", "q [rad]"), title="t",
+                                 tolerances=tols)
+    fig.savefig(tmp_path / "d.png", format="png", dpi=50)
+    u_axis, q_axis = fig.axes[:2]
+    assert u_axis.get_ylim() == pytest.approx((1e-3, 0.1))  # a decade either side of 0.01
+    lo, hi = q_axis.get_ylim()
+    assert lo <= 1e-4 and hi >= 2e-3  # the data panel keeps its automatic limits

@@ -263,21 +263,30 @@ def overlay_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, label
     """
     fig = Figure(figsize=(11, 2.0 * len(labels) + 1), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(labels), 1, sharex=True))
+    shown: list[list[float]] = [[] for _ in labels]  # positive values of each log panel
     for k, (run, (t, Y)) in enumerate(series.items()):
         for i, ax in enumerate(axes):
             y = Y[:, i]
             if tolerances is not None:
                 y = np.abs(y)
                 y = np.where(y > 0, y, np.nan)  # exact agreement has no place on a log axis
+                if np.isfinite(y).any():
+                    shown[i] += [float(np.nanmin(y)), float(np.nanmax(y))]
             ls = "-" if tolerances is not None else ("-", "--", ":", "-.")[k % 4]
             ax.plot(t, y, lw=0.9, ls=ls, color=f"C{k}", label=run)
             tol = None if tolerances is None else tolerances.get(run, [None] * len(labels))[i]
             if tol is not None:
                 ax.axhline(tol, color=f"C{k}", ls=":", lw=1.2,
                            label=f"tolerance {run}" if i == 0 else None)
-    for ax, label in zip(axes, labels, strict=True):
+                if tol > 0:
+                    shown[i].append(float(tol))
+    for ax, label, values in zip(axes, labels, shown, strict=True):
         ax.set_ylabel(f"|Δ{label}|" if tolerances is not None else label)
         if tolerances is not None:
+            if values and min(values) == max(values):
+                # one value only (the runs agree exactly and the tolerances are equal): a
+                # decade either side, set before the log scale autoscales to singular limits
+                ax.set_ylim(values[0] / 10.0, values[0] * 10.0)
             ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
     axes[0].legend(**_OUTSIDE)
