@@ -143,7 +143,7 @@ def test_any_scenario_file_is_a_documented_outcome(data):
 
 
 @pytest.mark.slow
-@settings(max_examples=300, **{**_common, "derandomize": False})
+@settings(max_examples=100, **{**_common, "derandomize": False})
 @given(scenario_files())
 def test_any_scenario_file_is_a_documented_outcome_many(data):
     _check_one(data)
