@@ -60,6 +60,7 @@ nav:
       - Log format: log-format.md
       - Experiment: experiment.md
       - Replay: replay.md
+      - Performance: performance.md
   - Python API:
       - Overview: api/index.md
       - Configuration: api/config.md

@@ -25,7 +25,7 @@ no payload, no sensors, one n_steps and N divisible by NB (:func:`uniform` check
 
 Reads internal offsets of :mod:`twin.sim.kernels` (an experiment, not an API).
 
-    python scripts/bench_soa_kernel.py [--n 1000] [--duration 0.2] [--block 40] [--repeats 7]
+    python scripts/bench_soa_kernel.py [--n 1000] [--duration 0.2] [--block 200] [--repeats 7]
 """
 
 from __future__ import annotations
@@ -448,7 +448,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=0.2)
-    ap.add_argument("--block", type=int, default=40)
+    ap.add_argument("--block", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=7)
     a = ap.parse_args()
     base = load_scenario("paper-ah")
