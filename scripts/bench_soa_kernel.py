@@ -1,6 +1,6 @@
 """Experiment: a structure-of-arrays (SoA) reference batch kernel, against today's kernel.
 
-Issue 18, item 4 (docs/performance.md reports what this measured). Today's kernel
+docs/performance.md reports what this measured. Today's kernel
 (:func:`twin.sim.kernels.reference_kernel`) runs one scenario at a time, all of its steps, with
 its state in one run buffer. This experiment keeps the *same buffer words* but transposes them:
 a block of NB scenarios is an (S, NB) array whose row w holds word w of every scenario, and
