@@ -31,7 +31,7 @@ from scipy.linalg import solve_continuous_are
 from scipy.signal import place_poles
 
 from twin.config import load_scenario, paper_exogenous
-from twin.control.controller import DobcController, dobc_coefficients
+from twin.control.controller import scenario_dobc
 from twin.control.gains import Gains, load_gains
 from twin.plant.engines import make_engine
 from twin.plant.model import extended_system, make_plant
@@ -80,8 +80,7 @@ def main() -> None:
     engine = make_engine("mujoco", plant, dt, integrator=args.integrator)
     m, d = engine.model, engine.data
     volts = np.sin(np.linspace(0.0, 20.0, n)).tolist()
-    co = dobc_coefficients(plant, gains, base.controller.observer, base.reference, 1e-4)
-    ctl = DobcController(co, gains.design_model.order)
+    ctl = scenario_dobc(base, gains, plant)  # the shipped default's DOBC (its reference)
     x_probe = list(base.simulation.x0)
 
     def bare(k):

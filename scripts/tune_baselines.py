@@ -40,9 +40,8 @@ from twin.control.baselines import (
     fair_tuning,
     lqr_gains,
 )
-from twin.control.controller import DobcController, dobc_coefficients
+from twin.control.controller import scenario_dobc
 from twin.control.integrity import load_checked_gains
-from twin.control.reference import scenario_reference
 from twin.errors import SimulationError
 from twin.io.files import write_json
 from twin.plant.model import make_plant
@@ -64,13 +63,8 @@ def controller(name: str, knob: float, scenario, gains):
         return PidController.tuned(scenario, knob)
     if name == "adrc":
         return AdrcController.tuned(scenario, knob, 4.0 * knob)
-    c = scenario.controller
     g = lqr_gains(scenario.plant, gains.design_model, R=knob)
-    co = dobc_coefficients(make_plant(scenario.plant), g, c.observer, scenario.reference,
-                           scenario.simulation.control_period, anti_windup=c.anti_windup,
-                           tracking_time=c.tracking_time)
-    return DobcController(co, g.design_model.order, name="lqr",
-                          reference_samples=scenario_reference(scenario))
+    return scenario_dobc(scenario, g, make_plant(scenario.plant), name="lqr")
 
 
 def objective(name: str, knob: float, scenario, gains) -> float:

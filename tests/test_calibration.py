@@ -312,9 +312,13 @@ def test_cli_calibrate_writes_the_promised_files(tmp_path, truth, capsys):
     gains = tmp_path / "gains.json"
     assert main(["synthesize", "--config", str(out / "plant.toml"), "--no-analysis",
                  "--out", str(gains), "--quiet"]) == 0
+    # --reference ramp, explicitly: this fitted plant's motor is ~20 % weaker than nominal
+    # against the same gravity and the default's planned move does not solve on it (the
+    # planner's first solve fails numerically at horizon_factor 1.2; its gravity SCP does not
+    # converge at 1.3-1.5); the chain calibrate -> synthesize -> simulate is what is tested
     assert main(["simulate", "--config", str(out / "plant.toml"), "--gains", str(gains),
-                 "--duration", "0.2", "--out", str(tmp_path / "sim"), "--no-plots",
-                 "--quiet"]) == 0
+                 "--reference", "ramp", "--duration", "0.2", "--out", str(tmp_path / "sim"),
+                 "--no-plots", "--quiet"]) == 0
     summary = json.loads((tmp_path / "sim" / "summary.json").read_text())
     assert summary["plant"] == "consistent"
     assert not summary["diverged"]

@@ -90,7 +90,9 @@ def test_closed_loop_matches_the_python_loop_in_the_small_signal_regime(case):
     s, g = case
     s = dataclasses.replace(
         _no_gravity(s), disturbance=default_disturbance("none"),
-        reference=dataclasses.replace(s.reference, y_d=0.02, ramp_rate=0.0),
+        # a step r, explicitly: the system's input is r of (10); the planned default's state
+        # reference and feedforward are not inputs of it (twin.linear.closed_loop)
+        reference=dataclasses.replace(s.reference, kind="step", y_d=0.02),
         simulation=dataclasses.replace(s.simulation, duration=2.0, x0=(0.0,) * 5,
                                        record_period=1e-4))
     traj = simulate(s, gains=g, fast=False)

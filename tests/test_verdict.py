@@ -79,7 +79,10 @@ def test_a_diverged_run_fails(base_traj):
 @pytest.mark.parametrize("flags", [["--plant", "table1"], ["--plant", "paper", "--gains",
                                                              "paper"]])
 def test_runs_that_break_the_papers_limits_fail_and_check_exits_5(tmp_path, capsys, flags):
-    assert main(["simulate", *flags, "--no-plots", "--check", "--out", str(tmp_path)]) == 5
+    # --reference ramp, explicitly: the printed plants cannot hold the link at y_d with 1 V,
+    # so the default's planned move is refused (exit 2, test_reference); the ramp runs them
+    assert main(["simulate", *flags, "--reference", "ramp", "--no-plots", "--check",
+                 "--out", str(tmp_path)]) == 5
     printed = capsys.readouterr().out
     assert "verdict: FAIL" in printed
     assert "rad/s > x_2d = 30 rad/s" in printed

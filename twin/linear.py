@@ -214,6 +214,12 @@ def closed_loop(scenario: Scenario, gains: Gains, *, angle: float = 0.0):
         States q, q_dot, q_m, q_m_dot, i_q, int_e, eps_hat1..n (ε̂, the observer state);
         inputs r (reference) [rad] and sigma2 (the matched disturbance, v = u + σ2) [V];
         outputs q [rad], q_dot [rad/s], u [V], sigma_hat (σ̂2 = M2 ε̂) [V].
+
+    The input r enters as the step or ramp of (10) does (χ̄_ref = [r, 0, r, 0, 0, 0] in error
+    coordinates). A planned reference (``reference.kind = "planned"``, the shipped default)
+    also feeds its planned state and voltage forward; those are not inputs here. The loop's
+    poles and margins do not depend on the reference kind; its response to r is that of a
+    step or ramp.
     """
     control = _control()
     m = _loop_matrices(scenario, gains, _check_angle(angle))

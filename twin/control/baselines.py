@@ -35,8 +35,8 @@ import math
 import numpy as np
 import scipy.linalg as sl
 
-from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
-from twin.control.controller import Controller, DobcController, dobc_coefficients
+from twin.config import ExogenousParams, PlantParams, Scenario
+from twin.control.controller import Controller, scenario_dobc
 from twin.control.gains import Gains
 from twin.control.reference import (
     REF_FF,
@@ -326,17 +326,11 @@ def make_controller(name: str, scenario: Scenario, gains: Gains, *,
         raise ConfigError(f"tuning must be fair or rule; got {tuning!r}")
     knobs = fair_tuning() if tuning == "fair" else {}
     plant = make_plant(scenario.plant)
-    sim = scenario.simulation
-    observer: ObserverParams = scenario.controller.observer
     if name in ("dobc", "k-only", "lqr"):
         g = {"dobc": lambda: gains, "k-only": lambda: without_observer(gains),
              "lqr": lambda: lqr_gains(scenario.plant, gains.design_model,
                                       R=knobs.get("lqr", {}).get("R", LQR_R))}[name]()
-        c = scenario.controller
-        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period,
-                               anti_windup=c.anti_windup, tracking_time=c.tracking_time)
-        return DobcController(co, g.design_model.order, name=name,
-                              reference_samples=scenario_reference(scenario, plant))
+        return scenario_dobc(scenario, g, plant, name=name)
     if name == "pid":
         return PidController.tuned(scenario, knobs.get("pid", {}).get("crossover",
                                                                       PID_CROSSOVER))

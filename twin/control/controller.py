@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from twin.config import ObserverParams, ReferenceParams
+from twin.config import ObserverParams, ReferenceParams, Scenario
 from twin.control.gains import Gains
 from twin.control.observer import build_observer_step
 from twin.control.reference import (
@@ -40,6 +40,7 @@ from twin.control.reference import (
     SampledReference,
     ramp_reference,
     reference_value,
+    scenario_reference,
 )
 from twin.errors import ConfigError
 from twin.plant.disturbance import ACTIVATION_CODES
@@ -440,3 +441,23 @@ class DobcController(Controller):
     def reference(self) -> float:
         """Reference r at the last sample. [rad]"""
         return self.mem[MEM_R]
+
+
+def scenario_dobc(scenario: Scenario, gains: Gains, plant: Plant, *,
+                  name: str | None = None) -> DobcController:
+    """The DOBC (10) of ``scenario`` as ``twin simulate`` runs it.
+
+    Its observer, ``controller.anti_windup`` and ``tracking_time``, and the scenario's
+    reference (any ``reference.kind``) sampled before the run from ``simulation.x0``, a
+    planned one designed on ``plant`` (the controller's nominal model). Every consumer that
+    runs the scenario's DOBC outside :func:`twin.sim.simulate.simulate` (the gym env, the FMU,
+    the baselines) builds it here, so that none falls back to the ramp of
+    :class:`DobcController` without ``reference_samples``.
+    """
+    c = scenario.controller
+    co = dobc_coefficients(plant, gains, c.observer, scenario.reference,
+                           scenario.simulation.control_period, anti_windup=c.anti_windup,
+                           tracking_time=c.tracking_time)
+    return DobcController(co, gains.design_model.order,
+                          name=f"dobc:{gains.name}" if name is None else name,
+                          reference_samples=scenario_reference(scenario, plant))

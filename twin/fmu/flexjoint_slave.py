@@ -171,7 +171,7 @@ class TwinFlexJoint(Fmi2Slave):
             self._stop_time = max(float(stop_time), self._scenario.simulation.dt)
 
     def exit_initialization_mode(self):
-        from twin.control.controller import DobcController, dobc_coefficients
+        from twin.control.controller import scenario_dobc
         from twin.plant.engines import make_engine
         from twin.plant.model import make_plant
         from twin.plant.sensors import (
@@ -193,9 +193,9 @@ class TwinFlexJoint(Fmi2Slave):
         self._engine.reset(sim.x0)
         self._limit = true_plant.voltage_limit
         design = make_plant(dataclasses.replace(s.plant, gravity=bool(self.gravity_enabled)))
-        co = dobc_coefficients(design, self._gains, s.controller.observer, s.reference,
-                               sim.control_period)
-        self._dobc = DobcController(co, self._gains.design_model.order)
+        # the scenario's reference (re-planned for a changed y_d or gravity), observer and
+        # anti-windup, as twin simulate runs them
+        self._dobc = scenario_dobc(s, self._gains, design)
         sig = realize_disturbance(s).sigma
         self._sig = sig.tolist() if self.disturbance_enabled else [0.0] * len(sig)
         self._sensor = None

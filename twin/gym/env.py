@@ -55,7 +55,7 @@ import numpy as np
 from gymnasium import spaces
 
 from twin.config import PAPER_PRESETS, Scenario, default_disturbance, load_scenario
-from twin.control.controller import DobcController, dobc_coefficients
+from twin.control.controller import DobcController, scenario_dobc
 from twin.control.gains import Gains
 from twin.control.integrity import load_checked_gains
 from twin.errors import ConfigError, ParameterError
@@ -66,7 +66,7 @@ from twin.plant.engines.reference import (
 )
 from twin.plant.model import make_plant
 from twin.plant.sensors import SensorModel, SensorParams, draw_current_noise, noise_generator
-from twin.sim.trajectory import realize_disturbance, realize_reference
+from twin.sim.trajectory import realize_disturbance
 from twin.studies.campaign.expansion import error_sets, perturbed_plant
 from twin.studies.campaign.spec import ParameterErrors
 
@@ -288,15 +288,9 @@ class FlexJointEnv(gym.Env):
         self._co = _array_coefficients(co) if self._compiled else co
 
     def _new_dobc(self) -> DobcController:
-        s = self.scenario
-        design = make_plant(s.plant)  # the controller's model is the nominal plant
-        co = dobc_coefficients(design, self.gains, s.controller.observer, s.reference,
-                               s.simulation.control_period,
-                               anti_windup=s.controller.anti_windup,
-                               tracking_time=s.controller.tracking_time)
-        # the reference sampled before the run, as twin simulate does (from the true x0)
-        return DobcController(co, self.gains.design_model.order, name=f"dobc:{self.gains.name}",
-                              reference_samples=realize_reference(s, design))
+        # the controller's model is the nominal plant; the scenario's reference and
+        # anti-windup as twin simulate runs them (reference sampled from the true x0)
+        return scenario_dobc(self.scenario, self.gains, make_plant(self.scenario.plant))
 
     def dobc_policy(self):
         """A fresh DOBC as a policy ``policy(observation) -> action`` for the voltage mode.

@@ -126,11 +126,15 @@ def experiment_scenario(truth: Scenario, ex: Excitation, *, duration: float) -> 
 
     The run starts at rest hanging down (x0 = 0), records every control period (the log
     holds every value v took), and has no ``[disturbance]`` (the excitation replaces it).
+    The reference is the sweep's ramp (``reference.kind = "ramp"``) for any ``truth``.
     """
     sim = dataclasses.replace(truth.simulation, engine="mujoco", duration=duration,
                               record_period=truth.simulation.control_period,
                               x0=(0.0, 0.0, 0.0, 0.0, 0.0))
-    reference = dataclasses.replace(truth.reference, y_d=ex.sweep_end, ramp_rate=ex.sweep_rate)
+    # the ramp, explicitly, whatever truth's reference.kind (the shipped scenarios plan their
+    # move): the sweep must pass slowly through every angle for identification
+    reference = dataclasses.replace(truth.reference, kind="ramp", y_d=ex.sweep_end,
+                                    ramp_rate=ex.sweep_rate)
     sensors = dataclasses.replace(truth.sensors, enabled=True)
     return dataclasses.replace(truth, disturbance=NoDisturbanceParams(), reference=reference,
                                simulation=sim, sensors=sensors)
