@@ -91,8 +91,9 @@ class ControllerParams:
                     "skips an increment of its integral that would push a saturated command "
                     "(u + σ̂2 beyond the voltage limit) further; back-calculation: it bleeds "
                     "the saturation excess back into its integral with time constant "
-                    "tracking_time (departures, errata E25). The observer keeps the pure ∫e.",
-        toml="optional")] = "none"
+                    "tracking_time (departures, errata E25). The observer keeps the pure ∫e. "
+                    "Default conditional (the shipped scenarios'); none is the printed law.",
+        toml="optional")] = "conditional"
     tracking_time: Annotated[float, positive(
         "s", "back-calculation: tracking time constant T_t of the anti-windup.",
         toml="optional")] = 0.05
@@ -121,8 +122,9 @@ class ReferenceParams:
                     "(departure, errata E24; docs/planning.md); sine: the ramp to y_d + offset "
                     "plus amplitude·sin(2π f t); trajectory: r (and ṙ, r̈) from the CSV at "
                     "path; multi_step: the ramp to y_d, then set_points[i] from step_times[i] "
-                    "on (docs/references.md).",
-        toml="optional")] = "ramp"
+                    "on (docs/references.md). Default planned (the shipped scenarios'); "
+                    "step is the printed case.",
+        toml="optional")] = "planned"
     voltage_margin: Annotated[float, spec(
         description="planned: fraction of the voltage limit the planned move may use (the "
                     "rest is the feedback's authority).", gt=0.0, le=1.0,
