@@ -37,15 +37,3 @@ def console_script(name: str) -> str | None:
         return str(here)
     return shutil.which(name)
 
-
-def planned_scenario(name: str):
-    """A shipped scenario with the controller-limits design: the planned reference and
-    conditional anti-windup (docs/planning.md; the shipped defaults stay the ramp)."""
-    import dataclasses
-
-    from twin.config import load_scenario
-
-    s = load_scenario(name)
-    return dataclasses.replace(
-        s, reference=dataclasses.replace(s.reference, kind="planned"),
-        controller=dataclasses.replace(s.controller, anti_windup="conditional"))

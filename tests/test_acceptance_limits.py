@@ -1,5 +1,7 @@
 """Acceptance: the shipped scenarios respect the plant's limits (planned reference, E24).
 
+The shipped defaults themselves (``load_scenario("paper-ah")`` etc.: reference.kind =
+planned, controller.anti_windup = conditional), nothing selected by the test.
 On the consistent plant with gravity, each default scenario (AH, ITW, WN) must, on both
 engines: settle within 1.25x the minimum-time bound (settling_ratio <= 1.25), overshoot y_d
 by at most 0.25 rad, stay within 0.5 rad of its reference after the first 2 s, keep
@@ -14,7 +16,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import planned_scenario
 
 from twin.config import load_scenario
 from twin.sim.metrics import summarize
@@ -28,7 +29,7 @@ TAIL_BAND = 0.01  # fraction of y_d
 
 
 def _run(case: str, engine: str):
-    s = planned_scenario(f"paper-{case}")
+    s = load_scenario(f"paper-{case}")
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, engine=engine))
     return s, simulate(s)
 
@@ -39,7 +40,8 @@ def _run(case: str, engine: str):
 def test_default_scenario_respects_its_limits(case, engine):
     pytest.importorskip("numba", reason="60 s runs need the compiled path (twin[fast])")
     s, traj = _run(case, engine)
-    assert s.reference.kind == "planned"
+    assert s.reference.kind == "planned"  # the shipped default, not selected here
+    assert s.controller.anti_windup == "conditional"
     assert s.plant.gravity
     m = summarize(traj)
     assert m["min_time_bound"] is not None
@@ -66,7 +68,7 @@ def test_the_ramp_of_before_misses_the_targets_the_plan_meets():
 
 def test_planned_runs_identically_on_both_loops():
     pytest.importorskip("numba", reason="the compiled path needs numba (twin[fast])")
-    s = planned_scenario("paper-wn")
+    s = load_scenario("paper-wn")
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=1.0))
     py = simulate(s, fast=False)
     fa = simulate(s, fast=True)

@@ -96,7 +96,7 @@ def test_shipped_unmatched_campaign_covers_every_controller_and_channel():
 
 def test_references_axis_repeats_every_run_per_reference(tmp_path):
     spec = load_campaign(_write(tmp_path, '[disturbances.none]\nkind = "none"\n'
-                                          '[references.slow]\nramp_rate = 0.5\n'
+                                          '[references.slow]\nkind = "ramp"\nramp_rate = 0.5\n'
                                           '[references.step]\nkind = "step"\n'))
     runs = expand(spec)
     assert [(r.reference, r.reference_kind) for r in runs] == [("slow", "ramp"),

@@ -47,8 +47,10 @@ def test_simulate_with_mujoco_engines_writes_the_reference_files(tmp_path, gains
 
 
 def test_mujoco_engine_refuses_the_paper_plant_with_one_line(capsys):
+    # --reference step: the printed case (the default's planned move is refused on the paper
+    # plant before the engine is built: it cannot hold the link at y_d with 1 V)
     assert main(["simulate", "--engine", "mujoco", "--plant", "paper", "--duration", "0.01",
-                 "--gains", "paper", "--no-plots"]) == 2
+                 "--gains", "paper", "--reference", "step", "--no-plots"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "physical plant" in err[0]

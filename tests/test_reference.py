@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import lqr_observer_gains, planned_scenario, with_sim
+from helpers import lqr_observer_gains, with_sim
 
 from twin.config import ReferenceParams, load_scenario
 from twin.control.controller import DobcController, dobc_coefficients
@@ -131,8 +131,8 @@ PLAN_LIMIT_TOL = 1e-7
 
 @pytest.mark.parametrize("case", ["ah", "itw", "wn"])
 def test_shipped_scenarios_track_a_shipped_plan_inside_its_limits(case):
-    s = planned_scenario(f"paper-{case}")
-    assert s.reference.kind == "planned"
+    s = load_scenario(f"paper-{case}")
+    assert s.reference.kind == "planned"  # the shipped default
     ref = realize_reference(s)
     assert ref.kind == "planned"
     assert ref.info["source"] == "shipped"  # no solve: scripts/ship_plans.py wrote it
@@ -153,7 +153,7 @@ def test_shipped_scenarios_track_a_shipped_plan_inside_its_limits(case):
 def test_a_planned_reference_on_a_plant_that_cannot_hold_the_link_is_one_clear_error():
     from twin.config import PlantParams
 
-    s = planned_scenario("paper-ah")
+    s = load_scenario("paper-ah")
     s = dataclasses.replace(s, plant=PlantParams.for_variant("paper"))
     with pytest.raises(ConfigError, match=r"holds the link .* \(reference\.kind = .planned.;"):
         realize_reference(s)

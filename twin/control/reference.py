@@ -268,7 +268,7 @@ def _shipped_plans() -> list[dict]:
 
 
 def _from_record(plant: Plant, rec: dict, period: float, source: str) -> SampledReference:
-    from twin.control.planning import sample_knots
+    from twin.control.planning.sampling import sample_knots
 
     info = dict(rec["info"])
     states, volts, r_ddot, _ = sample_knots(

@@ -263,21 +263,28 @@ def overlay_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], *, label
     """
     fig = Figure(figsize=(11, 2.0 * len(labels) + 1), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(labels), 1, sharex=True))
+    shown = [False] * len(labels)  # a panel with some data a log axis can place
     for k, (run, (t, Y)) in enumerate(series.items()):
         for i, ax in enumerate(axes):
             y = Y[:, i]
             if tolerances is not None:
                 y = np.abs(y)
                 y = np.where(y > 0, y, np.nan)  # exact agreement has no place on a log axis
+                shown[i] = shown[i] or bool(np.isfinite(y).any())
             ls = "-" if tolerances is not None else ("-", "--", ":", "-.")[k % 4]
             ax.plot(t, y, lw=0.9, ls=ls, color=f"C{k}", label=run)
             tol = None if tolerances is None else tolerances.get(run, [None] * len(labels))[i]
             if tol is not None:
                 ax.axhline(tol, color=f"C{k}", ls=":", lw=1.2,
                            label=f"tolerance {run}" if i == 0 else None)
-    for ax, label in zip(axes, labels, strict=True):
+    for i, (ax, label) in enumerate(zip(axes, labels, strict=True)):
         ax.set_ylabel(f"|Δ{label}|" if tolerances is not None else label)
         if tolerances is not None:
+            tols = [v[i] for v in tolerances.values() if v[i] is not None and v[i] > 0]
+            if not shown[i] and tols:
+                # every difference exactly 0 (e.g. both runs saturated throughout): only the
+                # tolerance lines, which alone give matplotlib a singular range
+                ax.set_ylim(min(tols) * 1e-3, max(tols) * 10.0)
             ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
     axes[0].legend(**_OUTSIDE)

@@ -14,7 +14,8 @@ Cases (all from the scenario's x0, on its physics and record grids):
     v = 0, then u_max from t = T/20 on.
 ``closed``
     The scenario's closed loop (disturbance, DOBC, saturation) via
-    :func:`twin.sim.simulate.simulate`, tracking y_d = q(0) + :data:`CLOSED_TARGET_OFFSET`
+    :func:`twin.sim.simulate.simulate`, tracking the ramp (``reference.kind = "ramp"`` for
+    any scenario: a planned move would not saturate) to y_d = q(0) + :data:`CLOSED_TARGET_OFFSET`
     instead of the scenario's y_d: with 25 rad the ramp lasts 23 s and a 10 s run never
     leaves saturation (the feedback would not be exercised); with q(0) + 2 rad the ramp ends
     at 2 s and the run leaves saturation (paper-ah: saturated 54 % of 10 s, linear from
@@ -340,13 +341,19 @@ def _first_order(at_h: float, at_half: dict[str, float], channel: str = "u") -> 
 
 def _closed_scenario(scenario: Scenario, case: str, duration: float) -> Scenario:
     sim = dataclasses.replace(scenario.simulation, duration=duration)
+    # The ramp, explicitly, whatever the scenario's reference.kind (the shipped default plans
+    # its move): the closed case must start saturated and then leave saturation to test the
+    # engines under both, which a planned move inside margined limits avoids by design; the
+    # engines are compared, not the reference. The controller (gains, observer, anti-windup)
+    # stays the scenario's.
+    ramp = dataclasses.replace(scenario.reference, kind="ramp")
     if case == "closed":
-        target = dataclasses.replace(scenario.reference,
-                                     y_d=scenario.simulation.x0[0] + CLOSED_TARGET_OFFSET)
+        target = dataclasses.replace(ramp, y_d=scenario.simulation.x0[0] + CLOSED_TARGET_OFFSET)
         return dataclasses.replace(scenario, reference=target, simulation=sim)
     y = scenario.reference.y_d + REGULATION_OFFSET
     sim = dataclasses.replace(sim, x0=(y, 0.0, y, 0.0, 0.0))
-    return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), simulation=sim)
+    return dataclasses.replace(scenario, disturbance=NoDisturbanceParams(), reference=ramp,
+                               simulation=sim)
 
 
 def crosscheck(scenario: Scenario, gains: Gains, *, open_duration: float = 2.0,

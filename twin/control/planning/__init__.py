@@ -2,7 +2,9 @@
 
 Modules: :mod:`.problem` (the convex move problem, horizon search, SCP; the only importer of
 cvxpy), :mod:`.bound` (:func:`min_time`), :mod:`.reference` (:func:`plan_reference`,
-:func:`check_reference`). Layer 3 (control): imports :mod:`twin.plant` and :mod:`twin.errors`.
+:func:`check_reference`), :mod:`.sampling` (a plan's knots on the control grid, numpy
+only). Names load on first access, so :mod:`.sampling` alone does not import cvxpy. Layer 3
+(control): imports :mod:`twin.plant` and :mod:`twin.errors`.
 
 Source: Zhou, Lin, Yi, "Anti-Disturbance Tracking Control for a Class of PMSM Driven-Based
 Flexible Manipulator Systems With Input Saturation and Angular Velocity Constraint", IEEE
@@ -39,20 +41,28 @@ so every variable is O(1). Only the status ``optimal`` is accepted; ``infeasible
 the bisection; any other status raises :class:`twin.errors.PlanningError`.
 """
 
-from twin.control.planning.bound import MinTimeResult, min_time
-from twin.control.planning.problem import (
-    SCP_TOLERANCE,
-    MoveSolution,
-    min_time_discrete,
-    rest_state,
-)
-from twin.control.planning.reference import (
-    PlannedReference,
-    ReferenceCheck,
-    check_reference,
-    plan_reference,
-    sample_knots,
-)
+import importlib
+
+#: Public names -> the submodule that defines them. Loaded on first access (PEP 562), so that
+#: ``twin.control.planning.sampling`` (a shipped plan resampled when a run starts) does not
+#: import cvxpy through this package.
+_EXPORTS = {
+    "MinTimeResult": "bound", "min_time": "bound",
+    "SCP_TOLERANCE": "problem", "MoveSolution": "problem", "min_time_discrete": "problem",
+    "rest_state": "problem",
+    "PlannedReference": "reference", "ReferenceCheck": "reference",
+    "check_reference": "reference", "plan_reference": "reference",
+    "sample_knots": "sampling",
+}
+
+
+def __getattr__(name: str):
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
 
 __all__ = [
     "SCP_TOLERANCE",

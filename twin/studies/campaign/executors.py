@@ -117,6 +117,10 @@ def _blank_row(run: RunSpec) -> dict[str, Any]:
     return row
 
 
+#: Reference kinds that end at rest at y_d: a run's success is its tail error to y_d.
+TO_TARGET_KINDS = ("step", "ramp", "planned")
+
+
 def _fill_row(row: dict[str, Any], run: RunSpec, result) -> None:
     """The outcome columns of ``row`` from a Trajectory or the TwinError of the run."""
     if isinstance(result, SimulationError):
@@ -133,9 +137,10 @@ def _fill_row(row: dict[str, Any], run: RunSpec, result) -> None:
     row["x2_ratio"] = m["max_abs_x2"] / x2d
     row["simulated_s"] = result.duration
     band = run.success_band * abs(run.design.reference.y_d)
-    # a moving reference (sine, trajectory, steps) is judged by the error to r; a step or
-    # a ramp (at y_d over the tail) by the error to y_d, as before
-    tail = m["tail_max_abs_error"] if run.reference_kind in ("step", "ramp") else \
+    # a moving reference (sine, trajectory, steps) is judged by the error to r; a move to
+    # y_d (step, ramp, planned: r = y_d over the tail of a run that lasts past the move) by
+    # the error to y_d, so that a run cut before its move ends is no success
+    tail = m["tail_max_abs_error"] if run.reference_kind in TO_TARGET_KINDS else \
         m["tail_max_abs_tracking_error"]
     row["success"] = bool(tail <= band and m["max_abs_x2"] <= x2d)
 
