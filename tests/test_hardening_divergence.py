@@ -30,9 +30,13 @@ pytestmark = pytest.mark.mujoco
 #: path repeats the Python arithmetic; differences are rounding only).
 ORACLE_RTOL = 1e-12
 
+# the ramp, explicitly: no move can be planned under a 1e200 V limit (the problem's scales
+# are meaningless); the test is about the two paths, not the reference
 TOML = """extends = "paper-ah"
 [plant]
 voltage_limit = 1e200
+[reference]
+kind = "ramp"
 [simulation]
 engine = "mujoco"
 duration = 0.2
