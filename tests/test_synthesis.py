@@ -476,8 +476,19 @@ def test_shipped_gains_meet_the_acceptance_on_the_mujoco_twin(case):
 
 @pytest.mark.parametrize("case", ["ah", "wn"])
 def test_the_saturation_aware_observer_is_needed(case):
-    """Why it is the default: with the printed observer input w = u the estimate winds up."""
+    """Why it is the default: with the printed observer input w = u the estimate winds up
+    under saturation.
+
+    The ramp without anti-windup, explicitly (the regime errata E14 was measured in): it keeps
+    the loop saturated for most of the move. The shipped planned move with conditional
+    anti-windup leaves the loop saturated only 2-3 % of the time, and there the printed input
+    survives on the nominal plant (measured tail σ̂ RMS error 9e-7 V on AH, 1.2e-5 V on WN, as
+    with the saturation-aware input); the ramp with conditional anti-windup still fails on AH
+    (3.6e3 V) and on WN (2.3e-3 V, over the 1e-3 V criterion).
+    """
     s = _shipped_scenario(case)
+    s = dataclasses.replace(s, reference=dataclasses.replace(s.reference, kind="ramp"),
+                            controller=dataclasses.replace(s.controller, anti_windup="none"))
     printed = dataclasses.replace(s, controller=dataclasses.replace(
         s.controller, observer=dataclasses.replace(s.controller.observer, variant="printed")))
     m = summarize(simulate(printed))
