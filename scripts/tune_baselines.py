@@ -8,20 +8,27 @@ Every baseline of :mod:`twin.control.baselines` gets its one design knob tuned t
 - ``lqr``: the input weight R of the LQR on (7) (Q as documented);
 - ``k-only`` has no knob: it is the DOBC's synthesized K without the observer.
 
-Objective: the IAE of y - r of the nominal ``paper-ah`` run (consistent plant with gravity,
-the planned reference with its feedforward, the AH disturbance, the scenario's anti-windup,
-60 s), subject to max |x2| <= x_2d (a violating or diverging run scores +inf). Search: a
-golden-section search on log(knob) over the bracket below, ``--evaluations`` runs per
-baseline. The result is shipped as ``twin/control/data/baseline-tuning.json`` and
+Objective (robust): the worst IAE of y - r over the 13 plants of the sensitivity campaign
+(the nominal plant and each of K, F, J, R_s, L_s, psi alone at -20 % and +20 %), every
+controller designed for the nominal plant, on the default ``paper-ah`` run (consistent
+plant with gravity, the planned reference with its feedforward, the AH disturbance, the
+scenario's conditional anti-windup, 60 s); a run with max |x2| > x_2d on any of the plants,
+or one that diverges, scores +inf. The nominal IAE alone (the objective of before) rewarded
+ever more gain and put every optimum on the edge of its bracket. Search: a golden-section
+search on log(knob) over the bracket below, ``--evaluations`` objective values per baseline
+(13 runs each; PID and ADRC on their compiled loop, :mod:`twin.sim.baseline_kernels`). The
+result is shipped as ``twin/control/data/baseline-tuning.json`` and
 :func:`twin.control.baselines.make_controller` uses it by default.
 
-Run: ``python scripts/tune_baselines.py [--baselines pid adrc lqr] [--evaluations 12]``.
+Run: ``python scripts/tune_baselines.py [--baselines pid adrc lqr] [--evaluations 12]``
+(about 8 minutes on 2 loaded cores).
 Uses only the public API.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -42,18 +49,25 @@ from twin.control.baselines import (
 )
 from twin.control.controller import scenario_dobc
 from twin.control.integrity import load_checked_gains
-from twin.errors import SimulationError
+from twin.errors import ParameterError, SimulationError
 from twin.io.files import write_json
 from twin.plant.model import make_plant
+from twin.sim.baseline_kernels import simulate_baselines, supported
 from twin.sim.metrics import summarize
 from twin.sim.simulate import simulate
+from twin.sim.trajectory import realize_disturbance
+from twin.studies.campaign.expansion import error_sets, perturbed_plant
+from twin.studies.campaign.spec import ParameterErrors
 
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / "data" / TUNING_FILE
-#: Search brackets of log10(knob): crossovers and bandwidths 0.2-6 rad/s (below the link
-#: anti-resonance sqrt(K/F) = 7.1 rad/s), R over six decades (the rule of thumb was 1e3).
-BRACKETS = {"pid": (math.log10(0.2), math.log10(6.0)),
-            "adrc": (math.log10(0.2), math.log10(6.0)),
-            "lqr": (-3.0, 3.0)}
+#: Search brackets of log10(knob): crossovers and bandwidths 0.2-20 rad/s (widened from 6 rad/s,
+#: the link anti-resonance sqrt(K/F) = 7.1 rad/s, where the nominal optimum sat on the edge),
+#: R over nine decades (the rule of thumb was 1e3; the nominal optimum sat on 1e-3).
+BRACKETS = {"pid": (math.log10(0.2), math.log10(20.0)),
+            "adrc": (math.log10(0.2), math.log10(20.0)),
+            "lqr": (-6.0, 3.0)}
+#: The plants of the robust objective: the sensitivity campaign's (nominal + one-at-a-time).
+VERTICES = ParameterErrors(levels=(-0.2, 0.2))
 RULE = {"pid": PID_CROSSOVER, "adrc": ADRC_CONTROL_BANDWIDTH, "lqr": LQR_R}
 
 
@@ -67,16 +81,47 @@ def controller(name: str, knob: float, scenario, gains):
     return scenario_dobc(scenario, g, make_plant(scenario.plant), name="lqr")
 
 
-def objective(name: str, knob: float, scenario, gains) -> float:
-    """IAE of y - r [rad·s] over the run; +inf if |x2| > x_2d or the run diverged."""
-    try:
-        traj = simulate(scenario, gains=gains, controller=controller(name, knob, scenario,
-                                                                     gains))
-    except SimulationError:
+def plants(scenario):
+    """(label, scenario) for each plant of :data:`VERTICES` the plant rules accept."""
+    out = []
+    for errors in error_sets(VERTICES, np.random.default_rng(0)):  # no random draws
+        try:
+            plant = perturbed_plant(scenario.plant, errors)
+        except ParameterError:
+            continue  # a rejected plant, as in a campaign
+        out.append((errors.label, dataclasses.replace(scenario, plant=plant)))
+    return out
+
+
+def _score(traj, scenario) -> float:
+    if isinstance(traj, SimulationError):
         return math.inf
     if not summarize(traj)["max_abs_x2"] <= scenario.reference.x2d:
         return math.inf
     return float(np.trapezoid(np.abs(traj.y - traj.reference), traj.t))
+
+
+def objective(name: str, knob: float, scenario, gains, vertices) -> tuple[float, float, str]:
+    """(worst IAE of y - r [rad·s] over ``vertices``, the nominal one, the worst plant).
+
+    The controller is designed for the nominal ``scenario``; +inf if |x2| > x_2d on any
+    plant or a run diverged.
+    """
+    ctl = controller(name, knob, scenario, gains)
+    runs = [v for _, v in vertices]
+    if all(supported(v, ctl) is None for v in runs):
+        trajs = simulate_baselines(runs, [ctl] * len(runs),
+                                   [realize_disturbance(v) for v in runs])
+    else:
+        trajs = []
+        for v in runs:
+            try:
+                trajs.append(simulate(v, gains=gains, controller=ctl))
+            except SimulationError as e:
+                trajs.append(e)
+    scores = [_score(t, v) for t, v in zip(trajs, runs, strict=True)]
+    worst = int(np.argmax(scores))
+    return scores[worst], scores[0], vertices[worst][0]
 
 
 def golden(f, lo: float, hi: float, n: int):
@@ -110,33 +155,44 @@ def main() -> int:
     s = load_scenario("paper-ah")
     gains = load_checked_gains(s.controller.gains, disturbance=s.disturbance.name,
                                plant=s.plant)
+    vertices = plants(s)
+    assert vertices[0][0] == "nominal"
     result = dict(fair_tuning()) if args.out == OUT else {}
     result["procedure"] = ("golden-section search on log10(knob), "
-                           f"{args.evaluations} runs per baseline; objective IAE of y - r "
-                           "over the nominal paper-ah run (planned reference, AH, 60 s) "
-                           "subject to max|x2| <= x_2d")
+                           f"{args.evaluations} objective values per baseline; objective the "
+                           "worst IAE of y - r over the nominal plant and K, F, J, R_s, L_s, psi "
+                           "one at a time at -20 % and +20 % (controllers designed for the "
+                           "nominal plant; default paper-ah run: planned reference, conditional "
+                           "anti-windup, AH, 60 s) subject to max|x2| <= x_2d on every plant")
+    result["plants"] = [label for label, _ in vertices]
     for name in args.baselines:
         start = time.perf_counter()
-        cache: dict[float, float] = {}
+        cache: dict[float, tuple[float, float, str]] = {}
 
         def f(logk, name=name, cache=cache):
             if logk not in cache:
-                cache[logk] = objective(name, 10.0 ** logk, s, gains)
-                print(f"  {name} knob {10.0 ** logk:.4g}: IAE {cache[logk]:.4g}", flush=True)
-            return cache[logk]
+                cache[logk] = objective(name, 10.0 ** logk, s, gains, vertices)
+                worst, nominal, where = cache[logk]
+                print(f"  {name} knob {10.0 ** logk:.4g}: worst IAE {worst:.4g} ({where}), "
+                      f"nominal {nominal:.4g}", flush=True)
+            return cache[logk][0]
 
         lo, hi = BRACKETS[name]
         best, value, _ = golden(f, lo, hi, args.evaluations)
-        rule_value = objective(name, RULE[name], s, gains)
+        rule_value, rule_nominal, _ = objective(name, RULE[name], s, gains, vertices)
         knob = 10.0 ** best
         entry = {"pid": {"crossover": knob}, "adrc": {"control_bandwidth": knob,
                                                        "observer_bandwidth": 4.0 * knob},
                  "lqr": {"R": knob}}[name]
-        entry.update(iae=value, rule_knob=RULE[name], rule_iae=rule_value,
+        edge = min(abs(best - lo), abs(best - hi)) < 0.02 * (hi - lo)
+        entry.update(iae=value, nominal_iae=cache[best][1], worst_plant=cache[best][2],
+                     rule_knob=RULE[name], rule_iae=rule_value, rule_nominal_iae=rule_nominal,
+                     bracket=[10.0 ** lo, 10.0 ** hi], on_bracket_edge=bool(edge),
                      evaluations=len(cache))
         result[name] = entry
-        print(f"{name}: knob {knob:.4g} IAE {value:.4g} (rule {RULE[name]:g}: IAE "
-              f"{rule_value:.4g}), {time.perf_counter() - start:.0f} s", flush=True)
+        print(f"{name}: knob {knob:.4g} worst IAE {value:.4g} (rule {RULE[name]:g}: "
+              f"{rule_value:.4g}){' ON THE BRACKET EDGE' if edge else ''}, "
+              f"{time.perf_counter() - start:.0f} s", flush=True)
     write_json(args.out, result)
     print(f"wrote {args.out}")
     return 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from twin.config import load_scenario
@@ -25,6 +27,27 @@ def test_the_fair_tuning_is_shipped_and_beats_the_rule_of_thumb():
         assert t[name]["iae"] <= t[name]["rule_iae"], name
     assert t["adrc"]["observer_bandwidth"] == pytest.approx(4.0 * t["adrc"]["control_bandwidth"])
     assert "IAE of y - r" in t["procedure"]
+
+
+def test_the_fair_tuning_is_robust_and_inside_its_brackets():
+    """The objective is the worst IAE over the sensitivity campaign's 13 plants, and no
+    optimum sits on the edge of its search bracket (the nominal-only objective of before
+    put all three there)."""
+    t = fair_tuning()
+    assert t["plants"][0] == "nominal"
+    assert len(t["plants"]) == 13  # nominal + 6 parameters x (-20 %, +20 %)
+    knob = {"pid": "crossover", "adrc": "control_bandwidth", "lqr": "R"}
+    for name, key in knob.items():
+        e = t[name]
+        lo, hi = e["bracket"]
+        assert not e["on_bracket_edge"], name
+        # strictly inside: more than 2 % of the log-bracket from either edge (the script's
+        # definition of the edge)
+        span = math.log10(hi) - math.log10(lo)
+        assert math.log10(lo) + 0.02 * span < math.log10(e[key]) < math.log10(hi) - 0.02 * span
+        # the worst plant is never better than the nominal one
+        assert e["iae"] >= e["nominal_iae"], name
+        assert e["worst_plant"] in t["plants"], name
 
 
 def test_make_controller_uses_the_fair_tuning_unless_asked_for_the_rule():
