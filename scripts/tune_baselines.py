@@ -12,16 +12,18 @@ Objective (robust): the worst IAE of y - r over the 13 plants of the sensitivity
 (the nominal plant and each of K, F, J, R_s, L_s, psi alone at -20 % and +20 %), every
 controller designed for the nominal plant, on the default ``paper-ah`` run (consistent
 plant with gravity, the planned reference with its feedforward, the AH disturbance, the
-scenario's conditional anti-windup, 60 s); a run with max |x2| > x_2d on any of the plants,
-or one that diverges, scores +inf. The nominal IAE alone (the objective of before) rewarded
-ever more gain and put every optimum on the edge of its bracket. Search: a golden-section
+scenario's conditional anti-windup, 60 s); a run that is not a campaign success on any of
+the plants (max |x2| > x_2d, tail max |e| > 1 % of y_d, or diverged) ranks behind every
+knob with fewer such plants (lexicographic: failing plants, then the worst IAE). The
+nominal IAE alone (the objective of before) rewarded ever more gain and put every optimum
+on the edge of its bracket. Search: a golden-section
 search on log(knob) over the bracket below, ``--evaluations`` objective values per baseline
 (13 runs each; PID and ADRC on their compiled loop, :mod:`twin.sim.baseline_kernels`). The
 result is shipped as ``twin/control/data/baseline-tuning.json`` and
 :func:`twin.control.baselines.make_controller` uses it by default.
 
 Run: ``python scripts/tune_baselines.py [--baselines pid adrc lqr] [--evaluations 12]``
-(about 8 minutes on 2 loaded cores).
+(about 5 minutes on 2 loaded cores).
 Uses only the public API.
 """
 
@@ -66,6 +68,10 @@ OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / "data" / TUN
 BRACKETS = {"pid": (math.log10(0.2), math.log10(20.0)),
             "adrc": (math.log10(0.2), math.log10(20.0)),
             "lqr": (-6.0, 3.0)}
+#: A run scores only if it is a success of the campaigns (twin.studies.campaign): tail max |e|
+#: <= 1 % of y_d. Above ~3-5 rad/s PID and ADRC fall into a saturated limit cycle that keeps
+#: 0.3-0.4 rad of tail error while the IAE of the move still falls: IAE alone picks it.
+SUCCESS_BAND = 0.01
 #: The plants of the robust objective: the sensitivity campaign's (nominal + one-at-a-time).
 VERTICES = ParameterErrors(levels=(-0.2, 0.2))
 RULE = {"pid": PID_CROSSOVER, "adrc": ADRC_CONTROL_BANDWIDTH, "lqr": LQR_R}
@@ -93,19 +99,25 @@ def plants(scenario):
     return out
 
 
-def _score(traj, scenario) -> float:
+def _score(traj, scenario) -> tuple[bool, float]:
+    """(campaign success, IAE of y - r [rad·s]); IAE +inf if |x2| > x_2d or it diverged."""
     if isinstance(traj, SimulationError):
-        return math.inf
-    if not summarize(traj)["max_abs_x2"] <= scenario.reference.x2d:
-        return math.inf
-    return float(np.trapezoid(np.abs(traj.y - traj.reference), traj.t))
+        return False, math.inf
+    m = summarize(traj)
+    if not m["max_abs_x2"] <= scenario.reference.x2d:
+        return False, math.inf
+    ok = m["tail_max_abs_error"] <= SUCCESS_BAND * abs(scenario.reference.y_d)
+    return bool(ok), float(np.trapezoid(np.abs(traj.y - traj.reference), traj.t))
 
 
-def objective(name: str, knob: float, scenario, gains, vertices) -> tuple[float, float, str]:
-    """(worst IAE of y - r [rad·s] over ``vertices``, the nominal one, the worst plant).
+def objective(name: str, knob: float, scenario, gains, vertices
+              ) -> tuple[tuple[int, float], float, str]:
+    """((plants that fail, worst IAE of y - r [rad·s]), the nominal IAE, the worst plant).
 
-    The controller is designed for the nominal ``scenario``; +inf if |x2| > x_2d on any
-    plant or a run diverged.
+    Minimised lexicographically: first the number of ``vertices`` on which the run is no
+    campaign success, then the worst IAE over all of them (so that the search also moves
+    inside a region where some plant fails). The controller is designed for the nominal
+    ``scenario``.
     """
     ctl = controller(name, knob, scenario, gains)
     runs = [v for _, v in vertices]
@@ -120,8 +132,10 @@ def objective(name: str, knob: float, scenario, gains, vertices) -> tuple[float,
             except SimulationError as e:
                 trajs.append(e)
     scores = [_score(t, v) for t, v in zip(trajs, runs, strict=True)]
-    worst = int(np.argmax(scores))
-    return scores[worst], scores[0], vertices[worst][0]
+    iae = [value for _, value in scores]
+    worst = int(np.argmax(iae))
+    failures = sum(1 for ok, _ in scores if not ok)
+    return (failures, iae[worst]), iae[0], vertices[worst][0]
 
 
 def golden(f, lo: float, hi: float, n: int):
@@ -163,7 +177,8 @@ def main() -> int:
                            "worst IAE of y - r over the nominal plant and K, F, J, R_s, L_s, psi "
                            "one at a time at -20 % and +20 % (controllers designed for the "
                            "nominal plant; default paper-ah run: planned reference, conditional "
-                           "anti-windup, AH, 60 s) subject to max|x2| <= x_2d on every plant")
+                           "anti-windup, AH, 60 s) subject to max|x2| <= x_2d and tail max|e| <= "
+                           "1 % of y_d on every plant")
     result["plants"] = [label for label, _ in vertices]
     for name in args.baselines:
         start = time.perf_counter()
@@ -172,21 +187,23 @@ def main() -> int:
         def f(logk, name=name, cache=cache):
             if logk not in cache:
                 cache[logk] = objective(name, 10.0 ** logk, s, gains, vertices)
-                worst, nominal, where = cache[logk]
-                print(f"  {name} knob {10.0 ** logk:.4g}: worst IAE {worst:.4g} ({where}), "
-                      f"nominal {nominal:.4g}", flush=True)
+                (failures, worst), nominal, where = cache[logk]
+                print(f"  {name} knob {10.0 ** logk:.4g}: {failures} plants fail, worst IAE "
+                      f"{worst:.4g} ({where}), nominal {nominal:.4g}", flush=True)
             return cache[logk][0]
 
         lo, hi = BRACKETS[name]
-        best, value, _ = golden(f, lo, hi, args.evaluations)
-        rule_value, rule_nominal, _ = objective(name, RULE[name], s, gains, vertices)
+        best, (failures, value), _ = golden(f, lo, hi, args.evaluations)
+        (rule_failures, rule_value), rule_nominal, _ = objective(name, RULE[name], s, gains,
+                                                                 vertices)
         knob = 10.0 ** best
         entry = {"pid": {"crossover": knob}, "adrc": {"control_bandwidth": knob,
                                                        "observer_bandwidth": 4.0 * knob},
                  "lqr": {"R": knob}}[name]
         edge = min(abs(best - lo), abs(best - hi)) < 0.02 * (hi - lo)
         entry.update(iae=value, nominal_iae=cache[best][1], worst_plant=cache[best][2],
-                     rule_knob=RULE[name], rule_iae=rule_value, rule_nominal_iae=rule_nominal,
+                     failed_plants=failures, rule_knob=RULE[name], rule_iae=rule_value,
+                     rule_nominal_iae=rule_nominal, rule_failed_plants=rule_failures,
                      bracket=[10.0 ** lo, 10.0 ** hi], on_bracket_edge=bool(edge),
                      evaluations=len(cache))
         result[name] = entry

@@ -30,9 +30,9 @@ def test_the_fair_tuning_is_shipped_and_beats_the_rule_of_thumb():
 
 
 def test_the_fair_tuning_is_robust_and_inside_its_brackets():
-    """The objective is the worst IAE over the sensitivity campaign's 13 plants, and no
-    optimum sits on the edge of its search bracket (the nominal-only objective of before
-    put all three there)."""
+    """The objective is the worst IAE over the sensitivity campaign's 13 plants, each run a
+    campaign success, and no optimum sits on the edge of its search bracket (the
+    nominal-only objective of before put all three there)."""
     t = fair_tuning()
     assert t["plants"][0] == "nominal"
     assert len(t["plants"]) == 13  # nominal + 6 parameters x (-20 %, +20 %)
@@ -47,6 +47,8 @@ def test_the_fair_tuning_is_robust_and_inside_its_brackets():
         assert math.log10(lo) + 0.02 * span < math.log10(e[key]) < math.log10(hi) - 0.02 * span
         # the worst plant is never better than the nominal one
         assert e["iae"] >= e["nominal_iae"], name
+        # the tuned knob is a campaign success on all 13 plants (tail and |x2|)
+        assert e["failed_plants"] == 0, name
         assert e["worst_plant"] in t["plants"], name
 
 
