@@ -131,9 +131,11 @@ def test_no_pool_worker_survives_a_killed_campaign(tmp_path, sig):
 def test_sigterm_flushes_the_finished_rows_like_ctrl_c(tmp_path):
     # one worker: the runs execute in the campaign's own process, one after the other; a
     # batch of 100 is never full, so only the flush on SIGTERM writes rows. On MuJoCo the PID
-    # runs take the Python loop (~1 s each): the signal lands mid-campaign (on the reference
-    # engine the compiled tasks finish the 40 runs in about a second)
-    proc, out = _campaign(tmp_path, workers=1, duration=1.0, batch_size=100, engine="mujoco")
+    # runs take the Python loop (~0.3 s of CPU per simulated second): 5 s runs make the 40
+    # runs outlast the 10 s of CPU the test waits for, so the signal lands mid-campaign (1 s
+    # runs finished before it; on the reference engine the compiled tasks finish the 40 runs
+    # in about a second)
+    proc, out = _campaign(tmp_path, workers=1, duration=5.0, batch_size=100, engine="mujoco")
     deadline = time.monotonic() + START_TIMEOUT
     parent = psutil.Process(proc.pid)
     while time.monotonic() < deadline and proc.poll() is None and _cpu(parent) < 10.0:
