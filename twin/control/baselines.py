@@ -301,8 +301,8 @@ def fair_tuning() -> dict:
     IAE of y - r over the nominal plant and K, F, J, R_s, L_s, ψ one at a time at ±20 % (the
     controller designed for the nominal plant; the default ``paper-ah`` run: planned
     reference, conditional anti-windup, AH disturbance, 60 s) subject to |x2| <= x_2d and a
-    tail max |e| <= 1 % of y_d on every plant; ``k-only`` has no knob (it is the DOBC's K). Empty when the file is absent
-    (then the rule-of-thumb constants of this module apply).
+    tail max |e| <= 1 % of y_d on every plant; ``k-only`` has no knob (it is the DOBC's K).
+    Empty when the file is absent (then the rule-of-thumb constants of this module apply).
     """
     from importlib import resources
 
