@@ -23,6 +23,7 @@ Each case writes into a fresh temporary folder and prints one JSON line of resul
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -82,10 +83,8 @@ def _tree_rss(root: psutil.Process) -> int:
     """Resident bytes of ``root`` and every descendant now. [B]"""
     total = 0
     for p in [root, *root.children(recursive=True)]:
-        try:
+        with contextlib.suppress(psutil.Error):
             total += p.memory_info().rss
-        except psutil.Error:
-            pass
     return total
 
 
@@ -105,7 +104,7 @@ def _run(args: list[str]) -> dict:
 
     th = threading.Thread(target=sample, daemon=True)
     th.start()
-    out, err = proc.communicate()
+    _out, err = proc.communicate()
     stop.set()
     th.join()
     wall = time.perf_counter() - t0

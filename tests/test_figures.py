@@ -115,4 +115,5 @@ def test_difference_overlay_of_runs_that_agree_exactly_draws_without_a_warning(t
     u_axis, q_axis = fig.axes[:2]
     assert u_axis.get_ylim() == pytest.approx((1e-3, 0.1))  # a decade either side of 0.01
     lo, hi = q_axis.get_ylim()
-    assert lo <= 1e-4 and hi >= 2e-3  # the data panel keeps its automatic limits
+    assert lo <= 1e-4
+    assert hi >= 2e-3

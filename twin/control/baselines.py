@@ -35,8 +35,8 @@ import math
 import numpy as np
 import scipy.linalg as sl
 
-from twin.config import ExogenousParams, ObserverParams, PlantParams, Scenario
-from twin.control.controller import Controller, DobcController, dobc_coefficients
+from twin.config import ExogenousParams, PlantParams, Scenario
+from twin.control.controller import Controller, scenario_dobc
 from twin.control.gains import Gains
 from twin.control.reference import (
     REF_FF,
@@ -297,10 +297,12 @@ def fair_tuning() -> dict:
     """The shipped fair tuning of the baselines (``twin/control/data/baseline-tuning.json``).
 
     Written by ``scripts/tune_baselines.py``: each baseline's one design knob (PID crossover,
-    ADRC controller bandwidth with the observer at 4x, LQR input weight R) minimises the IAE
-    of y - r of the nominal ``paper-ah`` run (planned reference, AH disturbance, 60 s)
-    subject to |x2| <= x_2d; ``k-only`` has no knob (it is the DOBC's K). Empty when the
-    file is absent (then the rule-of-thumb constants of this module apply).
+    ADRC controller bandwidth with the observer at 4x, LQR input weight R) minimises the worst
+    IAE of y - r over the nominal plant and K, F, J, R_s, L_s, ψ one at a time at ±20 % (the
+    controller designed for the nominal plant; the default ``paper-ah`` run: planned
+    reference, conditional anti-windup, AH disturbance, 60 s) subject to |x2| <= x_2d and a
+    tail max |e| <= 1 % of y_d on every plant; ``k-only`` has no knob (it is the DOBC's K).
+    Empty when the file is absent (then the rule-of-thumb constants of this module apply).
     """
     from importlib import resources
 
@@ -326,17 +328,11 @@ def make_controller(name: str, scenario: Scenario, gains: Gains, *,
         raise ConfigError(f"tuning must be fair or rule; got {tuning!r}")
     knobs = fair_tuning() if tuning == "fair" else {}
     plant = make_plant(scenario.plant)
-    sim = scenario.simulation
-    observer: ObserverParams = scenario.controller.observer
     if name in ("dobc", "k-only", "lqr"):
         g = {"dobc": lambda: gains, "k-only": lambda: without_observer(gains),
              "lqr": lambda: lqr_gains(scenario.plant, gains.design_model,
                                       R=knobs.get("lqr", {}).get("R", LQR_R))}[name]()
-        c = scenario.controller
-        co = dobc_coefficients(plant, g, observer, scenario.reference, sim.control_period,
-                               anti_windup=c.anti_windup, tracking_time=c.tracking_time)
-        return DobcController(co, g.design_model.order, name=name,
-                              reference_samples=scenario_reference(scenario, plant))
+        return scenario_dobc(scenario, g, plant, name=name)
     if name == "pid":
         return PidController.tuned(scenario, knobs.get("pid", {}).get("crossover",
                                                                       PID_CROSSOVER))
