@@ -318,7 +318,10 @@ def _import_pyarrow():
 def _read_parquet(path: Path, where: str) -> tuple[list[str], np.ndarray, dict[str, Any]]:
     pa, pq = _import_pyarrow()
     try:
-        table = pq.read_table(path)
+        # one file, read whole: ParquetFile, not read_table, which imports pyarrow.dataset
+        # and pandas (~0.8 s of a replay's 1 s of loading, measured on a 600 001-row log)
+        with pq.ParquetFile(path) as f:
+            table = f.read()
     except (OSError, pa.ArrowException) as e:
         raise ConfigError(f"{where}: the file must be a Parquet table; got {e}") from e
     header = list(table.column_names)

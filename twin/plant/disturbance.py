@@ -14,8 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.signal import butter, sosfilt
 
 from twin.config import (
     CsvSignalParams,
@@ -131,6 +129,10 @@ def simulate_exogenous(p: ExogenousParams, t: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (n, n_ε)
     """
+    # imported here: scipy.integrate and scipy.signal take ~1 s to import, and every command
+    # imports this module (the observer's activation) without integrating anything
+    from scipy.integrate import solve_ivp
+
     t = np.asarray(t, dtype=float)
     M1, aleph = np.asarray(p.M1), np.asarray(p.aleph)
     eps0 = np.asarray(p.eps0, dtype=float)
@@ -242,6 +244,8 @@ def _noise(p: NoiseParams, t: np.ndarray, rng: np.random.Generator) -> np.ndarra
     Generated at 20 samples per cut-off period (independent of the physics step), started
     at its stationary state by a discarded warm-up, and linearly interpolated onto ``t``.
     """
+    from scipy.signal import butter, sosfilt  # imported here: see simulate_exogenous
+
     fs = NOISE_SAMPLES_PER_PERIOD * p.bandwidth_hz
     sos = butter(4, p.bandwidth_hz, fs=fs, output="sos")
     warmup = math.ceil(NOISE_WARMUP_PERIODS * fs / p.bandwidth_hz)

@@ -256,12 +256,11 @@ def replay(log, scenario: Scenario, *, gains=None, window: float = 1.0,
     co = dobc_coefficients(plant, gains, scenario.controller.observer, scenario.reference, T)
     _check_observer(co, gains)
     start = time.perf_counter()
-    sigma_hat = run_log_observer(log.v, y_obs, co, gains.design_model.order, fast=fast)
-    # the same observer with the twin's own current: its i_q row then holds the back-EMF of
-    # the rotor-speed mismatch, kt (ω_m - ω̂_m), so mechanical model error shows in σ̂2 too
-    y_twin = y_obs.copy()
-    y_twin[:, 4] = state[:, 4]
-    sigma_twin = run_log_observer(log.v, y_twin, co, gains.design_model.order, fast=fast)
+    # and, in the same pass, the observer fed the twin's own current: its i_q row then holds
+    # the back-EMF of the rotor-speed mismatch, kt (ω_m - ω̂_m), so mechanical model error
+    # shows in σ̂2 too
+    sigma_hat, sigma_twin = run_log_observer(log.v, y_obs, state[:, 4], co,
+                                             gains.design_model.order, fast=fast)
     t_obs = time.perf_counter() - start
     levels = noise_levels(scenario, T)
     channels: dict[str, dict[str, float]] = {}
