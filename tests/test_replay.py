@@ -51,6 +51,37 @@ def test_round_trip_on_the_same_plant_leaves_residuals_at_the_noise_level(logs):
     assert levels["q"] == pytest.approx(2 * np.pi / 4096 / np.sqrt(6))
 
 
+@pytest.mark.parametrize("cut", [1.0, 2.5])
+def test_a_log_cut_to_start_in_motion_replays_at_the_noise_level(logs, cut):
+    nominal, _ = logs
+    k = round(cut / 1e-4)
+    log = Log(**{c: getattr(nominal, c)[k:] for c in nominal.columns}, dt=nominal.dt)
+    assert abs(log.q_dot[0]) > 0.5  # negative control: the cut log starts in motion
+    r = replay(log, _scenario(), gains=GAINS)
+    # the start fitted from the first rows: residuals near the noise level (measured J 0.40
+    # and 1.26; the first row's positions with its lagging velocity estimates gave J 103 and
+    # 974 over the first 0.2 s); half the threshold leaves room for the fit's velocity error
+    assert r.info["initial_state_from"].startswith("fit")
+    assert r.info["initial_state_scores"]["first row"] > 10 * CONSISTENCY_THRESHOLD
+    assert r.statistic <= 0.5 * CONSISTENCY_THRESHOLD
+    assert r.consistent
+    assert r.alarm is None
+    # within a count and a half over the whole log (measured: one count, the quantisation)
+    assert r.channels["q"]["max_abs"] <= 1.5 * 2 * np.pi / 4096
+    assert r.channels["q_m"]["max_abs"] <= 1.5 * 2 * np.pi / 4096
+
+
+def test_a_log_from_rest_keeps_its_first_row_as_the_start(logs):
+    nominal, _ = logs
+    r = replay(nominal, _scenario(), gains=GAINS)
+    # a drive log from hanging rest at a count edge: the first row is exact, a fit of the
+    # rotor's first counts (accelerating from rest) is not
+    assert r.info["initial_state_from"] == "first row"
+    assert r.info["initial_state"] == [float(getattr(nominal, c)[0]) for c in
+                                       ("q", "q_dot", "q_m", "q_m_dot")] + [r.info[
+                                           "initial_state"][4]]
+
+
 def test_a_ten_percent_stiffer_spring_fails_the_check_and_moves_sigma_hat(logs):
     nominal, stiff = logs
     twin = _scenario()

@@ -7,8 +7,10 @@ the statistics in full.
 Given a log (:class:`twin.io.logs.Log`, uniform period T) and a scenario (the twin: its
 plant, its ``[sensors]`` describing the drive that measured, its gains for the observer):
 
-1. the **open-loop twin** runs on the logged v from the logged first sample
-   (:func:`initial_state`) and predicts the measurement ŷ (the sensor model without noise);
+1. the **open-loop twin** runs on the logged v from the state at the first sample
+   (:func:`initial_state`: the first row, or a fit of the first rows for a log that starts in
+   motion, whichever explains the first 0.2 s best) and predicts the measurement ŷ (the
+   sensor model without noise);
 2. per channel c present (q, q_m, i_q, q_dot, q_m_dot) the **residual** r_c = y_c - ŷ_c:
    max |r|, RMS, NRMSE = RMS / (max y_c - min y_c);
 3. the **noise level** σ_c the residual of a perfect model would have (:func:`noise_levels`):
@@ -53,6 +55,7 @@ __all__ = [
     "initial_state",
     "noise_levels",
     "replay",
+    "start_candidates",
 ]
 
 #: Log channels compared, with their index in x = [q, q̇, q_m, q̇_m, i_q] and unit.
@@ -72,6 +75,13 @@ NOISE_FLOOR = {"q": 1e-4, "q_m": 1e-4, "q_dot": 1e-3, "q_m_dot": 1e-3, "i_q": 1e
 #: Relative spread of the log's steps accepted as one uniform period (decimal periods are
 #: not exact binary sums: t = k·1e-4 written with repr spreads by ~1e-12 relative).
 _UNIFORM = 1e-6
+#: Windows of the log's start the initial state is fitted over (:func:`start_candidates`):
+#: long enough to average the encoders' steps (200-800 rows at 10 kHz), short against the
+#: mechanics (resonance near 1.6 Hz); no one length suits every start (measured on cuts of a
+#: paper-ah log: 20 ms was best on some, 40 ms on others), so each is a candidate. [s]
+START_WINDOWS = (0.02, 0.04, 0.08)
+#: Length of the log's start over which the candidates are compared (:func:`initial_state`). [s]
+START_HORIZON = 0.2
 
 
 def noise_levels(scenario: Scenario, period: float) -> dict[str, float]:
@@ -104,16 +114,87 @@ def _period(log) -> float:
     return T
 
 
-def initial_state(log, scenario: Scenario) -> list[float]:
-    """x̂_0 from the first row: the logged positions, velocities (0 if not logged), current
-    (minus the sensor's declared offset; 0 if not logged)."""
+def start_candidates(log, scenario: Scenario, period: float) -> dict[str, list[float]]:
+    """Candidates for x̂_0 = x(t_0), the state at the first row's sample; :func:`initial_state`
+    keeps the one that explains the log's start best.
+
+    - ``"first row"``: the first row's positions, velocities (0 if not logged) and current
+      (minus the sensor's declared offset; 0 if not logged) — right for a log that starts at
+      rest, or that holds the exact state (``[sensors]`` off);
+    - ``"fit <w> ms"`` for each window w of :data:`START_WINDOWS`: with a latency of L periods
+      row k holds the sample of t_k-L, so x(t_0) is read from rows L..: a quadratic
+      least-squares fit q(s) = a + b s + c s² of each quantised position over the window,
+      s = (k - L) T, gives q(t_0) = a and q̇(t_0) = b (the drive's logged velocity estimates
+      lag, carry ±αΔ/T of quantisation and are 0 at its first sample, so a log that starts in
+      motion needs this). A floor-quantising encoder reads on average Δ/2 below a moving
+      shaft: the fit adds Δ/2 when the window passes two counts or more. Exact positions
+      (sensors off or ideal encoders) are the row's; a velocity of the exact state is the
+      row's, any other velocity the fit's slope. The current is row L's (the electrical pole
+      -R_s/L_s forgets an error in it within ~1 ms).
+
+    ``period`` T [s]. Windows longer than the log are left out.
+    """
+    sensors = scenario.sensors
+    offset = sensors.current_offset if sensors.enabled else 0.0
+
     def first(name: str) -> float:
         a = getattr(log, name)
         return 0.0 if a is None else float(a[0])
 
-    offset = scenario.sensors.current_offset if scenario.sensors.enabled else 0.0
     i_q = first("i_q") - offset if log.i_q is not None else 0.0
-    return [first("q"), first("q_dot"), first("q_m"), first("q_m_dot"), i_q]
+    out = {"first row": [first("q"), first("q_dot"), first("q_m"), first("q_m_dot"), i_q]}
+    lat = sensors.latency_periods if sensors.enabled else 0
+    n = len(log)
+    for window in START_WINDOWS:
+        m = round(window / period)
+        if m < 3 or lat + m > n:
+            continue
+        s = np.arange(m) * period
+        x0 = [0.0] * 5
+        for pos, vel, counts in (("q", "q_dot", sensors.link_counts),
+                                 ("q_m", "q_m_dot", sensors.rotor_counts)):
+            i, j = CHANNELS[pos][0], CHANNELS[vel][0]
+            y = np.asarray(getattr(log, pos)[lat:lat + m], dtype=float)
+            _, slope, value = np.polyfit(s, y, 2)
+            delta = sensors.resolution(counts) if sensors.enabled else 0.0
+            if delta:  # quantised positions: the fit's
+                if sensors.quantisation == "floor" and float(np.ptp(y)) >= 2.0 * delta:
+                    value += 0.5 * delta  # the floor reads Δ/2 below a moving shaft on average
+                x0[i] = float(value)
+            else:
+                x0[i] = float(y[0])
+            logged_vel = getattr(log, vel)
+            exact = logged_vel is not None and not sensors.enabled
+            x0[j] = float(logged_vel[lat]) if exact else float(slope)
+        if log.i_q is not None:
+            x0[4] = float(log.i_q[lat]) - offset
+        out[f"fit {window * 1e3:g} ms"] = x0
+    return out
+
+
+def initial_state(log, scenario: Scenario, period: float, *, rco, mco,
+                  fast: bool) -> tuple[list[float], str, dict[str, float]]:
+    """x̂_0 for the open-loop twin: of :func:`start_candidates`, the one whose open-loop run
+    over the log's first :data:`START_HORIZON` has the least consistency statistic J (module
+    docstring) there; returns it, its name and every candidate's J.
+
+    ``rco``, ``mco`` the twin's step and sensor coefficients (``mco`` None without sensors),
+    ``fast`` compiled passes. A velocity error δ shows as a position error δ·t, a count of
+    Δ = 1.5e-3 rad within 0.2 s for δ ≈ 0.01 rad/s, which is what selects between them.
+    """
+    from twin.sim.replay import run_open_loop
+
+    m = min(len(log), max(2, round(START_HORIZON / period)))
+    levels = noise_levels(scenario, period)
+    checked = [c for c in CHECKED if getattr(log, c) is not None]
+    candidates = start_candidates(log, scenario, period)
+    scores: dict[str, float] = {}
+    for name, x0 in candidates.items():
+        _, y_hat = run_open_loop(log.v[:m], x0, rco, mco, fast=fast)
+        scores[name] = float(np.mean([np.mean((getattr(log, c)[:m] - y_hat[:, CHANNELS[c][0]])
+                                              ** 2) / levels[c] ** 2 for c in checked]))
+    best = min(scores, key=lambda k: (scores[k], k != "first row"))
+    return candidates[best], best, scores
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -233,7 +314,7 @@ def replay(log, scenario: Scenario, *, gains=None, window: float = 1.0,
     sensors = scenario.sensors
     mco = measure_coefficients(sensors, T) if sensors.enabled else None
     start = time.perf_counter()
-    x0 = initial_state(log, scenario)
+    x0, start_name, start_scores = initial_state(log, scenario, T, rco=rco, mco=mco, fast=fast)
     state, predicted = run_open_loop(log.v, x0, rco, mco, fast=fast)
     t_open = time.perf_counter() - start
     n = len(log)
@@ -279,7 +360,9 @@ def replay(log, scenario: Scenario, *, gains=None, window: float = 1.0,
     J = float(np.mean([channels[c]["normalised_energy"] for c in checked]))
     windows, alarm = _windows(log.t, residual, checked, levels, window)
     info = {"rows": n, "period": T, "duration": float(log.t[-1] - log.t[0]),
-            "initial_state": x0, "sensors": sensors.enabled, "latency_periods": lat,
+            "initial_state": x0, "initial_state_from": start_name,
+            "initial_state_scores": start_scores, "sensors": sensors.enabled,
+            "latency_periods": lat,
             "observer_inputs": {c: ("log" if c in present else "twin") for c in CHANNELS},
             "path": "compiled" if fast else "python",
             "wall_open_loop_s": t_open, "wall_observer_s": t_obs,
