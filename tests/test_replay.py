@@ -194,3 +194,34 @@ def test_twin_replay_refuses_a_bad_log_with_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "must not repeat the time of row 1 (duplicated time)" in err[0]
+
+
+@pytest.mark.slow  # ~10 s on the loaded 2-core machine: two Python sensor passes over 30 001
+# samples (simulate_log) and the calibration predictor's first compile or cache load
+def test_coulomb_friction_the_twin_lacks_fails_the_consistency_check():
+    # issue 13: Coulomb friction in the true plant, none in the model. The calibration's
+    # side (the fit degrades, fitting friction recovers it) is
+    # tests/test_calibration.py::test_coulomb_friction_degrades_the_fit_and_fitting_it_recovers_it;
+    # this is the replay's: the same kind of log (open-loop identification voltage, the
+    # predictor with a sharp friction, default drive) fails the check of a frictionless twin
+    from twin.config import PlantParams
+    from twin.studies.calibration.excitation import identification_voltage, simulate_log
+
+    plant, sensors = PlantParams(), SensorParams(enabled=True)
+    twin = dataclasses.replace(load_scenario("paper-ah"), plant=plant, sensors=sensors)
+    v = identification_voltage(3.0, 1e-4, seed=5)
+    clean = replay(simulate_log(plant, v, 1e-4, sensors=sensors, seed=5), twin, gains=GAINS)
+    rubbing = replay(simulate_log(plant, v, 1e-4, sensors=sensors, seed=5,
+                                  friction=(0.005, 0.0075)), twin, gains=GAINS)
+    # negative control: without the friction the same input replays at the noise level
+    # (measured J 0.33)
+    assert clean.consistent
+    assert clean.statistic <= 1.2
+    assert clean.alarm is None
+    # a quarter of the calibration test's friction (0.005 and 0.0075 N·m, 1-2 % of the
+    # gravity torque): measured J 262, q off by 4 mrad RMS within the first second
+    assert not rubbing.consistent
+    assert rubbing.statistic > 10 * CONSISTENCY_THRESHOLD
+    assert rubbing.alarm is not None
+    assert rubbing.alarm["channel"] in ("q", "q_m", "i_q")
+    assert rubbing.alarm["start"] == 0.0
