@@ -18,6 +18,7 @@ from twin.studies import bench
 PROMISED = ("bare mj_step (C loop)", "bare mj_step (Python loop)",
             "mujoco closed loop, python", "mujoco closed loop, compiled",
             "reference closed loop, python", "reference closed loop, compiled",
+            "reference closed loop, compiled, sensors on",
             "reference batch N=1000, 1 thread", "reference batch N=1000, 2 threads",
             "synthesis time", "Rerun save overhead")
 
@@ -41,11 +42,21 @@ def test_bench_quick_writes_bench_json_with_the_promised_rows(tmp_path, capsys):
             assert row["reason"]
     assert set(report["jit"]) >= {"cold", "cached", "this_process_s"}
     assert report["jit"]["cold"] == {"skipped": "--quick"}
-    for key in ("mujoco_compiled_ratio_to_bare", "reference_batch_msteps_per_s_1_thread"):
+    for key in ("mujoco_compiled_ratio_to_bare", "reference_batch_msteps_per_s_1_thread",
+                "sensor_cost_compiled"):
         assert math.isfinite(report["acceptance"][key])
+    # the sensors-on row is paired with the sensors-off one: its cost is their ratio, minus 1
+    on = rows["reference closed loop, compiled, sensors on"]
+    off = rows["reference closed loop, compiled"]
+    assert len(on["samples"]) == len(off["samples"]) == report["config"]["repeats"]
+    assert on["cost_over_sensors_off"] == report["acceptance"]["sensor_cost_compiled"]
+    assert min(on["samples"]) / max(off["samples"]) - 1 <= on["cost_over_sensors_off"] \
+        <= max(on["samples"]) / min(off["samples"]) - 1
     assert {"cpus", "loadavg_before", "loaded"} <= set(report["machine"])
     out = capsys.readouterr().out
     assert "mujoco closed loop, compiled" in out
+    assert "reference closed loop, compiled, sensors on" in out
+    assert "% per step on the compiled reference loop (target <= 10 %)" in out
     assert "results written to" in out
 
 

@@ -18,6 +18,11 @@ pass; the report keeps the medians, the best runs and every sample. Rows:
     loop's wall time (setup and JIT excluded) per physics step.
 ``reference closed loop, python`` / ``compiled``
     The same on the reference engine.
+``reference closed loop, compiled, sensors on``
+    The compiled reference row with ``[sensors]`` on (the default drive: 4096-count
+    encoders, 10 mA current noise, one period of latency; the controller sees the
+    measurement), run right after it in each repeat: ``sensor_cost`` is on/off − 1 per
+    repeat, the median over repeats (target <= :data:`ACCEPT_SENSOR_COST`).
 ``reference batch N=…, 1 thread`` / ``2 threads``
     :meth:`twin.sim.fast.ReferenceBatch.run` on N scenarios that differ in disturbance (AH with
     random ε(0), band-limited noise with different seeds, sines with random phase), link
@@ -68,7 +73,14 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import Scenario, SineParams, default_disturbance, load_scenario, paper_exogenous
+from twin.config import (
+    Scenario,
+    SensorParams,
+    SineParams,
+    default_disturbance,
+    load_scenario,
+    paper_exogenous,
+)
 from twin.control.baselines import lqr_observer_gains
 from twin.errors import ConfigError, TwinError
 
@@ -77,6 +89,10 @@ __all__ = ["BenchConfig", "format_report", "run_bench"]
 #: Acceptance levels (reported in bench.json, not enforced).
 ACCEPT_MUJOCO_RATIO = 0.8  # compiled MuJoCo closed loop / bare mj_step throughput
 ACCEPT_BATCH_MSTEPS = 5.0  # reference batch, N = 1000, one core [M scenario-steps/s]
+ACCEPT_SENSOR_COST = 0.10  # compiled reference closed loop, sensors on over off, minus 1
+#: Name of the sensors-on row and of the row it is paired with.
+SENSORS_ROW = "reference closed loop, compiled, sensors on"
+SENSORS_OFF_ROW = "reference closed loop, compiled"
 
 _JIT_SNIPPET = ("import json, time; t = time.perf_counter(); from twin.sim import fast; "
                 "s = fast.warm_up(); s['total_s'] = time.perf_counter() - t; print(json.dumps(s))")
@@ -190,6 +206,8 @@ def run_bench(config: BenchConfig | None = None, *,
     plant = make_plant(base.plant)
     single = {e: _with_sim(base, duration=cfg.duration, engine=e)
               for e in ("reference", "mujoco")}
+    single["reference, sensors"] = dataclasses.replace(single["reference"],
+                                                       sensors=SensorParams(enabled=True))
     n = single["mujoco"].simulation.n_steps
 
     say("compiling / loading the kernels")
@@ -247,7 +265,8 @@ def run_bench(config: BenchConfig | None = None, *,
         "bare mj_step (Python loop)": bare_py,
         "mujoco closed loop, python": closed("mujoco", False),
         "reference closed loop, python": closed("reference", False),
-        "reference closed loop, compiled": closed("reference", True),
+        SENSORS_OFF_ROW: closed("reference", True),
+        SENSORS_ROW: closed("reference, sensors", True),
         f"reference batch N={cfg.batch_n}, 1 thread": ref_batch_run(1),
         f"reference batch N={cfg.batch_n}, {cfg.threads} threads": ref_batch_run(cfg.threads),
         f"mujoco batch N={cfg.mujoco_batch_n}, mujoco.batch, 1 thread": mj_batch_run(1),
@@ -275,6 +294,10 @@ def run_bench(config: BenchConfig | None = None, *,
                       "ratio_of_medians_to_bare": bare / us,
                       "ratio_to_bare_of_minima": min(bare_samples) / min(vals),
                       "samples": vals})
+    # paired: the sensors-on row runs right after the sensors-off one in every repeat
+    sensor_cost = statistics.median(on / off - 1.0 for off, on in zip(
+        samples[SENSORS_OFF_ROW], samples[SENSORS_ROW], strict=True))
+    next(r for r in table if r["name"] == SENSORS_ROW)["cost_over_sensors_off"] = sensor_cost
     batch_us = statistics.median(samples[f"reference batch N={cfg.batch_n}, 1 thread"])
     table.append(_campaign_row(cfg, batch_us, say))
     table.append(_synthesis_row(base, say))
@@ -317,6 +340,8 @@ def run_bench(config: BenchConfig | None = None, *,
             "reference_batch_msteps_per_s_1_thread": batch_row["msteps_per_s"],
             "reference_batch_msteps_per_s_1_thread_best": 1.0 / batch_row["us_per_step_min"],
             "reference_batch_msteps_target": ACCEPT_BATCH_MSTEPS,
+            "sensor_cost_compiled": sensor_cost,
+            "sensor_cost_target": ACCEPT_SENSOR_COST,
             "batch_n": cfg.batch_n,
         },
         "wall_s": time.perf_counter() - started,
@@ -497,5 +522,7 @@ def format_report(report: dict[str, Any]) -> str:
                  f"{acc['mujoco_compiled_ratio_target']}); reference batch N={acc['batch_n']} "
                  f"{acc['reference_batch_msteps_per_s_1_thread']:.1f} M scenario-steps/s on 1 "
                  f"thread ({acc['reference_batch_msteps_per_s_1_thread_best']:.1f}) (target >= "
-                 f"{acc['reference_batch_msteps_target']})")
+                 f"{acc['reference_batch_msteps_target']}); sensors on "
+                 f"{100 * acc['sensor_cost_compiled']:+.1f} % per step on the compiled "
+                 f"reference loop (target <= {100 * acc['sensor_cost_target']:g} %)")
     return "\n".join(lines)
