@@ -199,7 +199,7 @@ def test_twin_replay_refuses_a_bad_log_with_exit_2(tmp_path, capsys):
 @pytest.mark.slow  # ~10 s on the loaded 2-core machine: two Python sensor passes over 30 001
 # samples (simulate_log) and the calibration predictor's first compile or cache load
 def test_coulomb_friction_the_twin_lacks_fails_the_consistency_check():
-    # issue 13: Coulomb friction in the true plant, none in the model. The calibration's
+    # Coulomb friction in the true plant, none in the model. The calibration's
     # side (the fit degrades, fitting friction recovers it) is
     # tests/test_calibration.py::test_coulomb_friction_degrades_the_fit_and_fitting_it_recovers_it;
     # this is the replay's: the same kind of log (open-loop identification voltage, the
