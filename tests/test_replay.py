@@ -51,6 +51,37 @@ def test_round_trip_on_the_same_plant_leaves_residuals_at_the_noise_level(logs):
     assert levels["q"] == pytest.approx(2 * np.pi / 4096 / np.sqrt(6))
 
 
+@pytest.mark.parametrize("cut", [1.0, 2.5])
+def test_a_log_cut_to_start_in_motion_replays_at_the_noise_level(logs, cut):
+    nominal, _ = logs
+    k = round(cut / 1e-4)
+    log = Log(**{c: getattr(nominal, c)[k:] for c in nominal.columns}, dt=nominal.dt)
+    assert abs(log.q_dot[0]) > 0.5  # negative control: the cut log starts in motion
+    r = replay(log, _scenario(), gains=GAINS)
+    # the start fitted from the first rows: residuals near the noise level (measured J 0.40
+    # and 1.26; the first row's positions with its lagging velocity estimates gave J 103 and
+    # 974 over the first 0.2 s); half the threshold leaves room for the fit's velocity error
+    assert r.info["initial_state_from"].startswith("fit")
+    assert r.info["initial_state_scores"]["first row"] > 10 * CONSISTENCY_THRESHOLD
+    assert r.statistic <= 0.5 * CONSISTENCY_THRESHOLD
+    assert r.consistent
+    assert r.alarm is None
+    # within a count and a half over the whole log (measured: one count, the quantisation)
+    assert r.channels["q"]["max_abs"] <= 1.5 * 2 * np.pi / 4096
+    assert r.channels["q_m"]["max_abs"] <= 1.5 * 2 * np.pi / 4096
+
+
+def test_a_log_from_rest_keeps_its_first_row_as_the_start(logs):
+    nominal, _ = logs
+    r = replay(nominal, _scenario(), gains=GAINS)
+    # a drive log from hanging rest at a count edge: the first row is exact, a fit of the
+    # rotor's first counts (accelerating from rest) is not
+    assert r.info["initial_state_from"] == "first row"
+    assert r.info["initial_state"] == [float(getattr(nominal, c)[0]) for c in
+                                       ("q", "q_dot", "q_m", "q_m_dot")] + [r.info[
+                                           "initial_state"][4]]
+
+
 def test_a_ten_percent_stiffer_spring_fails_the_check_and_moves_sigma_hat(logs):
     nominal, stiff = logs
     twin = _scenario()
@@ -163,3 +194,34 @@ def test_twin_replay_refuses_a_bad_log_with_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "must not repeat the time of row 1 (duplicated time)" in err[0]
+
+
+@pytest.mark.slow  # ~10 s on the loaded 2-core machine: two Python sensor passes over 30 001
+# samples (simulate_log) and the calibration predictor's first compile or cache load
+def test_coulomb_friction_the_twin_lacks_fails_the_consistency_check():
+    # Coulomb friction in the true plant, none in the model. The calibration's
+    # side (the fit degrades, fitting friction recovers it) is
+    # tests/test_calibration.py::test_coulomb_friction_degrades_the_fit_and_fitting_it_recovers_it;
+    # this is the replay's: the same kind of log (open-loop identification voltage, the
+    # predictor with a sharp friction, default drive) fails the check of a frictionless twin
+    from twin.config import PlantParams
+    from twin.studies.calibration.excitation import identification_voltage, simulate_log
+
+    plant, sensors = PlantParams(), SensorParams(enabled=True)
+    twin = dataclasses.replace(load_scenario("paper-ah"), plant=plant, sensors=sensors)
+    v = identification_voltage(3.0, 1e-4, seed=5)
+    clean = replay(simulate_log(plant, v, 1e-4, sensors=sensors, seed=5), twin, gains=GAINS)
+    rubbing = replay(simulate_log(plant, v, 1e-4, sensors=sensors, seed=5,
+                                  friction=(0.005, 0.0075)), twin, gains=GAINS)
+    # negative control: without the friction the same input replays at the noise level
+    # (measured J 0.33)
+    assert clean.consistent
+    assert clean.statistic <= 1.2
+    assert clean.alarm is None
+    # a quarter of the calibration test's friction (0.005 and 0.0075 N·m, 1-2 % of the
+    # gravity torque): measured J 262, q off by 4 mrad RMS within the first second
+    assert not rubbing.consistent
+    assert rubbing.statistic > 10 * CONSISTENCY_THRESHOLD
+    assert rubbing.alarm is not None
+    assert rubbing.alarm["channel"] in ("q", "q_m", "i_q")
+    assert rubbing.alarm["start"] == 0.0
