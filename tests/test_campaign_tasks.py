@@ -59,3 +59,33 @@ def test_task_rows_are_identical_to_single_runs(runs):
                  if run.disturbance != order[0].disturbance
                  and run.controller == order[0].controller)
     assert other["iae"] != batched[0]["iae"]
+
+
+def test_consecutive_tasks_of_one_realisation_reuse_it_and_others_do_not(runs):
+    """A group split into tasks is realised once per process (bounded cache), not per task."""
+    import numpy as np
+
+    from twin.sim.trajectory import realize_disturbance
+    from twin.studies.campaign.executors import _Realisations
+
+    cache = _Realisations(size=2)
+    work = tasks(runs, size=3, workers=1)  # groups of 10 runs: several tasks each
+    first, second = work[0][0], work[1][0]
+    assert (_realisation_key(first), first.engine) == (_realisation_key(second), second.engine)
+    a = cache.get(first)
+    assert cache.get(second) is a  # the second task of the group: no new realisation
+    fresh = realize_disturbance(second.simulated)
+    assert np.array_equal(a.sigma, fresh.sigma)  # and it is what a new one would be
+    others = [t[0] for t in work if t[0].disturbance != first.disturbance]
+    b = cache.get(others[0])
+    assert b is not a
+    assert not np.array_equal(a.sigma, b.sigma)
+    # bounded: two more keys push the first out
+    seen = {(_realisation_key(first), first.engine)}
+    for run in others:
+        key = (_realisation_key(run), run.engine)
+        if key not in seen:
+            seen.add(key)
+            cache.get(run)
+    assert len(cache._items) == 2
+    assert cache.get(first) is not a  # evicted: realised again

@@ -62,7 +62,7 @@ def test_a_ramp_longer_than_the_run_is_sampled_only_while_the_run_lasts():
     assert cut.info["end_time"] == full.info["end_time"]
     # through a scenario: the rows follow the run's length, not the ramp's
     s = load_scenario("paper-ah")
-    s = dataclasses.replace(s, reference=dataclasses.replace(s.reference, y_d=1e6,
+    s = dataclasses.replace(s, reference=dataclasses.replace(s.reference, kind="ramp", y_d=1e6,
                                                              ramp_rate=1e-3))
     s = with_sim(s, duration=0.5)
     ref = realize_reference(s)

@@ -107,6 +107,7 @@ class SampledReference:
     state: np.ndarray
     feedforward: np.ndarray
     info: dict = field(default_factory=dict)
+    _table: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = self.r.shape[0]
@@ -126,13 +127,22 @@ class SampledReference:
         return int(self.r.shape[0])
 
     def table(self) -> np.ndarray:
-        """The rows as one C-contiguous (n, :data:`REF_WIDTH`) array (columns ``REF_*``)."""
+        """The rows as one C-contiguous (n, :data:`REF_WIDTH`) array (columns ``REF_*``).
+
+        Built once and kept (read-only: every consumer only reads it). A planned move's table
+        is ~200,000 rows (15 MB); a campaign asks for it twice a run, and rebuilding it was a
+        tenth of the robustness campaign's time.
+        """
+        if self._table is not None:
+            return self._table
         out = np.empty((self.n_samples, REF_WIDTH))
         out[:, REF_R] = self.r
         out[:, REF_R_DOT] = self.r_dot
         out[:, REF_R_DDOT] = self.r_ddot
         out[:, REF_STATE:REF_STATE + 5] = self.state
         out[:, REF_FF] = self.feedforward
+        out.setflags(write=False)
+        object.__setattr__(self, "_table", out)
         return out
 
     def at(self, t: np.ndarray) -> np.ndarray:

@@ -158,6 +158,39 @@ def _realisation_key(run: RunSpec) -> tuple:
             plant)
 
 
+class _Realisations:
+    """The last few σ2 realisations this process made, by :func:`_realisation_key`.
+
+    A group of runs sharing one realisation is split into tasks of at most :data:`TASK_SIZE`
+    (memory, balance); consecutive tasks of a group in the same process take the realisation
+    made for the first instead of solving the exogenous system (5) again (a 60 s AH, ITW or
+    WN realisation is ~1 s of solve_ivp, a third of the robustness campaign's time). The
+    realisation is a pure function of the key, so a hit is the same value a new one would be.
+    Bounded: at most :attr:`size` entries (a 60 s σ2 is 4.8 MB).
+    """
+
+    def __init__(self, size: int = 2):
+        self.size = size
+        self._items: dict[tuple, Any] = {}
+
+    def get(self, run: RunSpec):
+        from twin.sim.trajectory import realize_disturbance
+
+        key = (_realisation_key(run), run.engine)
+        if key in self._items:
+            self._items[key] = self._items.pop(key)  # most recent last
+            return self._items[key]
+        dist = realize_disturbance(run.simulated)
+        self._items[key] = dist
+        while len(self._items) > self.size:
+            self._items.pop(next(iter(self._items)))
+        return dist
+
+
+#: This process's realisations (each pool worker has its own).
+_REALISATIONS = _Realisations()
+
+
 def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1
           ) -> list[tuple[RunSpec, ...]]:
     """Group ``runs`` into tasks for :func:`execute_task`.
@@ -196,10 +229,8 @@ def execute_task(task: Sequence[RunSpec]) -> list[dict[str, Any]]:
     batched row's ``wall_time_s`` is its share of the batch (the batch wall time divided by
     the number of runs in it).
     """
-    from twin.sim.trajectory import realize_disturbance
-
     valid = [r for r in task if r.rejection is None]
-    dist = realize_disturbance(valid[0].simulated) if valid else None
+    dist = _REALISATIONS.get(valid[0]) if valid else None
     rows: dict[int, dict[str, Any]] = {}
     batched = [i for i, r in enumerate(task) if _compiled_together(r)]
     if batched:
