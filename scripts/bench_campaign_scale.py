@@ -1,7 +1,7 @@
 """Campaign scale: wall time, peak memory of the whole process tree, and worker scaling.
 
 Issue "Campaigns at the speed of the kernels" asks four numbers of this machine, which this
-script measures (it asserts nothing; the numbers go to the closing note and docs/cluster.md):
+script measures (it asserts nothing; the numbers are recorded in docs/performance.md):
 
 * the 200-run ``robustness`` campaign's wall time against the batch kernel's time for the
   same scenario-steps (``twin bench``'s "reference batch N=1000, 1 thread" rate);

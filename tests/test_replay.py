@@ -18,10 +18,16 @@ GAINS = resolve_gains("default", "ah")
 
 
 def _scenario(duration: float = 4.0, **plant):
-    """paper-ah from hanging rest, recorded at every control period, default drive."""
+    """paper-ah from hanging rest, recorded at every control period, default drive.
+
+    The 1 rad/s ramp, explicitly: the shipped default plans its move from the shipped x0, and
+    a plan from hanging rest would be solved here (cvxpy) for a slower move; the cut-log
+    cases need a log in motion (|q̇| ~ 1 rad/s) at their cut times.
+    """
     sc = load_scenario("paper-ah")
     return dataclasses.replace(
         sc, plant=dataclasses.replace(sc.plant, **plant), sensors=SensorParams(enabled=True),
+        reference=dataclasses.replace(sc.reference, kind="ramp"),
         simulation=dataclasses.replace(sc.simulation, duration=duration, record_period=1e-4,
                                        x0=(0.0, 0.0, 0.0, 0.0, 0.0)))
 
