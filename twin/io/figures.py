@@ -53,10 +53,13 @@ def _channel(traj) -> str:
 
 
 def _title(traj, what: str) -> str:
+    """Two lines: what and which run (its reference), then how it was built."""
     s = traj.scenario
     gains = "" if traj.gains is None else f", gains {traj.gains.name}"
-    return (f"{what} — {s.name}: plant {s.plant.variant}, disturbance {s.disturbance.name} "
-            f"on {_channel(traj)}, "
+    reference = getattr(s.reference, "kind", "step")
+    anti_windup = getattr(s.controller, "anti_windup", "none")
+    return (f"{what} — {s.name}: reference {reference}, anti-windup {anti_windup}\n"
+            f"plant {s.plant.variant}, disturbance {s.disturbance.name} on {_channel(traj)}, "
             f"controller {traj.controller}{gains}, observer {s.controller.observer.variant}, "
             f"engine {traj.engine}")
 
