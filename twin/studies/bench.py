@@ -143,7 +143,13 @@ def _with_sim(s: Scenario, **changes) -> Scenario:
 
 def _batch_scenarios(base: Scenario, n: int, duration: float, engine: str,
                      rng: np.random.Generator) -> list[Scenario]:
-    """``n`` variations of ``base``: disturbance, seed, link friction, initial state."""
+    """``n`` variations of ``base``: disturbance, seed, link friction, initial state.
+
+    They track the ramp of ``base.reference``: the shipped default plans its move (a convex
+    problem, shipped solved for the shipped plant and x0 only), and a plan for every varied
+    plant and x0 would time cvxpy, not the kernels.
+    """
+    base = dataclasses.replace(base, reference=dataclasses.replace(base.reference, kind="ramp"))
     out = []
     noise = default_disturbance("noise")
     for i in range(n):
