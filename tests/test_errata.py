@@ -145,10 +145,15 @@ def test_torque_convention_datasheet_mapping_gives_the_same_motion():
 
 @pytest.mark.slow
 def test_e22_a_step_reference_keeps_the_shipped_design_saturated():
+    # E22's reading, as measured: the ramp against the printed step, no anti-windup (the
+    # shipped default plans its move with conditional anti-windup, errata E24/E25)
     s = load_scenario("paper-ah")
+    s = dataclasses.replace(
+        s, reference=dataclasses.replace(s.reference, kind="ramp"),
+        controller=dataclasses.replace(s.controller, anti_windup="none"))
     ramp = summarize(simulate(s))
     step = summarize(simulate(dataclasses.replace(
-        s, reference=dataclasses.replace(s.reference, ramp_rate=0.0))))
+        s, reference=dataclasses.replace(s.reference, kind="step", ramp_rate=0.0))))
     band = 0.01 * s.reference.y_d  # the tracking criterion of the reproduction report
     assert ramp["tail_max_abs_error"] < band
     assert step["tail_max_abs_error"] > 10 * band  # measured 17.5 rad
