@@ -212,7 +212,17 @@ def build_measure(jit=None):
             return float(math.floor(q * per_rad + 0.5))  # round half up
         return q  # ideal sensor: the "count" is q, one count per radian
 
+    def keep(state, o, t_k, q_link, w_link, q_rotor, w_rotor, i_meas):
+        # write one delay-line slot (at offset o) of [t, q, q̇, q_m, q̇_m, i_q]
+        state[o] = t_k
+        state[o + 1] = q_link
+        state[o + 2] = w_link
+        state[o + 3] = q_rotor
+        state[o + 4] = w_rotor
+        state[o + 5] = i_meas
+
     count = encoder_count if jit is None else jit(encoder_count)
+    keep = keep if jit is None else jit(keep)
 
     def measure(x, t_k, state, noise_k, co):
         c_link = count(x[0], co.link_per_rad, co.link_mode)
@@ -231,28 +241,28 @@ def build_measure(jit=None):
         state[S_ROTOR_COUNT] = c_rotor
         state[S_LINK_VEL] = w_link
         state[S_ROTOR_VEL] = w_rotor
+        q_link = c_link * co.link_step
+        q_rotor = c_rotor * co.rotor_step
         i_meas = x[4] + co.current_offset + noise_k
+        first = state[S_K] == 0.0
+        state[S_K] += 1.0
+        if co.latency == 0:  # no delay line to go through: this sample is the measurement
+            keep(state, S_LINE, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
+            state[S_STAMP] = t_k
+            return (q_link, w_link, q_rotor, w_rotor, i_meas)
         # delay line of L + 1 slots: write this sample, read the one taken L samples ago
         # (a head index wrapped by comparison: an integer modulo costs more than the rest)
         n_slots = co.latency + 1
-        if state[S_K] == 0.0:
-            first, last = 0, n_slots  # the first sample fills every slot
+        if first:  # the first sample fills every slot
+            for s in range(n_slots):
+                keep(state, S_LINE + SLOT * s, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
+            head = co.latency
         else:
-            first = int(state[S_HEAD]) + 1
-            if first == n_slots:
-                first = 0
-            last = first + 1
-        for s in range(first, last):
-            o = S_LINE + SLOT * s
-            state[o] = t_k
-            state[o + 1] = c_link * co.link_step
-            state[o + 2] = w_link
-            state[o + 3] = c_rotor * co.rotor_step
-            state[o + 4] = w_rotor
-            state[o + 5] = i_meas
-        head = last - 1
+            head = int(state[S_HEAD]) + 1
+            if head == n_slots:
+                head = 0
+            keep(state, S_LINE + SLOT * head, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
         state[S_HEAD] = float(head)
-        state[S_K] += 1.0
         read = head + 1
         if read == n_slots:
             read = 0

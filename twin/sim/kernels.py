@@ -478,27 +478,48 @@ def build_views(jit_fn):
     return jit_fn(dobc_views)
 
 
+def build_sensor_views(jit_fn):
+    """``sensor_views(buf) -> (state, noise, mco, y, measured)``: the sensors of a run buffer.
+
+    The arrays whose addresses the header holds (:func:`pack_sensors`): the state of
+    :func:`twin.plant.sensors.measure`, the current noise, the block's last-measurement slot
+    ``y`` (5) and the measured records (rec_cap × 5), with the
+    :class:`twin.plant.sensors.MeasureCoefficients` read from the block. None of it changes
+    during a run, so a driver builds it once per call (the reference kernel: per run
+    segment) rather than every sample. With sensors off: empty arrays and zero coefficients.
+    """
+
+    def sensor_views(buf):
+        if buf[H_SENSORS] == 0.0:
+            empty = buf[:0]
+            mco = MeasureCoefficients(0.0, 0.0, 0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0)
+            return empty, empty, mco, empty, numba.carray(_address_f64(buf.ctypes.data), (0, 5))
+        c = SB_CO
+        head = numba.carray(_address_f64(int(buf[H_SENS_ADDR])), (SB_STATE,))
+        latency = int(head[c + 9])
+        sb = numba.carray(_address_f64(int(buf[H_SENS_ADDR])),
+                          (SB_STATE + S_LINE + SLOT * (latency + 1),))
+        mco = MeasureCoefficients(sb[c], sb[c + 1], int(sb[c + 2]), sb[c + 3], sb[c + 4],
+                                  int(sb[c + 5]), sb[c + 6], sb[c + 7], sb[c + 8], latency)
+        noise = numba.carray(_address_f64(int(buf[H_NOISE_ADDR])), (int(buf[H_NOISE_N]),))
+        measured = numba.carray(_address_f64(int(buf[H_MEAS_ADDR])), (int(buf[H_REC_CAP]), 5))
+        return sb[SB_STATE:], noise, mco, sb[SB_Y:SB_Y + 5], measured
+
+    return jit_fn(sensor_views)
+
+
 def build_sense(jit_fn):
-    """``sense(k, x, buf) -> y``: the sensors' sample at step k (:mod:`twin.plant.sensors`).
+    """``sense(k, x, buf, sensors) -> y``: one sensor sample at step k (:mod:`twin.plant.sensors`).
 
     The same :func:`twin.plant.sensors.build_measure` source as the Python loop's
-    :class:`twin.plant.sensors.SensorModel`, on the arrays whose addresses the header holds;
+    :class:`twin.plant.sensors.SensorModel`, on ``sensors`` (:func:`build_sensor_views`);
     ``y`` (5) is the block's last-measurement slot, also what a record writes.
     """
     measure = build_measure(jit_fn)
 
-    def sense(k, x, buf):
-        sb0 = numba.carray(_address_f64(int(buf[H_SENS_ADDR])), (SB_STATE,))
-        latency = int(sb0[SB_CO + 9])
-        sb = numba.carray(_address_f64(int(buf[H_SENS_ADDR])),
-                          (SB_STATE + S_LINE + SLOT * (latency + 1),))
-        noise = numba.carray(_address_f64(int(buf[H_NOISE_ADDR])), (int(buf[H_NOISE_N]),))
-        c = SB_CO
-        mco = MeasureCoefficients(sb[c], sb[c + 1], int(sb[c + 2]), sb[c + 3], sb[c + 4],
-                                  int(sb[c + 5]), sb[c + 6], sb[c + 7], sb[c + 8], latency)
-        state = sb[SB_STATE:]
+    def sense(k, x, buf, sensors):
+        state, noise, mco, y, _ = sensors
         m = measure(x, k * buf[H_DT], state, noise[int(state[S_K])], mco)
-        y = sb[SB_Y:SB_Y + 5]
         y[0] = m[0]
         y[1] = m[1]
         y[2] = m[2]
@@ -510,11 +531,12 @@ def build_sense(jit_fn):
 
 
 def build_tick(jit_fn):
-    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec) -> v``.
+    """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec, sensors) -> v``.
 
     Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
     with the measured state ``x`` (5): sample the DOBC if due (u held in the header; ``ref``
-    the reference table, ``H_RTAB_ROWS`` × ``REF_WIDTH``),
+    the reference table, ``H_RTAB_ROWS`` × ``REF_WIDTH``; with ``H_SENSORS`` set it sees the
+    measurement of ``sensors``, :func:`build_sensor_views`),
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
     Returns v [V]; the caller steps the engine with it unless the status changed.
@@ -522,15 +544,15 @@ def build_tick(jit_fn):
     sample = build_dobc_sample(jit_fn)
     sense = build_sense(jit_fn)
 
-    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec):
+    def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec, sensors):
         if buf[H_C_COUNT] == 0.0:
             if buf[H_SENSORS] == 0.0:
                 buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             else:
                 # Departs from (9), (10) and (17) as printed (they read the exact state):
                 # with sensors on the controller sees only what the drive measures
-                buf[H_U] = sample(sense(k, x, buf), mem, chi, eps_hat, aleph_hat, work, co,
-                                  ref)
+                buf[H_U] = sample(sense(k, x, buf, sensors), mem, chi, eps_hat, aleph_hat,
+                                  work, co, ref)
             buf[H_C_COUNT] = buf[H_C_STEPS]
         buf[H_C_COUNT] -= 1.0
         u = buf[H_U]
@@ -566,9 +588,8 @@ def build_tick(jit_fn):
                 for j in range(n):
                     row[ROW_BASE + n + i * n + j] = aleph_hat[i, j]
             if buf[H_SENSORS] != 0.0:  # the measurement the controller saw last
-                count = int(buf[H_REC_COUNT])
-                y = numba.carray(_address_f64(int(buf[H_SENS_ADDR]) + 8 * SB_Y), (5,))
-                meas = numba.carray(_address_f64(int(buf[H_MEAS_ADDR]) + 40 * count), (5,))
+                y = sensors[3]
+                meas = sensors[4][int(buf[H_REC_COUNT])]
                 for i in range(5):
                     meas[i] = y[i]
             buf[H_REC_COUNT] += 1.0
@@ -582,6 +603,7 @@ def build_tick(jit_fn):
 def _build_reference_kernel(jit_fn):
     tick = build_tick(jit_fn)
     views = build_views(jit_fn)
+    sensor_views = build_sensor_views(jit_fn)
     step = build_reference_step(jit_fn)
     step_torque = build_reference_step_torque(jit_fn)
 
@@ -599,6 +621,7 @@ def _build_reference_kernel(jit_fn):
         ref = numba.carray(_address_f64(rtab.ctypes.data), (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
+        sensors = sensor_views(buf)
         x = buf[H_X:H_X + 5]
         n_steps = int(buf[H_N])
         k = int(buf[H_K])
@@ -613,7 +636,8 @@ def _build_reference_kernel(jit_fn):
         tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
             if channel != 0.0 else sig
         while k < stop:
-            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec,
+                     sensors)
             if buf[H_STATUS] != STATUS_RUNNING:
                 buf[H_K] = k
                 return
@@ -667,6 +691,7 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
 
     tick = build_tick(jit_fn)
     views = build_views(jit_fn)
+    sensor_views = build_sensor_views(jit_fn)
     pmsm_step = build_pmsm_step(jit_fn)
     readout = build_state_readout(jit_fn)
 
@@ -717,7 +742,8 @@ def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc
         x = buf[H_X:H_X + 5]
         readout(x, qpos, qvel, qacc, pm[0], ro)  # the engine's state()
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
-        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec)
+        v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec,
+                 sensor_views(buf))
         out[OUT_REC_COUNT] = buf[H_REC_COUNT]
         if buf[H_STATUS] != STATUS_RUNNING:
             out[OUT_STATUS] = buf[H_STATUS]
