@@ -37,3 +37,12 @@ def console_script(name: str) -> str | None:
         return str(here)
     return shutil.which(name)
 
+
+
+def load_npz(path) -> dict:
+    """The arrays of an ``.npz`` file, read and closed (``np.load`` keeps the file open until
+    its NpzFile is collected, and the suite turns that ResourceWarning into an error)."""
+    import numpy as np
+
+    with np.load(path) as data:
+        return {name: data[name] for name in data.files}

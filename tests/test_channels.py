@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import load_npz
 
 from twin.config import (
     CsvSignalParams,
@@ -304,7 +305,7 @@ def test_cli_channel_option_moves_the_disturbance_and_writes_its_torque(tmp_path
                  str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["disturbance_channel"] == "link_torque"
-    data = np.load(tmp_path / "trajectory.npz")
+    data = load_npz(tmp_path / "trajectory.npz")
     assert np.all(data["sigma"] == 0.0)
     # the default step: 0.5 (now N·m) from 1 s on
     assert data["disturbance_torque"][-1] == 0.5

@@ -7,6 +7,7 @@ import platform
 
 import numpy as np
 import pytest
+from helpers import load_npz
 
 from twin.cli import main
 from twin.io import atomic_path, write_json
@@ -29,10 +30,10 @@ def test_simulate_writes_the_promised_files(tmp_path):
     # provenance: the dependency set that produced the numbers
     assert summary["dependencies"]["numpy"] == np.__version__
     assert summary["dependencies"]["python"] == platform.python_version()
-    data = np.load(tmp_path / "trajectory.npz")
+    data = load_npz(tmp_path / "trajectory.npz")
     for key in ("t", "x", "integral", "u", "applied", "sigma", "sigma_hat", "eps", "eps_hat",
                 "aleph_hat", "y_d"):
-        assert key in data.files
+        assert key in data
     assert data["x"].shape == (201, 5)
     assert abs(data["t"][-1] - 0.2) < 1e-12
 

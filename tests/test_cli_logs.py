@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import load_npz
 
 from twin.cli import main
 from twin.io.logs import read_log
@@ -27,7 +28,7 @@ def test_log_out_writes_the_measured_signals_and_reads_back(tmp_path, suffix):
     assert main(["simulate", "--config", _config(tmp_path, True), *QUICK, "--out", str(out),
                  "--log-out", str(log_path)]) == 0
     log = read_log(log_path)
-    data = np.load(out / "trajectory.npz")
+    data = load_npz(out / "trajectory.npz")
     assert log.source["signals"] == "measured"
     np.testing.assert_array_equal(log.t, data["t"])
     np.testing.assert_array_equal(log.v, data["applied"])
@@ -43,7 +44,7 @@ def test_log_out_without_sensors_logs_the_true_state(tmp_path):
     assert main(["simulate", *QUICK, "--out", str(out), "--log-out", str(log_path)]) == 0
     log = read_log(log_path)
     assert log.source["signals"] == "true"
-    np.testing.assert_array_equal(log.q, np.load(out / "trajectory.npz")["x"][:, 0])
+    np.testing.assert_array_equal(log.q, load_npz(out / "trajectory.npz")["x"][:, 0])
 
 
 @pytest.mark.parametrize(("name", "match"), [

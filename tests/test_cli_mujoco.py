@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from helpers import lqr_observer_gains
+from helpers import load_npz, lqr_observer_gains
 
 from twin.cli import EXIT_CHECK_FAILED, main
 from twin.config import PlantParams, paper_exogenous
@@ -39,9 +39,9 @@ def test_simulate_with_mujoco_engines_writes_the_reference_files(tmp_path, gains
     assert "states.png" in names
     summary = json.loads((tmp_path / engine / "summary.json").read_text())
     assert summary["engine"] == engine
-    ref = np.load(tmp_path / "ref" / "trajectory.npz")
-    got = np.load(tmp_path / engine / "trajectory.npz")
-    assert set(ref.files) == set(got.files)
+    ref = load_npz(tmp_path / "ref" / "trajectory.npz")
+    got = load_npz(tmp_path / engine / "trajectory.npz")
+    assert set(ref) == set(got)
     # same physics: the acceptance position tolerance (1e-3 rad) holds over the short run
     assert np.max(np.abs(got["x"][:, 0] - ref["x"][:, 0])) <= 1e-3
 
@@ -78,7 +78,7 @@ def test_crosscheck_writes_its_files_and_passes(tmp_path, gains_file):
     for case in CASES:
         assert (out / f"crosscheck-{case}.png").stat().st_size > 0
         assert (out / f"crosscheck-{case}-diff.png").stat().st_size > 0
-    arrays = np.load(out / "crosscheck.npz")
+    arrays = load_npz(out / "crosscheck.npz")
     assert arrays["closed/mujoco/x"].shape == arrays["closed/reference/x"].shape
 
 

@@ -14,6 +14,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import load_npz
 
 pytest.importorskip("mujoco")
 pytest.importorskip("numba")
@@ -104,6 +105,6 @@ def test_the_cli_writes_the_same_partial_set_on_both_paths(tmp_path, unstable_ga
     assert fast["diverged"] is slow["diverged"] is True
     assert fast["error"] == slow["error"]
     assert fast["simulated_s"] == slow["simulated_s"]
-    t_fast = np.load(tmp_path / "fast" / "trajectory.npz")["t"]
-    t_slow = np.load(tmp_path / "no-fast" / "trajectory.npz")["t"]
+    t_fast = load_npz(tmp_path / "fast" / "trajectory.npz")["t"]
+    t_slow = load_npz(tmp_path / "no-fast" / "trajectory.npz")["t"]
     assert np.array_equal(t_fast, t_slow)

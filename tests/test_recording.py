@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import console_script, with_sim
+from helpers import console_script, load_npz, with_sim
 
 import twin
 from twin.cli import main
@@ -698,7 +698,7 @@ def test_diverged_run_through_the_sidecar_keeps_the_samples_before_divergence(tm
 # ----------------------------------------------------------------------------------------
 def test_cli_save_writes_a_complete_run_rrd(tmp_path):
     assert main(["simulate", *QUICK, "--rerun", "save", "--out", str(tmp_path)]) == 0
-    data = np.load(tmp_path / "trajectory.npz")
+    data = load_npz(tmp_path / "trajectory.npz")
     table = _table(tmp_path / "run.rrd")
     np.testing.assert_array_equal(_scalars(table, "link/q")[:, 0], data["x"][:, 0])
     np.testing.assert_array_equal(_scalars(table, "input/applied")[:, 0], data["applied"])
@@ -784,7 +784,7 @@ def test_cli_connect_streams_the_run_to_a_running_viewer(tmp_path):
     finally:
         server.send_signal(signal.SIGINT)
         server.wait(timeout=120)  # a generous bound: the server saves on exit, slowly under load
-    data = np.load(tmp_path / "out" / "trajectory.npz")
+    data = load_npz(tmp_path / "out" / "trajectory.npz")
     assert not (tmp_path / "out" / "run.rrd").exists()  # streamed, not saved
     # The server writes what it receives as a plain stream, without the footer of a saved file.
     with pytest.warns(RerunWarning, match="no footer"):

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import load_npz
 
 from twin.config import load_scenario
 from twin.io.logs import read_log, write_trajectory_log
@@ -161,6 +162,6 @@ def test_twin_simulate_runs_the_sensors_of_the_config(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensors"] is True
     assert json.loads((out / "scenario.json").read_text())["sensors"]["enabled"] is True
-    data = np.load(out / "trajectory.npz")
+    data = load_npz(out / "trajectory.npz")
     assert data["measured"].shape == data["x"].shape
     assert not np.array_equal(data["measured"][:, 0], data["x"][:, 0])  # quantised
