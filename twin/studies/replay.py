@@ -114,6 +114,11 @@ def _period(log) -> float:
     return T
 
 
+def _normalised_energy(residual: np.ndarray, level: float) -> float:
+    """mean(r²) / σ²: one channel's term of the consistency statistic J (module docstring)."""
+    return float(np.mean(residual**2)) / level**2
+
+
 def start_candidates(log, scenario: Scenario, period: float) -> dict[str, list[float]]:
     """Candidates for x̂_0 = x(t_0), the state at the first row's sample; :func:`initial_state`
     keeps the one that explains the log's start best.
@@ -191,8 +196,9 @@ def initial_state(log, scenario: Scenario, period: float, *, rco, mco,
     scores: dict[str, float] = {}
     for name, x0 in candidates.items():
         _, y_hat = run_open_loop(log.v[:m], x0, rco, mco, fast=fast)
-        scores[name] = float(np.mean([np.mean((getattr(log, c)[:m] - y_hat[:, CHANNELS[c][0]])
-                                              ** 2) / levels[c] ** 2 for c in checked]))
+        scores[name] = float(np.mean([
+            _normalised_energy(getattr(log, c)[:m] - y_hat[:, CHANNELS[c][0]], levels[c])
+            for c in checked]))
     best = min(scores, key=lambda k: (scores[k], k != "first row"))
     return candidates[best], best, scores
 
@@ -355,7 +361,7 @@ def replay(log, scenario: Scenario, *, gains=None, window: float = 1.0,
         channels[c] = {"unit": CHANNELS[c][1], "max_abs": float(np.max(np.abs(r))), "rms": rms,
                        "nrmse": rms / span if span > 0 else math.inf,
                        "noise_level": levels[c],
-                       "normalised_energy": float(np.mean(r**2)) / levels[c] ** 2}
+                       "normalised_energy": _normalised_energy(r, levels[c])}
     checked = [c for c in CHECKED if c in channels]
     J = float(np.mean([channels[c]["normalised_energy"] for c in checked]))
     windows, alarm = _windows(log.t, residual, checked, levels, window)
