@@ -8,6 +8,8 @@ credentials or an explicit ``--insecure``.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import urllib.error
 import urllib.request
 
@@ -47,12 +49,29 @@ def test_the_local_cluster_listens_on_loopback_with_tls(cluster):
     assert address.startswith("tls://127.0.0.1:")
 
 
+#: The uninvited client, run as a separate process (as an intruder would be): it prints
+#: "refused <exception>" or "connected". Out of process, its half-made Client (the refusal
+#: leaves its I/O loop thread and sockets to the garbage collector) cannot touch this
+#: process's clients; in process it once hung the next test.
+_INTRUDER = """
+import sys, distributed
+try:
+    client = distributed.Client(sys.argv[1], timeout=sys.argv[2])
+except (OSError, TypeError, ValueError) as e:
+    print("refused", type(e).__name__)
+else:
+    client.close()
+    print("connected")
+"""
+
+
 def test_a_client_without_the_certificates_is_refused(cluster):
     port = cluster.scheduler_address.rsplit(":", 1)[1]
     for address in (cluster.scheduler_address, f"tcp://127.0.0.1:{port}"):
-        with pytest.raises((OSError, TypeError, ValueError)):  # noqa: PT012
-            client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
-            client.close()  # pragma: no cover - reached only when the cluster is open
+        done = subprocess.run([sys.executable, "-c", _INTRUDER, address, CONNECT_TIMEOUT],
+                              capture_output=True, text=True, timeout=120,
+                              stdin=subprocess.DEVNULL)
+        assert done.stdout.startswith("refused "), (address, done.stdout, done.stderr[-2000:])
 
 
 def test_the_holder_of_the_certificates_runs_code(cluster):
