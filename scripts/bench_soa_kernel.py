@@ -455,7 +455,7 @@ def main() -> None:
     gains = lqr_observer_gains(base.plant, base.disturbance)
     scen = _batch_scenarios(base, a.n, a.duration, "reference", np.random.default_rng(20261207))
     batch = fast.prepare_reference_batch([fast.prepare_scenario(s, gains=gains) for s in scen])
-    bufs0, sigs, rtabs = batch.bufs, batch.sigs, batch.rtabs
+    bufs0, sigs, rtabs = batch.bufs, batch.sigs, batch.stacked_tables()
     uniform(bufs0)
     steps = batch.scenario_steps
     kern = kernels_reference()

@@ -94,3 +94,19 @@ def test_step_coefficients_are_cached_by_value_and_handed_out_fresh():
     stiffer = dataclasses.replace(s.plant, spring_stiffness=1.1 * s.plant.spring_stiffness)
     assert reference_step_coefficients(make_plant(stiffer), 1e-4).Phi != b.Phi
     assert reference_step_coefficients(make_plant(s.plant), 2e-4).Phi != b.Phi
+
+
+def test_rotor_gamma_is_cached_by_value_and_handed_out_fresh():
+    from twin.plant.engines.reference import rotor_gamma
+    from twin.plant.model import channel_column, channel_gamma, make_plant
+
+    s = _scenario()
+    plant = make_plant(s.plant)
+    direct = channel_gamma(plant, 1e-4, channel_column(plant, "rotor_torque")).tolist()
+    a = rotor_gamma(plant, 1e-4)
+    assert a == direct
+    a[3] = 123.0  # a caller's change does not reach the cache
+    assert rotor_gamma(make_plant(s.plant), 1e-4) == direct
+    softer = dataclasses.replace(s.plant, rotor_inertia=0.9 * s.plant.rotor_inertia)
+    assert rotor_gamma(make_plant(softer), 1e-4) != direct
+    assert rotor_gamma(plant, 2e-4) != direct

@@ -303,5 +303,8 @@ def test_a_short_run_carries_only_the_reference_rows_it_can_read(base, gains):
     np.testing.assert_array_equal(prepared.rtab, full.table()[:202])
     batch = fast.prepare_reference_batch([prepared] * 50)
     assert batch.rtabs.nbytes < 1_000_000
+    # and a batch copies no table: each run reads its own (shared here) by address
+    assert all(np.shares_memory(t, prepared.rtab) for t in batch.tables)
+    assert np.all(batch.bufs[:, kernels.H_RTAB_ADDR] == prepared.rtab.ctypes.data)
     single = simulate(short, gains=gains, fast=False)
     assert _max_rel_diff(single, fast.simulate_batch([short], gains=gains)[0]) <= ORACLE_RTOL

@@ -44,7 +44,9 @@ def test_soa_kernel_is_bit_identical_to_the_per_scenario_kernel(soa, batch):
     ref_rec, soa_rec = batch.recs.copy(), batch.recs.copy()
     ref = batch.bufs.copy()
     kernels.reference_kernel()(ref, batch.sigs, batch.rtabs, ref_rec, 10**9)
-    out = soa.run_blocks(batch.bufs.copy(), batch.sigs, batch.rtabs, soa_rec, 4)
+    # the batch kernel reads each table by address; the experiment's, from one stacked array
+    tables = batch.stacked_tables()
+    out = soa.run_blocks(batch.bufs.copy(), batch.sigs, tables, soa_rec, 4)
     assert np.all(ref[:, kernels.H_STATUS] == kernels.STATUS_DONE)
     assert np.array_equal(out, ref)
     assert np.array_equal(soa_rec, ref_rec)
@@ -52,7 +54,7 @@ def test_soa_kernel_is_bit_identical_to_the_per_scenario_kernel(soa, batch):
     sigs = batch.sigs.copy()
     sigs[5] += 1e-9
     nudged = batch.recs.copy()
-    soa.run_blocks(batch.bufs.copy(), sigs, batch.rtabs, nudged, 4)
+    soa.run_blocks(batch.bufs.copy(), sigs, tables, nudged, 4)
     assert not np.array_equal(nudged[5], ref_rec[5])
     assert np.array_equal(nudged[4], ref_rec[4])
 

@@ -565,8 +565,13 @@ class ReferenceBatch:
         Run buffers (:mod:`twin.sim.kernels`); :meth:`run` advances a copy.
     sigs : (N, n_steps_max + 1)
         σ2 on each scenario's physics grid. [V]
-    rtabs : (N, rows_max, REF_WIDTH)
-        Each scenario's reference table (first rows; :mod:`twin.control.reference`).
+    rtabs : (N, 1, REF_WIDTH)
+        A placeholder of the kernel's signature: scenario i reads its own table,
+        ``tables[i]``, at the address in ``bufs[i, H_RTAB_ADDR]``, so a batch copies no
+        reference rows (a planned 60 s move is 43 MB a run).
+    tables
+        Each scenario's reference table (``rows_i`` × REF_WIDTH, C-contiguous;
+        :mod:`twin.control.reference`); held here so the addresses stay valid.
     recs : (N, rec_cap_max, row_length_max)
         Record rows, filled by :meth:`run`.
     sensors
@@ -580,6 +585,15 @@ class ReferenceBatch:
     rtabs: np.ndarray
     recs: np.ndarray
     sensors: list = dataclasses.field(default_factory=list)
+    tables: list = dataclasses.field(default_factory=list)
+
+    def stacked_tables(self) -> np.ndarray:
+        """The tables as one (N, rows_max, REF_WIDTH) array, each padded with zeros (a copy;
+        for kernels that index the tables directly, e.g. scripts/bench_soa_kernel.py)."""
+        out = np.zeros((len(self.tables), max(t.shape[0] for t in self.tables), REF_WIDTH))
+        for i, t in enumerate(self.tables):
+            out[i, :t.shape[0]] = t
+        return out
 
     @property
     def scenario_steps(self) -> int:
@@ -636,16 +650,17 @@ def prepare_reference_batch(setups: Sequence[PreparedScenario]) -> ReferenceBatc
     n_max = max(s.n for s in setups)
     bufs = np.zeros((len(setups), kernels.buffer_size(n_max)))
     sigs = np.zeros((len(setups), max(s.n_steps for s in setups) + 1))
-    rtabs = np.zeros((len(setups), max(s.rtab.shape[0] for s in setups), REF_WIDTH))
+    rtabs = np.zeros((len(setups), 1, REF_WIDTH))
     recs = np.zeros((len(setups), max(s.rec_cap for s in setups), kernels.row_length(n_max)))
-    sensors = []
+    sensors, tables = [], []
     for i, s in enumerate(setups):
         sensors.append(_pack(bufs[i], s))
         _pack_reference(bufs[i], s, s.plant, s.scenario.simulation.dt)
         sigs[i, :s.n_steps + 1] = s.dist.sigma
-        rtabs[i, :s.rtab.shape[0]] = s.rtab
+        tables.append(np.ascontiguousarray(s.rtab, dtype=float))
+        kernels.pack_table_address(bufs[i], tables[-1])
     return ReferenceBatch(setups=list(setups), bufs=bufs, sigs=sigs, rtabs=rtabs, recs=recs,
-                          sensors=sensors)
+                          sensors=sensors, tables=tables)
 
 
 def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> list:

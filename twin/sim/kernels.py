@@ -239,7 +239,7 @@ H_NQ = 44  # MuJoCo: nq, nv, nu (array lengths)
 H_NV = 45
 H_NU = 46
 H_REF = 47  # reference engine: ReferenceStepCoefficients (25 + 5 + 5 + 2)
-H_RTAB_ADDR = 84  # MuJoCo: address of the reference table (H_RTAB_ROWS × REF_WIDTH doubles)
+H_RTAB_ADDR = 84  # MuJoCo and batches: address of the reference table (H_RTAB_ROWS × 9)
 H_RTAB_ROWS = 85  # rows of the reference table (the last is held after)
 # sensors (twin.plant.sensors; all 0 with sensors off): arrays owned by the caller
 H_SENSORS = 86  # 1: the controller samples the measurement, 0: the exact state
@@ -390,6 +390,23 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
         if not 0 < addr < 2**53:  # held exactly by a double
             raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
         buf[slot] = float(addr)
+
+
+def pack_table_address(buf: np.ndarray, table: np.ndarray) -> None:
+    """Point the reference kernel of run ``buf`` at ``table`` (rows × REF_WIDTH, C-contiguous
+    float64, kept alive by the caller while the run lasts), which it then reads instead of
+    its ``rtabs`` row."""
+    if table.dtype != np.float64 or not table.flags.c_contiguous or table.ndim != 2 \
+            or table.shape[1] != REF_WIDTH:
+        raise ValueError(f"a reference table must be C-contiguous float64 of shape "
+                         f"(rows, {REF_WIDTH}); got {table.dtype}, shape {table.shape}")
+    if table.shape[0] != int(buf[H_RTAB_ROWS]):
+        raise ValueError(f"the table must have the run's {int(buf[H_RTAB_ROWS])} rows; got "
+                         f"{table.shape[0]}")
+    addr = table.ctypes.data
+    if not 0 < addr < 2**53:  # held exactly by a double
+        raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
+    buf[H_RTAB_ADDR] = float(addr)
 
 
 def sensor_block_size(latency: int) -> int:
@@ -618,7 +635,12 @@ def _build_reference_kernel(jit_fn):
     def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
         sig = numba.carray(_address_f64(sig.ctypes.data), sig.shape)
-        ref = numba.carray(_address_f64(rtab.ctypes.data), (int(buf[H_RTAB_ROWS]), REF_WIDTH))
+        if buf[H_RTAB_ADDR] == 0.0:  # the table is rtab (a single run)
+            ref = numba.carray(_address_f64(rtab.ctypes.data),
+                               (int(buf[H_RTAB_ROWS]), REF_WIDTH))
+        else:  # the run's own table, by address (a batch: nothing copied)
+            ref = numba.carray(_address_f64(int(buf[H_RTAB_ADDR])),
+                               (int(buf[H_RTAB_ROWS]), REF_WIDTH))
         rec = numba.carray(_address_f64(rec.ctypes.data), rec.shape)
         mem, chi, eps_hat, aleph_hat, work, co = views(buf)
         sensors = sensor_views(buf)
@@ -672,7 +694,8 @@ def reference_kernel():
 
     ``bufs`` (N × S) run buffers, ``sigs`` (N × (n_steps_max + 1)) σ2 on the physics grid,
     ``rtabs`` (N × rows_max × REF_WIDTH) reference tables (scenario i reads its first
-    ``bufs[i, H_RTAB_ROWS]`` rows),
+    ``bufs[i, H_RTAB_ROWS]`` rows; where ``bufs[i, H_RTAB_ADDR]`` is set, from that address
+    instead, :func:`pack_table_address`, and ``rtabs[i]`` is not read),
     ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
     ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
     the first call.

@@ -144,9 +144,24 @@ def build_reference_step_torque(jit=None):
     return reference_step_torque if jit is None else jit(reference_step_torque)
 
 
+#: Γ_R computed lately, by (A, E_R, dt) bytes: every compiled run packs it (a matrix
+#: exponential, ~7 ms), and a campaign runs one plant with many controllers and disturbances.
+_GAMMA_CACHE: dict[bytes, list[float]] = {}
+
+
 def rotor_gamma(plant: Plant, dt: float) -> list[float]:
-    """Γ_R: the ZOH integral of the rotor-torque column over ``dt`` [s], as a list (5)."""
-    return channel_gamma(plant, float(dt), channel_column(plant, "rotor_torque")).tolist()
+    """Γ_R: the ZOH integral of the rotor-torque column over ``dt`` [s], as a list (5); a new
+    list on every call, the same numbers for the same A, column and dt."""
+    column = channel_column(plant, "rotor_torque")
+    key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes()
+                   for a in (plant.A, column, np.array([float(dt)])))
+    hit = _GAMMA_CACHE.get(key)
+    if hit is None:
+        hit = channel_gamma(plant, float(dt), column).tolist()
+        if len(_GAMMA_CACHE) >= _STEP_CACHE_SIZE:
+            _GAMMA_CACHE.pop(next(iter(_GAMMA_CACHE)))  # the oldest entry
+        _GAMMA_CACHE[key] = hit
+    return list(hit)
 
 
 #: The plain-Python reference steps (the oracles of every compiled path).
