@@ -146,3 +146,19 @@ def test_clarabel_panic_is_a_synthesis_failure(tmp_path, capfd):
     assert len(err) == 1, err  # Rust's panic message and backtrace are held back
     assert "solver_panic" in err[0]
     assert not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.parametrize("period", ["1.0", "0.03"])
+def test_a_planning_step_off_the_control_grid_is_exit_2(tmp_path, capsys, period):
+    # found by the slow Hypothesis suite: control_period = 1 s against the shipped plan's
+    # 0.05 s planning step was "slice step cannot be zero" (exit 1)
+    p = tmp_path / "s.toml"
+    p.write_text(f'extends = "paper-ah"\n[simulation]\ncontrol_period = {period}\n'
+                 f'duration = 0.06\n', encoding="utf-8")
+    code = main(["simulate", "--config", str(p), "--out", str(tmp_path / "o"), "--no-plots",
+                 "--quiet", "--no-fast"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, err
+    assert "internal error" not in err[-1]
+    assert "reference.planning_dt must be an integer multiple of simulation.control_period" \
+        in err[-1]

@@ -384,6 +384,12 @@ def _build_planned(params: ReferenceParams, ctx: ReferenceContext) -> SampledRef
     # limits and u gains its voltage as feedforward, so that the loop is not saturated for
     # most of the move and ∫e does not wind up (errata E24)
     hint = "(reference.kind = \"planned\"; --reference ramp or step run without a plan)"
+    sub = round(params.planning_dt / ctx.period)
+    if sub < 1 or abs(sub * ctx.period - params.planning_dt) > 1e-9 * params.planning_dt:
+        # the plan's knots must fall on control samples (a shipped plan is resampled there)
+        raise ConfigError(f"reference.planning_dt must be an integer multiple of "
+                          f"simulation.control_period = {ctx.period:g} s; got "
+                          f"{params.planning_dt:g} s {hint}")
     try:
         return planned_reference(ctx.plant, ctx.x0, params.y_d, x2_max=params.x2d,
                                  period=ctx.period, voltage_margin=params.voltage_margin,
