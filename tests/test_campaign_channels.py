@@ -70,6 +70,7 @@ def test_voltage_channel_leaves_run_ids_as_before(tmp_path):
 
     for name in _REFERENCE_OPTION_DEFAULTS:  # the reference kinds' options, at defaults
         del design["reference"][name]
+    del design["reference"]["step_transition"]  # not hashed outside multi_step
     payload = {"format": RUN_ID_FORMAT, "controller": "dobc", "design": design, "errors": [],
                "gains": _canonical(g)}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -122,3 +123,47 @@ def test_shipped_tracking_campaign_crosses_channels_and_references():
     assert {r.channel for r in runs} == {"voltage", "link_torque", "payload"}
     sine_ff = [r for r in runs if r.reference == "sine-ff"]
     assert {r.design.reference.feedforward for r in sine_ff} == {"model"}
+
+
+def test_multi_step_transition_is_hashed_only_where_it_changes_results(tmp_path):
+    spec = load_campaign(_write(tmp_path, '[disturbances.s]\nkind = "step"\namplitude = 0.1\n'
+                                          '[references.steps]\nkind = "multi_step"\n'
+                                          'set_points = [1.0]\nstep_times = [0.1]\n'
+                                          '[references.ramp]\nkind = "ramp"\n'))
+    steps, ramp = expand(spec)
+    assert steps.design.reference.step_transition == "ramp"
+
+    def rid(run, transition):
+        design = dataclasses.replace(run.design, reference=dataclasses.replace(
+            run.design.reference, step_transition=transition))
+        return run_id("dobc", design, run.error_set, spec.gains)
+
+    # multi_step: the ramp (the default) and the jump give different results, so different
+    # ids; on the ramp kind the option does nothing, so it leaves the id alone
+    assert rid(steps, "jump") != steps.run_id
+    assert rid(ramp, "jump") == ramp.run_id
+
+
+def _steps_payload_run(transition: str):
+    spec = load_campaign("tracking")
+    (run,) = [r for r in expand(spec) if r.controller == "dobc" and r.reference == "steps"
+              and r.disturbance == "payload"]
+    return dataclasses.replace(run, design=dataclasses.replace(
+        run.design, reference=dataclasses.replace(run.design.reference,
+                                                  step_transition=transition)))
+
+
+def test_ramped_set_point_changes_keep_the_dobc_within_the_band_under_a_payload():
+    """The tracking campaign's DOBC payload run on the set points (docs/references.md).
+
+    With jumps the 1.5 rad step at 45 s saturates the input, conditional anti-windup drops
+    the integration that was relearning the new holding voltage, and 3 s later the DOBC is
+    still outside the 1 % band; moved at ramp_rate the input barely saturates and it is in.
+    """
+    ramp = execute_run(_steps_payload_run("ramp"))
+    jump = execute_run(_steps_payload_run("jump"))
+    band = 0.01 * 25.0  # the campaign's success band, 1 % of y_d
+    assert ramp["success"]
+    assert ramp["tail_max_abs_tracking_error"] <= band
+    assert ramp["tail_max_abs_tracking_error"] < jump["tail_max_abs_tracking_error"]
+    assert ramp["saturated_fraction"] < jump["saturated_fraction"]

@@ -78,9 +78,9 @@ def test_sine_faster_than_the_velocity_bound_is_refused():
         ReferenceParams(kind="sine", amplitude=5.0, frequency_hz=1.0, ramp_rate=1.0)
 
 
-def test_multi_step_holds_each_set_point_from_its_time():
+def test_multi_step_jump_holds_each_set_point_from_its_time():
     ref = ReferenceParams(kind="multi_step", y_d=1.0, ramp_rate=1.0, set_points=(3.0, -1.0),
-                          step_times=(2.0, 4.0))
+                          step_times=(2.0, 4.0), step_transition="jump")
     s = _sample(ref, n=8001)
     t = np.arange(s.n_samples) * 1e-3
     assert s.r[np.searchsorted(t, 0.5)] == pytest.approx(0.5, abs=1e-12)  # still the ramp
@@ -88,6 +88,31 @@ def test_multi_step_holds_each_set_point_from_its_time():
     assert np.all(s.r[t >= 4.0] == -1.0)
     assert s.r[-1] == -1.0
     assert not s.r_dot[t >= 2.0].any()
+
+
+def test_multi_step_ramp_moves_to_each_set_point_at_the_ramp_rate():
+    # steps at 2 s (to 3, reached at 4 s), 4.5 s (to -1) and 6 s (to 0.5, taken over
+    # mid-move from r = 1.5 at 6 s, reached at 7 s)
+    ref = ReferenceParams(kind="multi_step", y_d=1.0, ramp_rate=1.0,
+                          set_points=(3.0, -1.0, 0.5), step_times=(2.0, 4.5, 6.0))
+    assert ref.step_transition == "ramp"  # the default
+    s = _sample(ref, n=12001)
+    t = np.arange(s.n_samples) * 1e-3
+    expected = np.interp(t, [0.0, 1.0, 2.0, 4.0, 4.5, 6.0, 7.0, 12.0],
+                         [0.0, 1.0, 1.0, 3.0, 3.0, 1.5, 0.5, 0.5])
+    # 1e-12: rate·(j·T) and the interpolation round differently
+    assert np.allclose(s.r, expected, rtol=0, atol=1e-12)
+    moving_up = (t >= 2.0) & (t < 4.0 - 1e-9)
+    moving_down = (t >= 4.5) & (t < 7.0 - 1e-9)
+    assert np.all(s.r_dot[moving_up] == 1.0)
+    assert np.all(s.r_dot[moving_down] == -1.0)
+    assert not s.r_dot[(t >= 7.0) | ((t >= 4.0) & (t < 4.5)) | ((t >= 1.0) & (t < 2.0))].any()
+    assert not s.r_ddot.any()
+    assert abs(np.diff(s.r)).max() <= 1e-3 + 1e-12  # no jump: at most rate·T a sample
+    # ramp_rate 0: the ramp to y_d is the step, and so is every set-point change
+    flat = _sample(dataclasses.replace(ref, ramp_rate=0.0), n=12001)
+    jump = _sample(dataclasses.replace(ref, ramp_rate=0.0, step_transition="jump"), n=12001)
+    assert np.array_equal(flat.r, jump.r)
 
 
 @pytest.mark.parametrize(("kw", "message"), [

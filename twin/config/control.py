@@ -29,6 +29,7 @@ __all__ = [
     "ANTI_WINDUP",
     "OBSERVER_VARIANTS",
     "REFERENCE_KINDS",
+    "STEP_TRANSITIONS",
     "ControllerParams",
     "ObserverParams",
     "ReferenceParams",
@@ -39,10 +40,12 @@ AlephSign = Literal["printed", "consistent"]
 AntiWindup = Literal["none", "conditional", "back-calculation"]
 ReferenceKind = Literal["step", "ramp", "planned", "sine", "trajectory", "multi_step"]
 ReferenceFeedforward = Literal["none", "model"]
+StepTransition = Literal["ramp", "jump"]
 OBSERVER_VARIANTS: tuple[str, ...] = get_args(ObserverVariant)
 ALEPH_SIGNS: tuple[str, ...] = get_args(AlephSign)
 REFERENCE_KINDS: tuple[str, ...] = get_args(ReferenceKind)
 ANTI_WINDUP: tuple[str, ...] = get_args(AntiWindup)
+STEP_TRANSITIONS: tuple[str, ...] = get_args(StepTransition)
 
 
 # ----------------------------------------------------------------------------------------
@@ -122,7 +125,8 @@ class ReferenceParams:
                     "(departure, errata E24; docs/planning.md); sine: the ramp to y_d + offset "
                     "plus amplitude·sin(2π f t); trajectory: r (and ṙ, r̈) from the CSV at "
                     "path; multi_step: the ramp to y_d, then set_points[i] from step_times[i] "
-                    "on (docs/references.md). Default planned (the shipped scenarios'); "
+                    "on, reached as step_transition says (docs/references.md). Default "
+                    "planned (the shipped scenarios'); "
                     "step is the printed case.",
         toml="optional")] = "planned"
     voltage_margin: Annotated[float, spec(
@@ -160,6 +164,13 @@ class ReferenceParams:
     step_times: Annotated[Vector, spec(description="multi_step: when each set point starts, "
                                                    "strictly increasing.", unit="s",
                                        toml="optional")] = ()
+    step_transition: Annotated[StepTransition, spec(
+        description="multi_step: how r reaches each set point from its step time on. ramp: "
+                    "at ramp_rate, as the ramp to y_d (ṙ = ±ramp_rate while moving; "
+                    "ramp_rate 0 gives jumps); jump: r jumps to it, ṙ = 0 (the earlier "
+                    "behaviour). Departure of the twin's own reference, not of the paper "
+                    "(docs/references.md#set-point-changes).",
+        toml="optional")] = "ramp"
     feedforward: Annotated[ReferenceFeedforward, spec(
         description="none: the feedback tracks x_ref = [r, 0, r, 0, 0] (as step and ramp); "
                     "model: x_ref and a feedforward voltage from r, ṙ, r̈ through the nominal "

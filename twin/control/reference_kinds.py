@@ -15,8 +15,16 @@ control samples t_j = j·T before the run:
     missing derivatives are the numerical gradient of the samples. Before the first sample
     the first r is held, from the last one on the last r (ṙ = r̈ = 0 there).
 ``multi_step``
-    The ramp to y_d, then ``set_points[i]`` from ``step_times[i]`` on (ṙ = r̈ = 0 from the
-    first step on; a jump has no finite derivative).
+    The ramp to y_d, then ``set_points[i]`` from ``step_times[i]`` on, reached as
+    ``step_transition`` says. ``ramp`` (default): from the first control sample at or after
+    ``step_times[i]`` r moves from its value there to the set point at ``ramp_rate``, like the
+    ramp to y_d (ṙ = ±ramp_rate while moving, 0 once there; r̈ = 0, its impulses at the
+    corners are not sampled; a step that comes before the last move ended starts from where
+    r is; ``ramp_rate`` 0 gives jumps). ``jump``: r jumps to the set point (ṙ = r̈ = 0 from the
+    first step on; a jump has no finite derivative), as before the option existed. Why the
+    ramp is the default (the integral has to relearn the holding voltage of each set point,
+    and a jump saturates the input, where conditional anti-windup discards the integration
+    that was heading the right way): ``docs/references.md#set-point-changes``.
 
 Feedforward (``reference.feedforward``)
     ``none``: the feedback of (10) tracks x_ref = [r, 0, r, 0, 0] with no feedforward, as the
@@ -141,20 +149,44 @@ def trajectory_reference(params: ReferenceParams, ctx: ReferenceContext) -> Samp
 
 
 def multi_step_reference(params: ReferenceParams, ctx: ReferenceContext) -> SampledReference:
-    """``kind = "multi_step"``: the ramp to y_d, then each set point from its time on."""
+    """``kind = "multi_step"``: the ramp to y_d, then each set point from its time on.
+
+    Reached by a ramp at ``ramp_rate`` or a jump, as ``step_transition`` says (module
+    docstring).
+    """
     T = ctx.period
-    base = ramp_reference(ctx.x0[0], params.y_d, params.ramp_rate, T, ctx.n_samples)
+    rate = float(params.ramp_rate)
+    base = ramp_reference(ctx.x0[0], params.y_d, rate, T, ctx.n_samples)
     times = np.asarray(params.step_times, dtype=float)
-    n = min(ctx.n_samples, max(base.n_samples, math.ceil(times[-1] / T) + 1))
+    ramped = params.step_transition == "ramp" and rate > 0.0
+    last = math.ceil(times[-1] / T) + 1
+    if ramped:
+        # room for the longest move between any two of the values r can take
+        values = [float(ctx.x0[0]), params.y_d, *params.set_points]
+        last += math.ceil((max(values) - min(values)) / (rate * T)) + 2
+    n = min(ctx.n_samples, max(base.n_samples, last))
     t = np.arange(n, dtype=float) * T
     r = _extend(base.r, n)
     r_dot = _extend(base.r_dot, n)
     for when, value in zip(params.step_times, params.set_points, strict=True):
-        r[t >= when] = value
-    r_dot[t >= times[0]] = 0.0
+        if not ramped:
+            r[t >= when] = value
+            continue
+        # Departs from the jump (the earlier multi_step): the set point is approached at
+        # ramp_rate from where r is at the first sample at or after `when`, as the ramp to y_d
+        j = int(np.searchsorted(t, when, side="left"))
+        start = float(r[j]) if j < n else 0.0
+        distance = value - start
+        travelled = rate * (np.arange(n - j, dtype=float) * T)
+        done = travelled >= abs(distance)
+        r[j:] = np.where(done, value, start + np.copysign(travelled, distance))
+        r_dot[j:] = np.where(done, 0.0, math.copysign(rate, distance))
+    if not ramped:
+        r_dot[t >= times[0]] = 0.0
     return _sampled("multi_step", params, ctx, r, r_dot, np.zeros(n),
                     {"set_points": list(params.set_points),
-                     "step_times": list(params.step_times)})
+                     "step_times": list(params.step_times),
+                     "step_transition": params.step_transition})
 
 
 #: Builders of :data:`twin.control.reference.REFERENCE_BUILDERS` defined here.

@@ -120,6 +120,12 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     for name, default in _REFERENCE_OPTION_DEFAULTS.items():
         if name in ref and ref[name] == default:
             del ref[name]
+    # step_transition is left out where it cannot matter (kinds other than multi_step) and at
+    # "jump", which gives the results of before the option, so those ids stay; multi_step's
+    # default "ramp" changes results and is hashed, so a resumed campaign does not reuse a
+    # jump's row for it
+    if ref.get("kind") != "multi_step" or ref.get("step_transition") == "jump":
+        ref.pop("step_transition", None)
     payload = {
         "format": RUN_ID_FORMAT,
         "controller": controller,
