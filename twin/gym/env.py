@@ -45,6 +45,7 @@ source as the plain-Python oracle, :func:`twin.plant.engines.reference.build_ref
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -273,12 +274,32 @@ class FlexJointEnv(gym.Env):
         self._n_steps = sim.n_steps
         self._plant_params = s.plant
         self._setup_plant(s.plant)
+        self._clear_episode()
+
+    def _clear_episode(self) -> None:
+        """The per-episode state before the first reset."""
         self._x = np.zeros(5)
         self._k = 0
         self._obs = np.zeros(5)
         self._y = np.zeros(5)
         self._dobc: DobcController | None = None
         self._sensor: SensorModel | None = None
+
+    def _replica(self) -> FlexJointEnv:
+        """A fresh, unseeded environment with these settings (for the vector env).
+
+        It shares the read-only parts (scenario, gains, the disturbance samples σ2, the
+        nominal plant's step coefficients, the spaces) and has its own episode state and
+        its own generator: resetting it with a seed gives exactly what a new
+        ``FlexJointEnv`` built with the same arguments gives.
+        """
+        twin = copy.copy(self)
+        twin._np_random = None
+        twin._np_random_seed = None
+        if self.parameter_errors is not None:
+            twin._setup_plant(self.scenario.plant)
+        twin._clear_episode()
+        return twin
 
     # ------------------------------------------------------------------ plant and controller
     def _setup_plant(self, params) -> None:

@@ -1,14 +1,47 @@
-"""``FlexJointVectorEnv``: N flexible joints stepped together (numpy over the batch).
+"""``FlexJointVectorEnv``: N flexible joints stepped together.
 
-The same plant step as :class:`twin.gym.env.FlexJointEnv` (the reference engine's exact
-zero-order hold with the midpoint gravity term), written once for a batch: per physics step
-X <- Φ X + Γ_B v + Γ_C h, one ``einsum`` for all N environments (each with its own Φ when
-the plant is randomised). Voltage actions, true-state observations, the reward and
-termination of :class:`~twin.gym.env.FlexJointEnv`; sensors and the residual mode are not
-batched (use the single env or ``gymnasium.vector.SyncVectorEnv`` for those).
+Every option of :class:`twin.gym.env.FlexJointEnv` is available (``observe``, ``action``,
+``sensors``, ``parameter_errors``, ...), with the same defaults. The N sub-environments are
+replicas of one :class:`~twin.gym.env.FlexJointEnv` (:meth:`FlexJointEnv._replica
+<twin.gym.env.FlexJointEnv._replica>`: one scenario, one set of gains, one array of
+disturbance samples σ2 shared read-only; each replica its own state, random generator, sensor
+model and DOBC). Two ways of stepping them:
+
+Batched (``action="voltage"`` and what is observed is the true state: ``observe="state"``,
+or no sensors)
+    Nothing samples between the control ticks, so the plant step (the reference engine's
+    exact zero-order hold with the midpoint gravity term) is written once for the batch: per
+    physics step X <- Φ X + Γ_B v + Γ_C h, one ``einsum`` for all N (each with its own Φ when
+    the plant is randomised). It agrees with N single environments to 1e-12 (``einsum``
+    sums Φ x in another order than the scalar step).
+Per sub-environment (``action="residual"``, or ``observe="measured"`` with sensors)
+    The sensor model samples, and the DOBC (10) runs, at every control tick inside a step
+    (the loop contract of :mod:`twin.gym.env`), which the batch cannot do: each replica is
+    stepped in turn by its own :meth:`~twin.gym.env.FlexJointEnv.step` (the compiled engine
+    step, its sensor model, its DOBC). The results are those of N single environments, bit
+    for bit.
+
+Seeding (gymnasium's :class:`~gymnasium.vector.SyncVectorEnv` rule, so that this env equals
+``SyncVectorEnv([FlexJointEnv(**kwargs)] * N, autoreset_mode=NEXT_STEP)``):
+``reset(seed=s)`` resets sub-environment i with seed s + i, ``reset(seed=[s_0, ...,
+s_{N-1}])`` with s_i, ``reset()`` without reseeding. Each sub-environment then draws its
+randomised plants and its sensor-noise seed from its own generator, as a single env does on
+each reset (so without ``parameter_errors`` every sub-environment measures with the noise of
+``simulation.seed``, as the single env and ``twin simulate`` do).
 
 Autoreset: Gymnasium's ``NEXT_STEP`` mode — the step after a sub-environment ends resets
-it (its action is ignored, reward 0).
+it (its action is ignored, reward 0, not terminated, not truncated).
+
+Info: the per-sub-environment path returns the single envs' infos batched as gymnasium
+does (each key an array, with its ``_key`` mask); the batched path returns ``t`` [s].
+
+Cost (``scripts/bench_interfaces.py``, N = 8, steps of 1 ms = ten control ticks, the
+``paper-ah`` scenario, numba installed; measured 2026-12-21 on 2 shared cores with a load
+average of about 3, so read the ratios more than the absolute values): batched
+voltage/state ~2,000 vector steps/s (16,000 env steps/s); per sub-environment,
+voltage + measured with sensors ~800 vector steps/s, residual + state ~400, residual +
+measured with sensors ~280 (the per-tick Python sensor and DOBC samples dominate; a
+``SyncVectorEnv`` of single envs costs the same).
 """
 
 from __future__ import annotations
@@ -19,38 +52,33 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from twin.errors import ConfigError
 from twin.gym.env import FlexJointEnv
-from twin.plant.engines.reference import reference_step_coefficients
 
 __all__ = ["FlexJointVectorEnv"]
 
 
 class FlexJointVectorEnv(VectorEnv):
-    """N copies of :class:`~twin.gym.env.FlexJointEnv` (voltage action, state observation).
+    """N copies of :class:`~twin.gym.env.FlexJointEnv` (module docstring).
 
     Parameters
     ----------
     num_envs
         N.
     **kwargs
-        Keywords of :class:`~twin.gym.env.FlexJointEnv` (``action`` must be ``voltage``,
-        ``observe`` is ``state``, no ``sensors``).
+        Keywords of :class:`~twin.gym.env.FlexJointEnv`, validated by it.
     """
 
     metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, **kwargs):
-        from twin.errors import ConfigError
-
-        if not (isinstance(num_envs, int) and num_envs >= 1):
+        if not (isinstance(num_envs, int) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ConfigError(f"num_envs must be an integer >= 1; got {num_envs!r}")
-        if kwargs.get("action", "voltage") != "voltage" or kwargs.get("sensors") is not None:
-            raise ConfigError("FlexJointVectorEnv must run the voltage action without sensors; "
-                              "got action/sensors (use gymnasium.vector.SyncVectorEnv)")
-        kwargs.pop("observe", None)
         # the single env does the validation and holds the scenario, gains and disturbance
-        self._proto = FlexJointEnv(observe="state", compiled=False, **kwargs)
-        p = self._proto
+        self._proto = p = FlexJointEnv(**kwargs)
+        self._envs = [p._replica() for _ in range(num_envs)]
+        #: True: the numpy batch steps the plants (nothing samples between the ticks).
+        self.batched = p.action_mode == "voltage" and (p.sensors is None or p.observe == "state")
         self.num_envs = num_envs
         self.single_action_space = p.action_space
         self.single_observation_space = p.observation_space
@@ -68,37 +96,53 @@ class FlexJointVectorEnv(VectorEnv):
         self._half_dt = 0.5 * s.simulation.dt
         self._limit = s.plant.voltage_limit
         for i in range(num_envs):
-            self._set_plant(i, p._plant)
+            self._load_plant(i)
 
-    def _set_plant(self, i: int, plant) -> None:
-        co = reference_step_coefficients(plant, self._proto.scenario.simulation.dt)
+    def _load_plant(self, i: int) -> None:
+        """Copy sub-environment i's plant step coefficients into the batch."""
+        co = self._envs[i]._co
         self._Phi[i] = co.Phi
         self._Gb[i] = co.Gamma_B
         self._Gc[i] = co.Gamma_C
         self._grav[i] = co.gravity_torque
 
-    def _reset_one(self, i: int) -> None:
-        p = self._proto
-        if p.parameter_errors is not None:
-            from twin.plant.model import make_plant
-
-            self._set_plant(i, make_plant(p._draw_plant()))
-        self._X[i] = p.scenario.simulation.x0
-        self._k[i] = 0
+    def _reset_one(self, i: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
+        obs, info = self._envs[i].reset(seed=seed)
+        if self.batched:
+            self._load_plant(i)
+            self._X[i] = self._envs[i]._x
+            self._k[i] = 0
         self._needs_reset[i] = False
+        return obs, info
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        """Reset every sub-environment (``seed`` seeds the shared generator)."""
-        super().reset(seed=seed)
-        if seed is not None:
-            first = seed if isinstance(seed, int) else seed[0]
-            self._proto.reset(seed=first)  # its np_random draws the randomised plants
-        for i in range(self.num_envs):
-            self._reset_one(i)
-        return self._X.copy(), {}
+    def _seeds(self, seed) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, int) and not isinstance(seed, bool):
+            return [seed + i for i in range(n)]
+        if isinstance(seed, list | tuple) and len(seed) == n and all(
+                s is None or (isinstance(s, int) and not isinstance(s, bool)) for s in seed):
+            return list(seed)
+        raise ConfigError(f"seed must be None, an int or a list of num_envs = {n} ints; "
+                          f"got {seed!r}")
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every sub-environment: sub-environment i with ``seed + i`` (module docstring)."""
+        seeds = self._seeds(seed)
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        infos: dict = {}
+        obs = np.zeros((self.num_envs, 5))
+        for i, si in enumerate(seeds):
+            obs[i], info = self._reset_one(i, si)
+            if not self.batched:
+                infos = self._add_info(infos, info, i)
+        return obs, infos
 
     def step(self, actions):
         """One step of every sub-environment; returns batched (obs, reward, term, trunc, info)."""
+        if not self.batched:
+            return self._step_each(actions)
         p = self._proto
         s = p.scenario
         sim = s.simulation
@@ -145,6 +189,25 @@ class FlexJointVectorEnv(VectorEnv):
         reward = np.where(np.isfinite(reward), reward, 0.0) - w.termination * terminated
         reward[resetting] = 0.0
         self._needs_reset = terminated | truncated
-        obs = np.nan_to_num(X, nan=0.0, posinf=sim.divergence_limit,
-                            neginf=-sim.divergence_limit)
-        return obs.copy(), reward, terminated, truncated, {"t": self._k * sim.dt}
+        # as the single env: a diverged state is observed clipped to the observation box
+        bound = sim.divergence_limit
+        obs = np.clip(np.nan_to_num(X, nan=0.0), -bound, bound)
+        return obs, reward, terminated, truncated, {"t": self._k * sim.dt}
+
+    def _step_each(self, actions):
+        """Each sub-environment's own step (sensors and DOBC sample at every control tick)."""
+        n = self.num_envs
+        A = np.asarray(actions, dtype=float).reshape(n, 1)
+        obs = np.zeros((n, 5))
+        reward = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        infos: dict = {}
+        for i, env in enumerate(self._envs):
+            if self._needs_reset[i]:
+                obs[i], info = self._reset_one(i)
+            else:
+                obs[i], reward[i], terminated[i], truncated[i], info = env.step(A[i])
+            infos = self._add_info(infos, info, i)
+        self._needs_reset = terminated | truncated
+        return obs, reward, terminated, truncated, infos
