@@ -1,5 +1,6 @@
 """Speed of the interfaces: Gymnasium env steps per second (single, vectorised) against
-``twin simulate``'s compiled loop, on the default scenario. Prints one line per measurement.
+``twin simulate``'s compiled loop, on the default scenario; the vector env with N = 8 in each
+mode against gymnasium's ``SyncVectorEnv`` of single envs. Prints one line per measurement.
 
 Usage: ``python scripts/bench_interfaces.py [--seconds 2]`` (needs twin[gym] and numba).
 """
@@ -11,9 +12,11 @@ import dataclasses
 import time
 
 import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from twin.config import load_scenario
 from twin.gym import FlexJointEnv, FlexJointVectorEnv
+from twin.plant.sensors import SensorParams
 from twin.sim.simulate import simulate
 
 
@@ -26,6 +29,35 @@ def rate(step, seconds: float) -> float:
             step()
         n += 100
     return n / (time.perf_counter() - start)
+
+
+def vector_modes(s, seconds: float, n: int = 8, repeats: int = 3) -> None:
+    """The vector env in each mode against a ``SyncVectorEnv`` of N single envs (best of
+    ``repeats`` rates, interleaved, to damp the noise of a shared machine)."""
+    sensors = SensorParams(enabled=True)
+    # 20 s episodes: one array of σ2 per single env (the vector env shares one)
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, duration=20.0))
+    modes = {"voltage + state (batched)": {"observe": "state"},
+             "voltage + measured, sensors": {"sensors": sensors},
+             "residual + state": {"action": "residual", "observe": "state"},
+             "residual + measured, sensors": {"action": "residual", "sensors": sensors}}
+    actions = np.full((n, 1), 0.1)
+    for label, mode in modes.items():
+        kwargs = {"scenario": s, "action_period": 1e-3, **mode}
+        venvs = {"FlexJointVectorEnv": FlexJointVectorEnv(num_envs=n, **kwargs),
+                 "SyncVectorEnv": SyncVectorEnv(
+                     [lambda kwargs=kwargs: FlexJointEnv(**kwargs)] * n,
+                     autoreset_mode=AutoresetMode.NEXT_STEP)}
+        best = dict.fromkeys(venvs, 0.0)
+        for venv in venvs.values():
+            venv.reset(seed=0)
+        for _ in range(repeats):
+            for name, venv in venvs.items():
+                r = rate(lambda venv=venv: venv.step(actions), seconds)
+                best[name] = max(best[name], r)
+        for name, r in best.items():
+            print(f"{name} N = {n}, {label}, step 1 ms: {r:,.0f} vector steps/s "
+                  f"= {r * n:,.0f} env steps/s aggregate")
 
 
 def main() -> None:
@@ -57,6 +89,7 @@ def main() -> None:
         r = rate(lambda venv=venv, actions=actions: venv.step(actions), args.seconds)
         print(f"FlexJointVectorEnv N = {n}, step 1 ms: {r * n:,.0f} env steps/s aggregate "
               f"= {r * n * 10:,.0f} physics steps/s")
+    vector_modes(s, args.seconds)
 
 
 if __name__ == "__main__":

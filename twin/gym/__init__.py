@@ -9,8 +9,9 @@ Importing this package registers, in Gymnasium's registry:
 
 Registered defaults: episodes of 10 s, one step = 1 ms (ten control periods); every keyword
 of :class:`twin.gym.env.FlexJointEnv` can be passed to ``gymnasium.make``. Each id also has a
-vector entry point (:class:`twin.gym.vector.FlexJointVectorEnv`, the batch of reference
-engines stepped together with numpy): ``gymnasium.make_vec(id, num_envs=N,
+vector entry point (:class:`twin.gym.vector.FlexJointVectorEnv`: N sub-environments with
+every option of the single env, sub-environment i seeded ``seed + i``; voltage actions on the
+true state batched with numpy): ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")``.
 
 Layer 6 (with :mod:`twin.studies`); imports gymnasium at module level (only this package).

@@ -35,13 +35,25 @@ it (its action is ignored, reward 0, not terminated, not truncated).
 Info: the per-sub-environment path returns the single envs' infos batched as gymnasium
 does (each key an array, with its ``_key`` mask); the batched path returns ``t`` [s].
 
-Cost (``scripts/bench_interfaces.py``, N = 8, steps of 1 ms = ten control ticks, the
-``paper-ah`` scenario, numba installed; measured 2026-12-21 on 2 shared cores with a load
-average of about 3, so read the ratios more than the absolute values): batched
-voltage/state ~2,000 vector steps/s (16,000 env steps/s); per sub-environment,
-voltage + measured with sensors ~800 vector steps/s, residual + state ~400, residual +
-measured with sensors ~280 (the per-tick Python sensor and DOBC samples dominate; a
-``SyncVectorEnv`` of single envs costs the same).
+Cost (``scripts/bench_interfaces.py``, ``vector_modes``: N = 8, steps of 1 ms = ten control
+ticks, scenario ``paper-ah``, numba installed, best of three 1 s rates; three runs on
+2026-12-21 on 2 cores shared with other jobs, load average 2.2-4.1, so the spread is the
+machine's, and the ratios mean more than the values), in vector steps/s (x 8 for env steps/s):
+
+| mode | this env | ``SyncVectorEnv`` of 8 single envs |
+|---|---:|---:|
+| voltage + state (batched) | 2,100-3,400 | 4,400-10,100 |
+| voltage + measured, sensors | 1,950-2,650 | 1,750-1,870 |
+| residual + state | 490-620 | 460-600 |
+| residual + measured, sensors | 480-650 | 530-760 |
+
+The per-sub-environment modes cost what a ``SyncVectorEnv`` of single envs costs: per
+vector step 80 sensor samples and, in residual mode, 80 DOBC samples in Python (about
+6 µs a tick with sensors only, 25 µs with the DOBC). At N = 8 the numpy batch is slower
+than the single envs' compiled step called one after another: its ~40 µs of numpy calls per
+physics step are paid once for the whole batch, so it gains with N (same runs: N = 16,
+41,500 env steps/s, still below the 35,000-80,000 of single envs in a row; N = 256,
+265,000 env steps/s = 2.6 million physics steps/s).
 """
 
 from __future__ import annotations
