@@ -184,3 +184,27 @@ def test_a_seed_list_of_the_wrong_length_raises_one_clear_error():
     with pytest.raises(ConfigError, match=r"seed must be None, an int or a list of "
                                           r"num_envs = 2 ints; got \[1, 2, 3\]$"):
         venv.reset(seed=[1, 2, 3])
+
+
+def test_a_diverged_batched_sub_env_is_observed_as_the_single_env_clipped_to_the_box():
+    s = load_scenario("paper-ah")
+    # 1 V from rest drives i_q past 0.05 A within the first 1 ms step: "divergence"
+    s = dataclasses.replace(s, simulation=dataclasses.replace(
+        s.simulation, x0=(0.0,) * 5, divergence_limit=0.05))
+    kwargs = {"scenario": s, "disturbance": "none", "duration": 5.0, "action_period": 1e-3,
+              "observe": "state"}
+    venv = FlexJointVectorEnv(num_envs=2, **kwargs)
+    assert venv.batched
+    oracle = _oracle(2, kwargs)
+    venv.reset(seed=0)
+    oracle.reset(seed=0)
+    actions = np.array([[1.0], [0.0]])
+    obs, _, term, _, _ = venv.step(actions)
+    ref, _, ref_term, _, info = oracle.step(actions)
+    assert term[0]
+    assert info["diverged"][0]
+    assert not term[1]
+    assert venv._X[0, 4] > 0.05  # the true current is beyond the box: the clip is exercised
+    assert venv.observation_space.contains(obs)
+    np.testing.assert_allclose(obs, ref, rtol=1e-12, atol=1e-12)  # 1e-12: einsum, as above
+    np.testing.assert_array_equal(term, ref_term)
