@@ -194,6 +194,14 @@ def initial_state(co: MeasureCoefficients) -> list[float]:
     return [0.0] * state_size(co.latency)
 
 
+def _float_floor(v: float) -> float:
+    return float(math.floor(v))
+
+
+def _compiled_floor(v):
+    return np.floor(v) + 0.0  # see build_measure
+
+
 def build_measure(jit=None):
     """Return ``measure(x, t_k, state, noise_k, co) -> (q, q̇, q_m, q̇_m, i_q)``, optionally jitted.
 
@@ -204,12 +212,18 @@ def build_measure(jit=None):
     [rad, rad/s, rad, rad/s, A]; ``state[S_STAMP]`` is the time it was taken.
     """
 
+    # floor as a float. Python: math.floor (an exact int), then float. Compiled: np.floor,
+    # one rounding instruction, where numba's math.floor returns an int64 and the round trip
+    # through it costs two conversions a count. The same value below 2^63 (counts live below
+    # 2^53), with the + 0.0 giving the +0.0 that the integer round trip makes of -0.0.
+    floor = _float_floor if jit is None else jit(_compiled_floor)
+
     def encoder_count(q, per_rad, mode):
         # the encoder's count, as a float (an exact integer below 2^53)
         if mode == _MODE_FLOOR:
-            return float(math.floor(q * per_rad))  # q_meas = Δ floor(q/Δ), an edge counter
+            return floor(q * per_rad)  # q_meas = Δ floor(q/Δ), an edge counter
         if mode == _MODE_ROUND:
-            return float(math.floor(q * per_rad + 0.5))  # round half up
+            return floor(q * per_rad + 0.5)  # round half up
         return q  # ideal sensor: the "count" is q, one count per radian
 
     def keep(state, o, t_k, q_link, w_link, q_rotor, w_rotor, i_meas):
@@ -227,7 +241,8 @@ def build_measure(jit=None):
     def measure(x, t_k, state, noise_k, co):
         c_link = count(x[0], co.link_per_rad, co.link_mode)
         c_rotor = count(x[2], co.rotor_per_rad, co.rotor_mode)
-        if state[S_STARTED] == 0.0:
+        first = state[S_K] == 0.0  # (S_STARTED is set exactly when S_K leaves 0)
+        if first:
             state[S_STARTED] = 1.0
             state[S_LINK_COUNT] = c_link  # no previous count: d_0 = 0, ω̂_0 = 0
             state[S_ROTOR_COUNT] = c_rotor
@@ -244,28 +259,30 @@ def build_measure(jit=None):
         q_link = c_link * co.link_step
         q_rotor = c_rotor * co.rotor_step
         i_meas = x[4] + co.current_offset + noise_k
-        first = state[S_K] == 0.0
         state[S_K] += 1.0
         if co.latency == 0:  # no delay line to go through: this sample is the measurement
             keep(state, S_LINE, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
             state[S_STAMP] = t_k
             return (q_link, w_link, q_rotor, w_rotor, i_meas)
         # delay line of L + 1 slots: write this sample, read the one taken L samples ago
-        # (a head index wrapped by comparison: an integer modulo costs more than the rest)
+        # (head and read indices wrapped by comparison: an integer modulo costs more than the
+        # rest; both are provably >= 0, so the compiled build drops numba's negative-index
+        # wraparound on the twelve slot accesses)
         n_slots = co.latency + 1
         if first:  # the first sample fills every slot
             for s in range(n_slots):
                 keep(state, S_LINE + SLOT * s, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
             head = co.latency
+            read = 0  # the slot after the head, wrapped
         else:
             head = int(state[S_HEAD]) + 1
-            if head == n_slots:
+            if not 0 < head < n_slots:  # wrap (the head read back is in [0, L], so head > 0)
                 head = 0
             keep(state, S_LINE + SLOT * head, t_k, q_link, w_link, q_rotor, w_rotor, i_meas)
+            read = head + 1
+            if read == n_slots:
+                read = 0
         state[S_HEAD] = float(head)
-        read = head + 1
-        if read == n_slots:
-            read = 0
         o = S_LINE + SLOT * read
         state[S_STAMP] = state[o]
         return (state[o + 1], state[o + 2], state[o + 3], state[o + 4], state[o + 5])
