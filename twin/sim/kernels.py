@@ -479,9 +479,11 @@ def build_views(jit_fn):
 
 
 def build_sensor_views(jit_fn):
-    """``sensor_views(buf) -> (state, noise, mco, y, measured)``: the sensors of a run buffer.
+    """``sensor_views(buf) -> (on, state, noise, mco, y, measured)``: the sensors of a run buffer.
 
-    The arrays whose addresses the header holds (:func:`pack_sensors`): the state of
+    ``on`` is ``H_SENSORS`` as a bool, read once (a loop-invariant flag, where the header
+    word is reloaded at every test). The arrays whose addresses the header holds
+    (:func:`pack_sensors`): the state of
     :func:`twin.plant.sensors.measure`, the current noise, the block's last-measurement slot
     ``y`` (5) and the measured records (rec_cap × 5), with the
     :class:`twin.plant.sensors.MeasureCoefficients` read from the block. None of it changes
@@ -493,7 +495,8 @@ def build_sensor_views(jit_fn):
         if buf[H_SENSORS] == 0.0:
             empty = buf[:0]
             mco = MeasureCoefficients(0.0, 0.0, 0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0)
-            return empty, empty, mco, empty, numba.carray(_address_f64(buf.ctypes.data), (0, 5))
+            return (False, empty, empty, mco, empty,
+                    numba.carray(_address_f64(buf.ctypes.data), (0, 5)))
         c = SB_CO
         head = numba.carray(_address_f64(int(buf[H_SENS_ADDR])), (SB_STATE,))
         latency = int(head[c + 9])
@@ -503,7 +506,7 @@ def build_sensor_views(jit_fn):
                                   int(sb[c + 5]), sb[c + 6], sb[c + 7], sb[c + 8], latency)
         noise = numba.carray(_address_f64(int(buf[H_NOISE_ADDR])), (int(buf[H_NOISE_N]),))
         measured = numba.carray(_address_f64(int(buf[H_MEAS_ADDR])), (int(buf[H_REC_CAP]), 5))
-        return sb[SB_STATE:], noise, mco, sb[SB_Y:SB_Y + 5], measured
+        return True, sb[SB_STATE:], noise, mco, sb[SB_Y:SB_Y + 5], measured
 
     return jit_fn(sensor_views)
 
@@ -518,7 +521,7 @@ def build_sense(jit_fn):
     measure = build_measure(jit_fn)
 
     def sense(k, x, buf, sensors):
-        state, noise, mco, y, _ = sensors
+        _, state, noise, mco, y, _ = sensors
         m = measure(x, k * buf[H_DT], state, noise[int(state[S_K])], mco)
         y[0] = m[0]
         y[1] = m[1]
@@ -546,7 +549,7 @@ def build_tick(jit_fn):
 
     def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec, sensors):
         if buf[H_C_COUNT] == 0.0:
-            if buf[H_SENSORS] == 0.0:
+            if not sensors[0]:
                 buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             else:
                 # Departs from (9), (10) and (17) as printed (they read the exact state):
@@ -587,9 +590,9 @@ def build_tick(jit_fn):
             for i in range(n):
                 for j in range(n):
                     row[ROW_BASE + n + i * n + j] = aleph_hat[i, j]
-            if buf[H_SENSORS] != 0.0:  # the measurement the controller saw last
-                y = sensors[3]
-                meas = sensors[4][int(buf[H_REC_COUNT])]
+            if sensors[0]:  # the measurement the controller saw last
+                y = sensors[4]
+                meas = sensors[5][int(buf[H_REC_COUNT])]
                 for i in range(5):
                     meas[i] = y[i]
             buf[H_REC_COUNT] += 1.0
