@@ -533,7 +533,7 @@ def build_sense(jit_fn):
     return jit_fn(sense)
 
 
-def build_tick(jit_fn):
+def build_tick(jit_fn, sensors_on=None):
     """``tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec, sensors) -> v``.
 
     Physics step k of :func:`twin.sim.loop.run_loop` up to (not including) the engine step,
@@ -543,13 +543,26 @@ def build_tick(jit_fn):
     v = sat(u + σ2[k]), and if a record is due check divergence (status
     :data:`STATUS_DIVERGED`, nothing recorded) or write row ``H_REC_COUNT`` of ``rec``.
     Returns v [V]; the caller steps the engine with it unless the status changed.
+
+    ``sensors_on`` None: the run's flag ``sensors[0]`` decides at every sample; True or
+    False: a build constant, so the compiled tick holds only the one path (the reference
+    kernel builds both and picks one per run segment).
     """
     sample = build_dobc_sample(jit_fn)
     sense = build_sense(jit_fn)
+    if sensors_on is None:
+        def sensing(sensors):
+            return sensors[0]
+    else:
+        constant = bool(sensors_on)
+
+        def sensing(sensors):
+            return constant
+    sensing = jit_fn(sensing)
 
     def tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig_k, ref, rec, sensors):
         if buf[H_C_COUNT] == 0.0:
-            if not sensors[0]:
+            if not sensing(sensors):
                 buf[H_U] = sample(x, mem, chi, eps_hat, aleph_hat, work, co, ref)
             else:
                 # Departs from (9), (10) and (17) as printed (they read the exact state):
@@ -590,7 +603,7 @@ def build_tick(jit_fn):
             for i in range(n):
                 for j in range(n):
                     row[ROW_BASE + n + i * n + j] = aleph_hat[i, j]
-            if sensors[0]:  # the measurement the controller saw last
+            if sensing(sensors):  # the measurement the controller saw last
                 y = sensors[4]
                 meas = sensors[5][int(buf[H_REC_COUNT])]
                 for i in range(5):
@@ -603,12 +616,43 @@ def build_tick(jit_fn):
     return jit_fn(tick)
 
 
-def _build_reference_kernel(jit_fn):
-    tick = build_tick(jit_fn)
-    views = build_views(jit_fn)
-    sensor_views = build_sensor_views(jit_fn)
+def _build_advance(jit_fn, sensors_on):
+    """``advance(k, stop, x, buf, ..., sensors) -> k``: the reference engine's steps k .. stop-1.
+
+    One loop per value of ``sensors_on`` (:func:`build_tick`), so that the loop without
+    sensors compiles with none of their code and the one with them without the tests.
+    Returns the next step; stops early (at the step it was on) when the status changes.
+    """
+    tick = build_tick(jit_fn, sensors_on)
     step = build_reference_step(jit_fn)
     step_torque = build_reference_step_torque(jit_fn)
+    coefficients = build_reference_coefficients(jit_fn)
+
+    def advance(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig, ref, rec,
+                sensors, k_payload, rco, gamma_r, channel, tau):
+        while k < stop:
+            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec,
+                     sensors)
+            if buf[H_STATUS] != STATUS_RUNNING:
+                return k
+            if k < n_steps:
+                if k == k_payload:
+                    rco = coefficients(buf, H_REF_PAYLOAD)
+                    gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5]
+                if channel == 0.0:
+                    step(x, v, rco)  # the engine's step, eq. (4)
+                elif channel == 1.0:
+                    step_torque(x, v, tau[k], 0.0, rco, gamma_r)  # link torque through C
+                else:
+                    step_torque(x, v, 0.0, tau[k], rco, gamma_r)  # rotor torque through E_R
+            k += 1
+        return k
+
+    return jit_fn(advance)
+
+
+def build_reference_coefficients(jit_fn):
+    """``coefficients(buf, at)``: the ReferenceStepCoefficients stored at ``buf[at:]``."""
 
     def coefficients(buf, at):
         return ReferenceStepCoefficients(numba.carray(_address_f64(buf.ctypes.data + 8 * at),
@@ -616,7 +660,15 @@ def _build_reference_kernel(jit_fn):
                                          buf[at + 25:at + 30], buf[at + 30:at + 35],
                                          buf[at + 35], buf[at + 36])
 
-    coefficients = jit_fn(coefficients)
+    return jit_fn(coefficients)
+
+
+def _build_reference_kernel(jit_fn):
+    views = build_views(jit_fn)
+    sensor_views = build_sensor_views(jit_fn)
+    advance_off = _build_advance(jit_fn, False)
+    advance_on = _build_advance(jit_fn, True)
+    coefficients = build_reference_coefficients(jit_fn)
 
     def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
@@ -638,25 +690,14 @@ def _build_reference_kernel(jit_fn):
         channel = buf[H_CHANNEL]
         tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
             if channel != 0.0 else sig
-        while k < stop:
-            v = tick(k, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig[k], ref, rec,
-                     sensors)
-            if buf[H_STATUS] != STATUS_RUNNING:
-                buf[H_K] = k
-                return
-            if k < n_steps:
-                if k == k_payload:
-                    rco = coefficients(buf, H_REF_PAYLOAD)
-                    gamma_r = buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5]
-                if channel == 0.0:
-                    step(x, v, rco)  # the engine's step, eq. (4)
-                elif channel == 1.0:
-                    step_torque(x, v, tau[k], 0.0, rco, gamma_r)  # link torque through C
-                else:
-                    step_torque(x, v, 0.0, tau[k], rco, gamma_r)  # rotor torque through E_R
-            k += 1
+        if sensors[0]:
+            k = advance_on(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co,
+                           sig, ref, rec, sensors, k_payload, rco, gamma_r, channel, tau)
+        else:
+            k = advance_off(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co,
+                            sig, ref, rec, sensors, k_payload, rco, gamma_r, channel, tau)
         buf[H_K] = k
-        if k > n_steps:
+        if buf[H_STATUS] == STATUS_RUNNING and k > n_steps:
             buf[H_STATUS] = STATUS_DONE
 
     run_one = jit_fn(run_one)
