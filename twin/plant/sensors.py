@@ -57,6 +57,7 @@ built either as plain Python on lists (the oracle) or compiled
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -217,6 +218,9 @@ def build_measure(jit=None):
     # through it costs two conversions a count. The same value below 2^63 (counts live below
     # 2^53), with the + 0.0 giving the +0.0 that the integer round trip makes of -0.0.
     floor = _float_floor if jit is None else jit(_compiled_floor)
+    # a / b: compiled, np.true_divide, the same IEEE quotient without the ZeroDivisionError
+    # test numba puts before every `/` (T > 0 is checked by measure_coefficients)
+    divide = operator.truediv if jit is None else np.true_divide
 
     def encoder_count(q, per_rad, mode):
         # the encoder's count, as a float (an exact integer below 2^53)
@@ -248,8 +252,8 @@ def build_measure(jit=None):
             state[S_ROTOR_COUNT] = c_rotor
         a = co.alpha
         # finite difference of the counts over the control period, then the low-pass
-        d_link = (c_link - state[S_LINK_COUNT]) * co.link_step / co.period
-        d_rotor = (c_rotor - state[S_ROTOR_COUNT]) * co.rotor_step / co.period
+        d_link = divide((c_link - state[S_LINK_COUNT]) * co.link_step, co.period)
+        d_rotor = divide((c_rotor - state[S_ROTOR_COUNT]) * co.rotor_step, co.period)
         w_link = state[S_LINK_VEL] + a * (d_link - state[S_LINK_VEL])
         w_rotor = state[S_ROTOR_VEL] + a * (d_rotor - state[S_ROTOR_VEL])
         state[S_LINK_COUNT] = c_link
