@@ -11,7 +11,8 @@ with :func:`jit`. What this module adds is the loop contract of
 the step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
 
 - :func:`reference_kernel`: a loop over scenarios, each run for a range of steps with the
-  reference engine (single runs are a batch of one);
+  reference engine (single runs are a batch of one; one step loop per sensors setting, so
+  the sensors-off loop compiles without the sensor code);
 - :func:`control_callback`: a native ``mjcb_control`` for MuJoCo (numba ``@cfunc``) that
   does one tick per physics step before MuJoCo computes the actuation.
 
