@@ -198,6 +198,29 @@ def test_compiled_and_python_measurement_are_bit_identical():
         assert st_py == st_nb.tolist()
 
 
+def test_compiled_counts_match_python_bit_for_bit_at_signed_zero_and_edges():
+    # the compiled count floors in floating point (np.floor + 0.0), the Python one through an
+    # integer: the same bits, including +0.0 for q = -0.0 (np.floor alone keeps -0.0) and
+    # for counts far beyond one turn
+    pytest.importorskip("numba", reason="the compiled measurement needs numba (twin[fast])")
+    from twin.sim.kernels import jit
+
+    compiled = build_measure(jit)
+    edges = [0.0, -0.0, 5e-324, -5e-324, 1e-17, -1e-17, math.tau / 4096, -math.tau / 4096,
+             3.999999999, -3.999999999, 2.0**40, -(2.0**40) + 0.3]
+    for p in (SensorParams(enabled=True, latency_periods=1),
+              SensorParams(enabled=True, quantisation="round", latency_periods=0)):
+        co = measure_coefficients(p, T)
+        for q in edges:
+            st_py, st_nb = initial_state(co), np.zeros(len(initial_state(co)))
+            for k in range(3):
+                x = [q, 0.0, 0.5 * q, 0.0, 0.0]
+                a = measure(x, k * T, st_py, 0.0, co)
+                b = compiled(np.array(x), k * T, st_nb, 0.0, co)
+                assert np.array(a).tobytes() == np.array(b).tobytes(), f"q = {q!r}, sample {k}"
+            assert np.array(st_py).tobytes() == st_nb.tobytes(), f"q = {q!r}"
+
+
 def test_sensor_model_wrapper_matches_the_function_and_refuses_missing_noise():
     p = SensorParams(enabled=True)
     noise = draw_current_noise(p, 50, np.random.default_rng(1))
