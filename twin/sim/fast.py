@@ -188,18 +188,29 @@ def mujoco_engine(plant: Plant, dt: float, n_eps: int = 2, **options):
 # ----------------------------------------------------------------------------------------
 # kernels, timed
 # ----------------------------------------------------------------------------------------
-def _reference_kernel():
-    start = time.perf_counter()
+#: _JIT_SECONDS keys of the reference kernel without and with sensors.
+_REFERENCE_JIT_KEYS = {False: "reference", True: "reference, sensors on"}
+
+
+def _reference_kernel(bufs: np.ndarray | None = None):
+    """The reference kernel, with the variants that the runs in ``bufs`` need compiled (or
+    loaded) now and timed (all of them when ``bufs`` is None)."""
     from twin.sim import kernels
 
-    kernel = kernels.reference_kernel()
-    if "reference" not in _JIT_SECONDS:
-        # compile (or load) now, for the argument types of every real call
-        bufs = np.zeros((1, kernels.buffer_size(2)))
-        bufs[0, kernels.H_STATUS] = kernels.STATUS_DONE
-        kernel(bufs, np.zeros((1, 1)), np.zeros((1, 1, REF_WIDTH)), np.zeros((1, 1, 1)), 0)
-        _JIT_SECONDS["reference"] = time.perf_counter() - start
-    return kernel
+    needed = (False, True) if bufs is None else \
+        sorted(set((bufs[:, kernels.H_SENSORS] != 0.0).tolist()))
+    for on in needed:
+        key = _REFERENCE_JIT_KEYS[on]
+        if key not in _JIT_SECONDS:
+            start = time.perf_counter()
+            # for the argument types of every real call (a finished run: nothing runs)
+            dummy = np.zeros((1, kernels.buffer_size(2)))
+            dummy[0, kernels.H_STATUS] = kernels.STATUS_DONE
+            kernels.reference_kernel_for(on)(dummy, np.zeros((1, 1)),
+                                             np.zeros((1, 1, REF_WIDTH)), np.zeros((1, 1, 1)),
+                                             0)
+            _JIT_SECONDS[key] = time.perf_counter() - start
+    return kernels.reference_kernel()
 
 
 def _control_callback(layout):
@@ -419,11 +430,11 @@ def _run_reference(s: PreparedScenario, plant: Plant, dt: float, progress, on_ch
                    extras) -> Trajectory:
     from twin.sim import kernels
 
-    kernel = _reference_kernel()
-    extras["jit_s"] = _JIT_SECONDS["reference"]
     bufs = np.zeros((1, kernels.buffer_size(s.n)))
     sensors = _pack(bufs[0], s)
     _pack_reference(bufs[0], s, plant, dt)
+    kernel = _reference_kernel(bufs)
+    extras["jit_s"] = _JIT_SECONDS[_REFERENCE_JIT_KEYS[sensors is not None]]
     sigs = np.ascontiguousarray(s.dist.sigma, dtype=float).reshape(1, -1)
     rtabs = np.ascontiguousarray(s.rtab).reshape(1, *s.rtab.shape)
     recs = np.zeros((1, s.rec_cap, kernels.row_length(s.n)))
@@ -604,7 +615,7 @@ class ReferenceBatch:
         """Run every scenario from the start; returns (final buffers, wall time [s])."""
         from twin.sim import kernels
 
-        kernel = _reference_kernel()
+        kernel = _reference_kernel(self.bufs)
         bufs = self.bufs.copy()
         for a in self.sensors:
             if a is not None:  # the sensors start from zero state, as packed

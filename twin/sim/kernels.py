@@ -11,8 +11,9 @@ with :func:`jit`. What this module adds is the loop contract of
 the step, record every ``record_steps``, divergence check) as :func:`build_tick`, and two drivers:
 
 - :func:`reference_kernel`: a loop over scenarios, each run for a range of steps with the
-  reference engine (single runs are a batch of one; one step loop per sensors setting, so
-  the sensors-off loop compiles without the sensor code);
+  reference engine (single runs are a batch of one; one compiled kernel per sensors
+  setting, :func:`reference_kernel_for`, each built the first time a run needs it, so the
+  sensors-off loop holds none of the sensor code and a run without sensors compiles only it);
 - :func:`control_callback`: a native ``mjcb_control`` for MuJoCo (numba ``@cfunc``) that
   does one tick per physics step before MuJoCo computes the actuation.
 
@@ -681,12 +682,17 @@ def build_reference_coefficients(jit_fn):
     return jit_fn(coefficients)
 
 
-def _build_reference_kernel(jit_fn):
+def _build_reference_kernel(jit_fn, sensors_on: bool):
+    """The reference kernel for the runs whose sensors are ``sensors_on`` (it skips others).
+
+    One kernel per setting, each compiled on first use (:func:`reference_kernel`): a run
+    without sensors compiles only the loop without them, as before the sensors existed.
+    """
     views = build_views(jit_fn)
     sensor_views = build_sensor_views(jit_fn)
-    advance_off = _build_advance(jit_fn, False)
-    advance_on = _build_advance(jit_fn, True)
+    advance = _build_advance(jit_fn, bool(sensors_on))
     coefficients = build_reference_coefficients(jit_fn)
+    mine = bool(sensors_on)
 
     def run_one(buf, sig, rtab, rec, k_stop):
         buf = numba.carray(_address_f64(buf.ctypes.data), buf.shape)
@@ -713,12 +719,8 @@ def _build_reference_kernel(jit_fn):
         channel = buf[H_CHANNEL]
         tau = numba.carray(_address_f64(int(buf[H_TAU_ADDR])), (n_steps + 1,)) \
             if channel != 0.0 else sig
-        if sensors[0]:
-            k = advance_on(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co,
-                           sig, ref, rec, sensors, k_payload, rco, gamma_r, channel, tau)
-        else:
-            k = advance_off(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co,
-                            sig, ref, rec, sensors, k_payload, rco, gamma_r, channel, tau)
+        k = advance(k, stop, n_steps, x, buf, mem, chi, eps_hat, aleph_hat, work, co, sig, ref,
+                    rec, sensors, k_payload, rco, gamma_r, channel, tau)
         buf[H_K] = k
         if buf[H_STATUS] == STATUS_RUNNING and k > n_steps:
             buf[H_STATUS] = STATUS_DONE
@@ -727,10 +729,16 @@ def _build_reference_kernel(jit_fn):
 
     def run_many(bufs, sigs, rtabs, recs, k_stop):
         for i in range(bufs.shape[0]):
-            if bufs[i, H_STATUS] == STATUS_RUNNING:
+            if bufs[i, H_STATUS] == STATUS_RUNNING and (bufs[i, H_SENSORS] != 0.0) == mine:
                 run_one(bufs[i], sigs[i], rtabs[i], recs[i], k_stop)
 
     return jit_fn(run_many)
+
+
+@functools.cache
+def reference_kernel_for(sensors_on: bool):
+    """The compiled reference kernel of the runs with sensors on (True) or off (False)."""
+    return _build_reference_kernel(jit, bool(sensors_on))
 
 
 @functools.cache
@@ -742,10 +750,19 @@ def reference_kernel():
     ``bufs[i, H_RTAB_ROWS]`` rows; where ``bufs[i, H_RTAB_ADDR]`` is set, from that address
     instead, :func:`pack_table_address`, and ``rtabs[i]`` is not read),
     ``recs`` (N × rec_cap × row_length_max) record rows; scenario i runs steps
-    ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Compiles (or loads from the cache) on
-    the first call.
+    ``bufs[i, H_K]`` .. ``min(k_stop, n_i + 1) - 1``. Runs with sensors off and on go to
+    two compiled kernels (:func:`reference_kernel_for`), each compiled (or loaded from the
+    cache) the first time a batch has such a run.
     """
-    return _build_reference_kernel(jit)
+
+    def run(bufs, sigs, rtabs, recs, k_stop):
+        running = bufs[:, H_STATUS] == STATUS_RUNNING
+        sensing = bufs[:, H_SENSORS] != 0.0
+        for on in (False, True):
+            if np.any(running & (sensing == on)):
+                reference_kernel_for(on)(bufs, sigs, rtabs, recs, k_stop)
+
+    return run
 
 
 def _build_control(jit_fn, off_time: int, off_qpos: int, off_qvel: int, off_qacc: int,
