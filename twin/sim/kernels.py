@@ -541,7 +541,8 @@ def build_sense(jit_fn):
 
     def sense(k, x, buf, sensors):
         _, state, noise, mco, y, _ = sensors
-        m = measure(x, k * buf[H_DT], state, noise[int(state[S_K])], mco)
+        # the sample counter is >= 0: an unsigned index drops numba's negative-index wrap
+        m = measure(x, k * buf[H_DT], state, noise[np.uint64(int(state[S_K]))], mco)
         y[0] = m[0]
         y[1] = m[1]
         y[2] = m[2]
