@@ -516,8 +516,10 @@ def format_report(report: dict[str, Any]) -> str:
             return f"skipped ({d['skipped']})"
         if "error" in d:
             return f"failed ({d['error']})"
-        return (f"reference {d['reference']:.2f} s, mujoco {d['mujoco']:.2f} s "
-                f"(interpreter total {d['total_s']:.2f} s)")
+        on = d.get("reference, sensors on")  # the kernel of runs with sensors, its own
+        return (f"reference {d['reference']:.2f} s"
+                + ("" if on is None else f" (with sensors {on:.2f} s)")
+                + f", mujoco {d['mujoco']:.2f} s (interpreter total {d['total_s']:.2f} s)")
 
     lines.append(f"JIT cold compile: {secs(jit['cold'])}")
     lines.append(f"JIT cached load:  {secs(jit['cached'])}")
