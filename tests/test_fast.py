@@ -308,3 +308,15 @@ def test_a_short_run_carries_only_the_reference_rows_it_can_read(base, gains):
     assert np.all(batch.bufs[:, kernels.H_RTAB_ADDR] == prepared.rtab.ctypes.data)
     single = simulate(short, gains=gains, fast=False)
     assert _max_rel_diff(single, fast.simulate_batch([short], gains=gains)[0]) <= ORACLE_RTOL
+
+
+def test_a_batch_table_must_be_the_runs_own_contiguous_rows():
+    buf = np.zeros(kernels.buffer_size(2))
+    buf[kernels.H_RTAB_ROWS] = 4
+    table = np.zeros((4, 9))
+    kernels.pack_table_address(buf, table)
+    assert buf[kernels.H_RTAB_ADDR] == table.ctypes.data
+    for bad, match in ((np.zeros((8, 9))[::2], "C-contiguous"), (np.zeros((4, 8)), "shape"),
+                       (np.zeros((5, 9)), "the run's 4 rows")):
+        with pytest.raises(ValueError, match=match):
+            kernels.pack_table_address(buf, bad)

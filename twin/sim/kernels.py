@@ -366,14 +366,19 @@ def pack_reference(buf: np.ndarray, rco: ReferenceStepCoefficients, gamma_rotor=
         buf[H_GAMMA_R_PAYLOAD:H_GAMMA_R_PAYLOAD + 5] = _flat(payload_gamma_rotor)
 
 
+def _address_word(addr: int) -> float:
+    """An array address as a header word: a double holds it exactly below 2^53."""
+    if not 0 < addr < 2**53:
+        raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
+    return float(addr)
+
+
 def pack_disturbance(buf: np.ndarray, *, channel: str, torque_addr: int = 0,
                      payload_step: int = -1) -> None:
     """Write the disturbance channel, the address of τ_d and the payload step."""
     buf[H_CHANNEL] = CHANNEL_CODES[channel]
     if channel != "voltage":
-        if not 0 < torque_addr < 2**53:  # held exactly by a double
-            raise ValueError(f"array address must be in (0, 2^53); got {torque_addr:#x}")
-        buf[H_TAU_ADDR] = float(torque_addr)
+        buf[H_TAU_ADDR] = _address_word(torque_addr)
     buf[H_PAYLOAD_K] = float(payload_step)
 
 
@@ -389,9 +394,7 @@ def pack_mujoco(buf: np.ndarray, *, pmsm_state, pmsm, readout, actuator: int, nq
     buf[H_CALLS_PER_STEP] = calls_per_step
     for slot, addr in ((H_SIG_ADDR, sig_addr), (H_REC_ADDR, rec_addr), (H_OUT_ADDR, out_addr),
                        (H_RTAB_ADDR, rtab_addr)):
-        if not 0 < addr < 2**53:  # held exactly by a double
-            raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
-        buf[slot] = float(addr)
+        buf[slot] = _address_word(addr)
 
 
 def pack_table_address(buf: np.ndarray, table: np.ndarray) -> None:
@@ -405,10 +408,7 @@ def pack_table_address(buf: np.ndarray, table: np.ndarray) -> None:
     if table.shape[0] != int(buf[H_RTAB_ROWS]):
         raise ValueError(f"the table must have the run's {int(buf[H_RTAB_ROWS])} rows; got "
                          f"{table.shape[0]}")
-    addr = table.ctypes.data
-    if not 0 < addr < 2**53:  # held exactly by a double
-        raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
-    buf[H_RTAB_ADDR] = float(addr)
+    buf[H_RTAB_ADDR] = _address_word(table.ctypes.data)
 
 
 def sensor_block_size(latency: int) -> int:
@@ -434,10 +434,7 @@ def pack_sensors(buf: np.ndarray, *, coefficients: MeasureCoefficients, block: n
     for slot, a in ((H_SENS_ADDR, block), (H_NOISE_ADDR, noise), (H_MEAS_ADDR, measured)):
         if a.dtype != np.float64 or not a.flags.c_contiguous:
             raise ValueError("sensor arrays must be C-contiguous float64")
-        addr = a.ctypes.data
-        if not 0 < addr < 2**53:  # held exactly by a double
-            raise ValueError(f"array address must be in (0, 2^53); got {addr:#x}")
-        buf[slot] = float(addr)
+        buf[slot] = _address_word(a.ctypes.data)
 
 
 # ----------------------------------------------------------------------------------------
