@@ -40,6 +40,7 @@ from twin.studies.campaign import (
     load_campaign,
     load_rows,
     run_campaign,
+    run_id,
     success_by_error,
     summary_table,
     write_results,
@@ -108,6 +109,32 @@ def test_tiny_campaign_expands_to_the_product_with_unique_stable_ids(tmp_path, g
     # negative control: any input that changes the result changes the id
     longer = expand(load_campaign(write_config(tmp_path, gains_file, duration=0.4)))
     assert not {r.run_id for r in longer} & {r.run_id for r in runs}
+
+
+@pytest.mark.parametrize("campaign", ["robustness", "sensitivity", "tracking", "unmatched"])
+def test_run_ids_are_the_hash_of_the_whole_payload_serialised_at_once(campaign):
+    """expand() assembles each id's JSON from texts serialised once per design; the text
+    must be exactly the serialisation of the whole payload (so the ids of earlier campaign
+    folders stay), which is computed here the plain way for every run."""
+    import hashlib
+
+    from twin.studies.campaign import RUN_ID_FORMAT, RUN_ID_LENGTH
+    from twin.studies.campaign.expansion import _design_text, _gains_text, _payload_text
+
+    spec = load_campaign(campaign)
+    runs = expand(spec)
+    gains = json.loads(_gains_text(spec.gains))
+    for r in runs:
+        payload = {"format": RUN_ID_FORMAT, "controller": r.controller,
+                   "design": json.loads(_design_text(r.design)),
+                   "errors": sorted([p, d] for p, d in r.error_set.errors if d != 0.0),
+                   "gains": gains}
+        whole = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        assert _payload_text(r.controller, _design_text(r.design), r.error_set,
+                             _gains_text(spec.gains)) == whole
+        assert r.run_id == hashlib.sha256(whole.encode()).hexdigest()[:RUN_ID_LENGTH]
+        assert r.run_id == run_id(r.controller, r.design, r.error_set, spec.gains)
+    assert len({r.run_id for r in runs}) == len(runs)
 
 
 def test_random_parameter_errors_are_seeded_and_within_the_magnitude():

@@ -104,10 +104,27 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     options, simulation incl. engine and seed), the parameter errors (the simulated plant is
     a function of them and the nominal plant) and the numbers of the gains. Not hashed:
     labels (campaign, scenario, disturbance and gains names), batch size, executor.
+
+    The hash is of the JSON text of ``{"controller", "design", "errors", "format", "gains"}``
+    with sorted keys (:func:`_payload_text`); :func:`expand` serialises each design and the
+    gains once and reuses the text for every run that shares them.
     """
+    return _id_of(controller, _design_text(design), errors, _gains_text(gains))
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _gains_text(gains: Gains) -> str:
     g = gains_to_dict(gains)
     g.pop("name")
     g.pop("info")
+    return _json(_canonical(g))
+
+
+def _design_text(design: Scenario) -> str:
+    """The design scenario's part of a run id, as JSON text."""
     # labels (scenario and disturbance names) do not change results
     design_record = _canonical(dataclasses.replace(
         design, name="-", description="",
@@ -126,14 +143,24 @@ def run_id(controller: str, design: Scenario, errors: ErrorSet, gains: Gains) ->
     # jump's row for it
     if ref.get("kind") != "multi_step" or ref.get("step_transition") == "jump":
         ref.pop("step_transition", None)
-    payload = {
-        "format": RUN_ID_FORMAT,
-        "controller": controller,
-        "design": design_record,
-        "errors": sorted([p, d] for p, d in errors.errors if d != 0.0),
-        "gains": _canonical(g),
-    }
-    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return _json(design_record)
+
+
+def _payload_text(controller: str, design_text: str, errors: ErrorSet, gains_text: str) -> str:
+    """``_json(payload)`` of the run-id payload, from its parts' JSON texts.
+
+    JSON with sorted keys and these separators is the concatenation of its members in key
+    order, so this is the same text as serialising the whole payload (a test holds the two
+    equal) without serialising a design once per run: for a 1000-run campaign the repeated
+    serialisation was 0.25 s of the parent's time before the first run could start.
+    """
+    return ('{"controller":' + _json(controller) + ',"design":' + design_text
+            + ',"errors":' + _json(sorted([p, d] for p, d in errors.errors if d != 0.0))
+            + ',"format":' + _json(RUN_ID_FORMAT) + ',"gains":' + gains_text + "}")
+
+
+def _id_of(controller: str, design_text: str, errors: ErrorSet, gains_text: str) -> str:
+    text = _payload_text(controller, design_text, errors, gains_text)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:RUN_ID_LENGTH]
 
 
@@ -176,6 +203,8 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
     errors_seq, sample_seq = np.random.SeedSequence(spec.seed).spawn(2)
     sets = error_sets(spec.errors, np.random.default_rng(errors_seq))
     base = spec.base
+    gains_text = _gains_text(spec.gains)
+    designs: dict[tuple, tuple[Scenario, str]] = {}  # one design per combination, not per run
     runs: list[RunSpec] = []
     for es in sets:
         try:
@@ -186,11 +215,15 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
         for (dlabel, dclass, dparams, channel), (rlabel, ref), controller, engine, seed in \
                 itertools.product(_on_channels(spec), references, spec.controllers,
                                   spec.engines, spec.seeds):
-            design = dataclasses.replace(
-                base, disturbance=dparams, reference=ref,
-                simulation=dataclasses.replace(base.simulation, engine=engine, seed=seed))
+            key = (dlabel, channel, rlabel, engine, seed)
+            if key not in designs:
+                design = dataclasses.replace(
+                    base, disturbance=dparams, reference=ref,
+                    simulation=dataclasses.replace(base.simulation, engine=engine, seed=seed))
+                designs[key] = (design, _design_text(design))
+            design, design_text = designs[key]
             runs.append(RunSpec(
-                run_id=run_id(controller, design, es, spec.gains), index=0,
+                run_id=_id_of(controller, design_text, es, gains_text), index=0,
                 campaign=spec.name, controller=controller, disturbance=dlabel,
                 disturbance_class=dclass, engine=engine, seed=seed,
                 error_set=es, design=design, plant=plant, rejection=rejection,
