@@ -89,3 +89,46 @@ def test_consecutive_tasks_of_one_realisation_reuse_it_and_others_do_not(runs):
             cache.get(run)
     assert len(cache._items) == 2
     assert cache.get(first) is not a  # evicted: realised again
+
+
+def _numerics_threads(_item):
+    """In a pool worker: its thread-count variables and OpenBLAS's threads (if visible)."""
+    import os
+
+    import numpy  # noqa: F401 (loads OpenBLAS)
+    import scipy.linalg  # noqa: F401 (scipy's own OpenBLAS)
+
+    from twin.studies.campaign.executors import ONE_THREAD_ENV
+
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        blas = None
+    else:
+        blas = sorted({p["num_threads"] for p in threadpool_info()
+                       if p.get("internal_api") == "openblas"})
+    return {k: os.environ.get(k) for k in ONE_THREAD_ENV}, blas, os.getpid()
+
+
+def test_pool_workers_run_their_blas_on_one_thread_and_the_parent_env_is_unchanged(
+        monkeypatch):
+    """Two workers whose BLAS each starts a thread per core spin against each other (a 7 x 7
+    expm took 2.2 ms instead of 9 us): the pool spawns them with one thread each, leaves a
+    variable the user set alone, and does not change this process's environment."""
+    import os
+
+    from twin.studies.campaign import LocalExecutor
+    from twin.studies.campaign.executors import ONE_THREAD_ENV
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # the user's own choice
+    before = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    out = list(LocalExecutor(2).imap_unordered(_numerics_threads, [0, 1, 2, 3]))
+    assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before
+    assert all(pid != os.getpid() for _, _, pid in out)  # they ran in workers
+    for env, blas, _ in out:
+        assert env["OPENBLAS_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"
+        assert env["MKL_NUM_THREADS"] == "3"
+        if blas is not None:
+            assert blas == [1]

@@ -40,6 +40,7 @@ __all__ = [
     "controller_for",
     "execute_run",
     "execute_task",
+    "one_thread_numerics",
     "tasks",
     "tls_security",
 ]
@@ -337,6 +338,35 @@ def _worker_init(parent: int) -> None:
     _die_with_parent(parent)
 
 
+#: Thread-count variables of the numerical libraries a worker loads (OpenBLAS in numpy and
+#: scipy, OpenMP, MKL, Accelerate, numexpr), set to 1 for the workers a pool spawns.
+ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                  "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def one_thread_numerics() -> Iterator[None]:
+    """Processes spawned inside this block run their BLAS and OpenMP on one thread.
+
+    A pool worker is one core's worth of compute. Left to their defaults, the BLAS of two
+    workers start a thread per core each and spin against each other: a 7 × 7 matrix
+    exponential (the per-run step matrices) took 2.2 ms instead of 9 µs, and the campaign
+    ran no faster on two workers than on one (measured; docs/performance.md). Dask's nanny
+    does the same for its workers. A variable the user has set is left as it is. The
+    variables are read when a library loads, so this changes nothing in this process.
+    """
+    saved = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    for k, v in saved.items():
+        if v is None:
+            os.environ[k] = "1"
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+
+
 def _stop_workers(pool) -> None:
     """End the worker processes of a ProcessPoolExecutor now (runs in progress are lost)."""
     for proc in list((getattr(pool, "_processes", None) or {}).values()):
@@ -385,7 +415,7 @@ class LocalExecutor:
         try:
             # submit spawns the workers: they start with SIGINT blocked (a Ctrl-C during
             # their imports waits until _worker_init ignores it)
-            with sigint_blocked():
+            with sigint_blocked(), one_thread_numerics():
                 futures = [pool.submit(fn, item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
