@@ -270,12 +270,14 @@ def _run_table(ref: SampledReference, sim) -> np.ndarray:
     A ramp or plan is sampled to its own end, which may lie far beyond a short run's: a
     0.02 s run of a 23 s ramp would carry 230,001 rows (16 MB), and a batch of a thousand
     such runs 16 GB. Sample j of a run reads row min(j, rows - 1), and j never exceeds the
-    run's last control sample, so the rows after it are never read.
+    run's last control sample, so the rows after it are never read. The cut is a view of
+    the reference's own table (read-only, kept by the reference; the leading rows of a
+    C-contiguous table are C-contiguous), not a copy: copying the rows of a 10 s run was 5 %
+    of a campaign's time.
     """
     rows = math.ceil(sim.duration / sim.control_period) + 2
-    if ref.n_samples <= rows:
-        return ref.table()
-    return np.ascontiguousarray(ref.table()[:rows].copy())
+    table = ref.table()
+    return table if ref.n_samples <= rows else table[:rows]
 
 
 def prepare_scenario(scenario: Scenario, *, plant: Plant | None = None,
@@ -682,8 +684,10 @@ def _reference_results(batch: ReferenceBatch, bufs: np.ndarray, wall: float) -> 
               len(batch.setups), "batch_wall_s": wall}
     for i, s in enumerate(batch.setups):
         count = int(bufs[i, kernels.H_REC_COUNT])
-        rows = batch.recs[i, :count, :kernels.row_length(s.n)]
-        traj = _trajectory(s, rows.copy(), "reference", wall, extras,
+        # a view where it is contiguous: the batch is this call's own and is not run again
+        # (copying every run's records was 3 % of a campaign's time)
+        rows = np.ascontiguousarray(batch.recs[i, :count, :kernels.row_length(s.n)])
+        traj = _trajectory(s, rows, "reference", wall, extras,
                            sensors=batch.sensors[i] if batch.sensors else None)
         if bufs[i, kernels.H_STATUS] == kernels.STATUS_DIVERGED:
             sim = s.scenario.simulation
