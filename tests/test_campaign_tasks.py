@@ -128,7 +128,61 @@ def test_pool_workers_run_their_blas_on_one_thread_and_the_parent_env_is_unchang
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before
     assert all(pid != os.getpid() for _, _, pid in out)  # they ran in workers
     for env, blas, _ in out:
-        assert env["OPENBLAS_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"
+        assert env["OPENBLAS_NUM_THREADS"] == "1"
+        assert env["OMP_NUM_THREADS"] == "1"
         assert env["MKL_NUM_THREADS"] == "3"
         if blas is not None:
             assert blas == [1]
+
+
+def _pool_children() -> list:
+    psutil = pytest.importorskip("psutil")
+    return [p for p in psutil.Process().children(recursive=True)
+            if "multiprocessing.spawn" in " ".join(p.cmdline())
+            and "resource_tracker" not in " ".join(p.cmdline())]
+
+
+def _gone(procs, timeout: float = 20.0) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not any(p.is_running() and p.status() != "zombie" for p in procs):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_started_pool_has_its_workers_before_any_run_and_ends_them_on_close():
+    """``with LocalExecutor(2):`` spawns both workers at once (twin campaign starts them before
+    it reads the campaign); the runs go to those workers; the block's end ends them."""
+    from twin.studies.campaign import LocalExecutor
+
+    assert _pool_children() == []
+    with LocalExecutor(2) as ex:
+        kids = _pool_children()
+        assert len(kids) == 2
+        out = list(ex.imap_unordered(_numerics_threads, [0, 1, 2, 3]))
+        assert {pid for _, _, pid in out} <= {k.pid for k in kids}
+        again = list(ex.imap_unordered(_numerics_threads, [0, 1]))  # the same pool again
+        assert {pid for _, _, pid in again} <= {k.pid for k in kids}
+    assert _gone(kids)
+    assert _pool_children() == []
+
+
+def test_an_error_inside_a_started_pool_ends_its_workers_at_once():
+    from twin.studies.campaign import LocalExecutor
+
+    ex = LocalExecutor(2)
+    seen: list = []
+
+    def fail_inside() -> None:
+        with ex:
+            seen.extend(_pool_children())
+            raise RuntimeError("stop here")
+
+    with pytest.raises(RuntimeError, match="stop here"):
+        fail_inside()
+    assert len(seen) == 2
+    assert ex._pool is None
+    assert _gone(seen)

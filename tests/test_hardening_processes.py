@@ -118,7 +118,7 @@ def _survivors(procs) -> list:
 @pytest.mark.slow  # ~7 s each: a two-worker pool starts and is killed
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_no_pool_worker_survives_a_killed_campaign(tmp_path, sig):
-    proc, _ = _campaign(tmp_path, workers=2, duration=3.0)
+    proc, _ = _campaign(tmp_path, workers=2, duration=30.0)  # long: must outlast the kill
     kids = _busy_workers(proc, 2)
     assert len(kids) >= 2  # the pool exists: otherwise the test proves nothing
     proc.send_signal(sig)
@@ -157,7 +157,7 @@ def test_sigterm_flushes_the_finished_rows_like_ctrl_c(tmp_path):
 
 
 def test_ctrl_c_to_the_process_group_prints_no_worker_traceback(tmp_path):
-    proc, _ = _campaign(tmp_path, workers=2, duration=3.0, new_session=True)
+    proc, _ = _campaign(tmp_path, workers=2, duration=30.0, new_session=True)
     kids = _busy_workers(proc, 2, cpu=0.0)  # at once: the workers are still importing
     os.killpg(proc.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
     _, err = proc.communicate(timeout=END_TIMEOUT + 30)

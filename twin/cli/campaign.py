@@ -24,19 +24,7 @@ __all__ = [
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from twin.io import write_with
-    from twin.io.outputs import folder_lock
-    from twin.io.progress import Progress
-    from twin.studies.campaign import (
-        DaskExecutor,
-        LocalExecutor,
-        acceptance_failures,
-        load_campaign,
-        run_campaign,
-        success_by_error,
-        success_by_error_set,
-        write_results,
-    )
+    from twin.studies.campaign import DaskExecutor, LocalExecutor
     from twin.studies.campaign.executors import tls_security
 
     if args.address is not None and args.executor != "dask":
@@ -44,9 +32,6 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           f"{args.executor} with --address {args.address}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"twin campaign: --workers must be >= 1; got {args.workers}")
-    spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified,
-                         limits=limits_from_args(args))
-    out = prepare_out(Path(args.out))
     tls = (args.tls_ca, args.tls_cert, args.tls_key)
     if any(tls) and args.executor != "dask":
         raise ConfigError("twin campaign: --tls-ca/--tls-cert/--tls-key need --executor dask "
@@ -63,6 +48,28 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                                 insecure=args.insecure, dashboard=args.dashboard)
     else:
         executor = LocalExecutor(args.workers)
+    # a local pool's workers start now and import while the campaign loads; they end with
+    # the block, also on an error (before any run) or an interrupt
+    with executor:
+        return _load_and_run(args, executor)
+
+
+def _load_and_run(args: argparse.Namespace, executor) -> int:
+    from twin.io import write_with
+    from twin.io.outputs import folder_lock
+    from twin.io.progress import Progress
+    from twin.studies.campaign import (
+        acceptance_failures,
+        load_campaign,
+        run_campaign,
+        success_by_error,
+        success_by_error_set,
+        write_results,
+    )
+
+    spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified,
+                         limits=limits_from_args(args))
+    out = prepare_out(Path(args.out))
     # one campaign at a time in a folder: a second one is refused (exit 2) naming the holder
     with folder_lock(out):
         bar = Progress(f"campaign {spec.name}", quiet=args.quiet)

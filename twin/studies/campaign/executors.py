@@ -7,6 +7,7 @@ is optional and imported only there).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import os
@@ -336,6 +337,38 @@ def _worker_init(parent: int) -> None:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see sigint_blocked
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent)
+    atexit.register(_exit_without_teardown)
+    _import_for_runs()
+
+
+def _import_for_runs() -> None:
+    """Import what the first run would import (the compiled paths, scipy's ODE solvers for
+    σ2, the metrics): a worker started early does it while its parent loads the campaign.
+    The kernels themselves load on first use (a campaign may need none of them)."""
+    import scipy.integrate  # noqa: F401
+
+    import twin.plant.disturbance
+    import twin.sim.fast
+    import twin.sim.trajectory
+
+    with contextlib.suppress(ImportError):  # numba is optional
+        import twin.sim.kernels  # noqa: F401
+
+
+def _exit_without_teardown() -> None:
+    """A pool worker's last act: flush its output and end the process, skipping the
+    interpreter's teardown of its modules.
+
+    A worker exits when the pool sends it the end sentinel, after its last result was sent
+    (the result queue writes synchronously), so nothing of the campaign is left in it. The
+    teardown of its modules (numba and LLVM among them) took ~0.35 s, which the campaign
+    waited for at every pool shutdown. A worker started with ``fork`` ends this way already
+    (``os._exit``); ``spawn`` workers otherwise go through ``sys.exit``.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0)
 
 
 #: Thread-count variables of the numerical libraries a worker loads (OpenBLAS in numpy and
@@ -381,6 +414,12 @@ class LocalExecutor:
     workers ignore Ctrl-C (the parent stops them) and die with the parent, also when it is
     killed (:func:`_worker_init`): no worker outlives a campaign.
 
+    The pool is made for each :meth:`imap_unordered` call, or once by :meth:`start` (also
+    ``with executor:``), which spawns the workers at once: they import what a run needs while
+    this process is still loading the campaign, instead of after it (the ``twin campaign``
+    command starts them before it reads the campaign file). :meth:`close` (the end of the
+    ``with``) ends them.
+
     Parameters
     ----------
     workers
@@ -393,6 +432,7 @@ class LocalExecutor:
         self.workers = int(workers) if workers else (os.cpu_count() or 1)
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {workers}")
+        self._pool = None
 
     @property
     def label(self) -> str:
@@ -400,22 +440,54 @@ class LocalExecutor:
         return f"a local pool of {self.workers} processes" if self.workers > 1 else \
             "this process"
 
+    def _new_pool(self, workers: int):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=workers,
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=(os.getpid(),))
+        # a submit spawns a worker while none is idle: one no-op per worker starts them all
+        # now. They start with SIGINT blocked (a Ctrl-C during their imports waits until
+        # _worker_init ignores it), with one thread of BLAS each.
+        with sigint_blocked(), one_thread_numerics():
+            for _ in range(workers):
+                pool.submit(_ready)
+        return pool
+
+    def start(self) -> LocalExecutor:
+        """Spawn the workers now (no pool with one worker); :meth:`close` ends them."""
+        if self.workers > 1 and self._pool is None:
+            self._pool = self._new_pool(self.workers)
+        return self
+
+    def close(self, *, now: bool = False) -> None:
+        """End the workers of :meth:`start` (``now``: without waiting for runs in progress)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if now:
+            _stop_workers(pool)
+        pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> LocalExecutor:
+        return self.start()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(now=exc_type is not None)
+
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes (any order)."""
         if self.workers == 1 or len(items) <= 1:
             for item in items:
                 yield fn(item)
             return
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import as_completed
 
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
-                                   mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init, initargs=(os.getpid(),))
+        own = self._pool is None
+        pool = self._new_pool(min(self.workers, len(items))) if own else self._pool
         try:
-            # submit spawns the workers: they start with SIGINT blocked (a Ctrl-C during
-            # their imports waits until _worker_init ignores it)
-            with sigint_blocked(), one_thread_numerics():
+            with sigint_blocked():
                 futures = [pool.submit(fn, item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
@@ -423,9 +495,16 @@ class LocalExecutor:
             # Ctrl-C, SIGTERM (twin.errors.Terminated) or an early close: the runs in
             # progress are not waited for; the caller writes the finished rows.
             _stop_workers(pool)
+            if not own:
+                self.close()
             raise
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            if own:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ready() -> None:
+    """The no-op task that makes a pool spawn a worker (see :meth:`LocalExecutor._new_pool`)."""
 
 
 def _task_key(item: Any, i: int) -> str:
@@ -524,6 +603,19 @@ class DaskExecutor:
             how = "without TLS (--insecure)" if self.insecure else "over TLS"
             return f"the Dask cluster at {self.address} ({how})"
         return f"a Dask LocalCluster of {self.workers} workers (TLS)"
+
+    def start(self) -> DaskExecutor:
+        """Nothing to start ahead: the cluster is reached (or made) by :meth:`imap_unordered`."""
+        return self
+
+    def close(self, *, now: bool = False) -> None:
+        """Nothing to end: :meth:`imap_unordered` leaves no client or cluster behind."""
+
+    def __enter__(self) -> DaskExecutor:
+        return self.start()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(now=exc_type is not None)
 
     def local_cluster(self):
         """The secured LocalCluster (a context manager); see the class docstring."""
