@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from test_campaign import deterministic, gains_file, write_config  # noqa: F401 (fixture)
 
@@ -186,3 +188,82 @@ def test_an_error_inside_a_started_pool_ends_its_workers_at_once():
     assert len(seen) == 2
     assert ex._pool is None
     assert _gone(seen)
+
+
+def test_a_realisation_shared_through_the_pool_folder_is_the_one_made_here(runs, tmp_path):
+    """A worker reads a realisation another made from the pool's folder: every array equal to
+    a fresh realisation, bit for bit; a file of another key is not taken for it."""
+    import numpy as np
+
+    from twin.sim.trajectory import realize_disturbance
+    from twin.studies.campaign.executors import (
+        _Realisations,
+        _SharedRealisations,
+        realisation_name,
+    )
+
+    run = runs[0]
+    key = (_realisation_key(run), run.engine)
+    maker, reader = _Realisations(), _Realisations()
+    maker.shared = reader.shared = _SharedRealisations(str(tmp_path))
+    made = maker.get(run)
+    assert (tmp_path / f"{realisation_name(key)}.npz").is_file()
+    calls = []
+    got = reader.shared.get(key, lambda: calls.append(1))
+    assert calls == []  # read, not made again
+    fresh = realize_disturbance(run.simulated)
+    for name in ("t", "sigma", "eps", "torque_samples"):
+        assert np.array_equal(getattr(got, name), getattr(fresh, name)), name
+        assert getattr(got, name).dtype == getattr(made, name).dtype
+    assert (got.channel, got.payload, got.payload_step) == \
+        (fresh.channel, fresh.payload, fresh.payload_step)
+    # a file whose stored key differs is not trusted for this key: the realisation is made
+    other = (("another",), run.engine)
+    (tmp_path / f"{realisation_name(other)}.npz").write_bytes(
+        (tmp_path / f"{realisation_name(key)}.npz").read_bytes())
+    remade = reader.shared.get(other, lambda: fresh)
+    assert remade is fresh
+
+
+def test_pool_tasks_start_on_different_realisations_and_the_folder_is_emptied(runs):
+    """With two workers the first two tasks read different realisations (each worker makes
+    its own first); a group's file goes when its last task is done, the folder with the
+    pool; the rows are those of the in-process run."""
+    import os
+
+    from twin.studies.campaign import LocalExecutor
+    from twin.studies.campaign.executors import task_realisation
+
+    work = tasks(runs, size=3, workers=2)
+    assert task_realisation(work[0]) != task_realisation(work[1])
+    assert sorted(r.run_id for t in work for r in t) == sorted(r.run_id for r in runs)
+    with LocalExecutor(2) as ex:
+        folder = ex._pool[1]
+        pooled = [row for rows in ex.imap_unordered(execute_task, work) for row in rows]
+        assert os.listdir(folder) == []  # every group done: no realisation kept
+    assert not os.path.exists(folder)
+    here = [row for t in tasks(runs, size=3, workers=1) for row in execute_task(t)]
+    assert sorted(deterministic(pooled), key=lambda r: r["run_id"]) == \
+        sorted(deterministic(here), key=lambda r: r["run_id"])
+
+
+def test_a_killed_campaigns_realisation_folder_is_swept_and_a_live_ones_kept(tmp_path):
+    """SIGKILL leaves a pool's folder behind; the next pool removes it (its pid is gone),
+    never the folder of a process that still runs."""
+    import subprocess
+    import sys
+
+    from twin.studies.campaign.executors import _sweep_realisation_folders
+
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    dead = tmp_path / f"twin-realisations-{int(done.stdout)}-abc"
+    live = tmp_path / f"twin-realisations-{os.getpid()}-def"
+    other = tmp_path / "twin-realisations-notapid-x"
+    for d in (dead, live, other):
+        d.mkdir()
+        (d / ".x.npz.1.part").write_bytes(b"partial")
+    _sweep_realisation_folders(str(tmp_path))
+    assert not dead.exists()
+    assert live.is_dir()
+    assert other.is_dir()

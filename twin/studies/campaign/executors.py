@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import hashlib
 import math
 import os
 import signal
@@ -16,7 +17,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from twin.control.baselines import make_controller
 from twin.control.controller import Controller
@@ -169,11 +173,16 @@ class _Realisations:
     WN realisation is ~1 s of solve_ivp, a third of the robustness campaign's time). The
     realisation is a pure function of the key, so a hit is the same value a new one would be.
     Bounded: at most :attr:`size` entries (a 60 s σ2 is 4.8 MB).
+
+    In a pool worker, :attr:`shared` is the pool's folder of realisations
+    (:class:`_SharedRealisations`): a realisation another worker made is read from it, so
+    each is made once per pool, not once per worker.
     """
 
     def __init__(self, size: int = 2):
         self.size = size
         self._items: dict[tuple, Any] = {}
+        self.shared: _SharedRealisations | None = None
 
     def get(self, run: RunSpec):
         from twin.sim.trajectory import realize_disturbance
@@ -182,11 +191,89 @@ class _Realisations:
         if key in self._items:
             self._items[key] = self._items.pop(key)  # most recent last
             return self._items[key]
-        dist = realize_disturbance(run.simulated)
+        if self.shared is not None and _shareable(run):
+            dist = self.shared.get(key, lambda: realize_disturbance(run.simulated))
+        else:
+            dist = realize_disturbance(run.simulated)
         self._items[key] = dist
         while len(self._items) > self.size:
             self._items.pop(next(iter(self._items)))
         return dist
+
+
+def _shareable(run: RunSpec) -> bool:
+    """Whether a run's realisation is arrays only (a payload's carries its plant)."""
+    return getattr(run.design.disturbance, "kind", None) != "payload"
+
+
+def realisation_name(key: tuple) -> str:
+    """The file name stem of a realisation key in a pool's shared folder."""
+    return hashlib.sha256(repr(key).encode("utf-8")).hexdigest()[:32]
+
+
+class _SharedRealisations:
+    """The σ2 realisations of one local pool, in a private temporary folder.
+
+    ``<name>.npz`` holds a realisation's arrays (no pickle) and its key's text, checked on
+    reading; it is written under another name and renamed, so a reader never sees part of
+    one. ``<name>.lock`` serialises its making: a worker that needs a realisation another is
+    making waits for it (where ``fcntl`` exists; elsewhere both may make it, the same values).
+    The parent removes a file once the last task of its group is done
+    (:meth:`LocalExecutor.imap_unordered`), so the folder holds about one realisation per
+    worker, and the whole folder when the pool ends.
+
+    Why: with two workers both made every realisation of the robustness campaign (eight 60 s
+    realisations, ~0.5 s each), which cost the pool ~0.6 s of its 6.3 s.
+    """
+
+    def __init__(self, folder: str):
+        self.folder = Path(folder)
+
+    def get(self, key: tuple, make: Callable[[], Any]):
+        name = realisation_name(key)
+        path = self.folder / f"{name}.npz"
+        with open(self.folder / f"{name}.lock", "a+b") as lock:
+            _lock(lock)
+            dist = _read_trace(path, repr(key))
+            if dist is None:
+                dist = make()
+                _write_trace(path, dist, repr(key))
+            return dist
+
+
+def _lock(f) -> None:
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock, at worst made twice
+        return
+    fcntl.flock(f.fileno(), fcntl.LOCK_EX)  # released when the file is closed
+
+
+def _write_trace(path: Path, dist, key_text: str) -> None:
+    arrays = {"key": np.array(key_text), "t": dist.t, "sigma": dist.sigma, "eps": dist.eps,
+              "channel": np.array(dist.channel), "payload_step": np.array(dist.payload_step)}
+    if dist.torque is not None:
+        arrays["torque"] = dist.torque
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, path)
+
+
+def _read_trace(path: Path, key_text: str):
+    """The realisation in ``path``, or None when there is none for ``key_text``."""
+    from twin.plant.disturbance import DisturbanceTrace
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key_text:
+                return None  # another key with the same name stem: make it here
+            return DisturbanceTrace(t=z["t"], sigma=z["sigma"], eps=z["eps"],
+                                    channel=str(z["channel"]),
+                                    torque=z["torque"] if "torque" in z.files else None,
+                                    payload=None, payload_step=int(z["payload_step"]))
+    except FileNotFoundError:
+        return None
 
 
 #: This process's realisations (each pool worker has its own).
@@ -201,16 +288,32 @@ def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1
     most ``size`` per task, and fewer when that is needed to give each of ``workers`` at least
     two tasks (so the pool stays busy to the end). Every run is in exactly one task; the
     order inside a task follows ``runs``.
+
+    The groups come one after the other, and with several workers ``workers`` groups at a
+    time, their tasks taken in turn: the workers start on different realisations, each made
+    once and shared (:class:`_SharedRealisations`), instead of all making the first at once.
     """
     groups: dict[tuple, list[RunSpec]] = {}
     for r in runs:
         groups.setdefault((_realisation_key(r), r.engine), []).append(r)
     per_task = max(1, min(int(size), math.ceil(len(runs) / max(1, 2 * int(workers)))))
+    split = [[tuple(members[i:i + per_task]) for i in range(0, len(members), per_task)]
+             for members in groups.values()]
+    step = max(1, int(workers))
     out: list[tuple[RunSpec, ...]] = []
-    for members in groups.values():
-        for i in range(0, len(members), per_task):
-            out.append(tuple(members[i:i + per_task]))
+    for b in range(0, len(split), step):
+        block = split[b:b + step]
+        for j in range(max(len(g) for g in block)):
+            out.extend(g[j] for g in block if j < len(g))
     return out
+
+
+def task_realisation(task: Sequence[RunSpec]) -> str | None:
+    """The shared-folder name of the realisation a task's runs read, if it is shared."""
+    valid = [r for r in task if r.rejection is None]
+    if not valid or not _shareable(valid[0]):
+        return None
+    return realisation_name((_realisation_key(valid[0]), valid[0].engine))
 
 
 def _compiled_together(run: RunSpec) -> bool:
@@ -325,13 +428,16 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="twin-parent-watchdog", daemon=True).start()
 
 
-def _worker_init(parent: int) -> None:
+def _worker_init(parent: int, shared: str | None = None) -> None:
     """Initializer of a :class:`LocalExecutor` pool worker.
 
     Ctrl-C reaches the whole process group: the worker ignores it (no KeyboardInterrupt
     traceback per worker) and the parent stops the pool. SIGTERM keeps its default (the
-    worker ends). The worker dies with its parent (:func:`_die_with_parent`).
+    worker ends). The worker dies with its parent (:func:`_die_with_parent`). ``shared``:
+    the pool's folder of realisations (:class:`_SharedRealisations`).
     """
+    if shared is not None:
+        _REALISATIONS.shared = _SharedRealisations(shared)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see sigint_blocked
@@ -441,19 +547,34 @@ class LocalExecutor:
             "this process"
 
     def _new_pool(self, workers: int):
+        """A started pool and its folder of shared realisations (:class:`_SharedRealisations`)."""
         import multiprocessing
+        import tempfile
         from concurrent.futures import ProcessPoolExecutor
 
+        _sweep_realisation_folders(tempfile.gettempdir())
+        # private to this user; the pid names the owner for a later sweep
+        folder = tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-")
         pool = ProcessPoolExecutor(max_workers=workers,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init, initargs=(os.getpid(),))
+                                   initializer=_worker_init, initargs=(os.getpid(), folder))
         # a submit spawns a worker while none is idle: one no-op per worker starts them all
         # now. They start with SIGINT blocked (a Ctrl-C during their imports waits until
         # _worker_init ignores it), with one thread of BLAS each.
         with sigint_blocked(), one_thread_numerics():
             for _ in range(workers):
                 pool.submit(_ready)
-        return pool
+        return pool, folder
+
+    @staticmethod
+    def _end(started, *, now: bool) -> None:
+        import shutil
+
+        pool, folder = started
+        if now:
+            _stop_workers(pool)
+        pool.shutdown(wait=True, cancel_futures=True)
+        shutil.rmtree(folder, ignore_errors=True)
 
     def start(self) -> LocalExecutor:
         """Spawn the workers now (no pool with one worker); :meth:`close` ends them."""
@@ -463,12 +584,9 @@ class LocalExecutor:
 
     def close(self, *, now: bool = False) -> None:
         """End the workers of :meth:`start` (``now``: without waiting for runs in progress)."""
-        pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        if now:
-            _stop_workers(pool)
-        pool.shutdown(wait=True, cancel_futures=True)
+        started, self._pool = self._pool, None
+        if started is not None:
+            self._end(started, now=now)
 
     def __enter__(self) -> LocalExecutor:
         return self.start()
@@ -485,22 +603,87 @@ class LocalExecutor:
         from concurrent.futures import as_completed
 
         own = self._pool is None
-        pool = self._new_pool(min(self.workers, len(items))) if own else self._pool
+        started = self._new_pool(min(self.workers, len(items))) if own else self._pool
+        pool, folder = started
+        # tasks left per shared realisation: its file goes once the last of them is done
+        names = [_shared_name(item) for item in items]
+        left: dict[str, int] = {}
+        for name in names:
+            if name is not None:
+                left[name] = left.get(name, 0) + 1
         try:
             with sigint_blocked():
-                futures = [pool.submit(fn, item) for item in items]
+                futures = {pool.submit(fn, item): name for item, name in zip(items, names,
+                                                                             strict=True)}
             for f in as_completed(futures):
-                yield f.result()
+                result = f.result()
+                name = futures[f]
+                if name is not None:
+                    left[name] -= 1
+                    if left[name] == 0:
+                        for suffix in (".npz", ".lock"):
+                            with contextlib.suppress(OSError):
+                                os.unlink(os.path.join(folder, name + suffix))
+                yield result
         except BaseException:
             # Ctrl-C, SIGTERM (twin.errors.Terminated) or an early close: the runs in
             # progress are not waited for; the caller writes the finished rows.
-            _stop_workers(pool)
-            if not own:
-                self.close()
+            if own:
+                self._end(started, now=True)
+            else:
+                self.close(now=True)
             raise
         finally:
             if own:
-                pool.shutdown(wait=True, cancel_futures=True)
+                self._end(started, now=False)  # a second end is a no-op
+
+
+#: Name prefix of a pool's realisation folder in the temporary directory.
+_FOLDER_PREFIX = "twin-realisations-"
+
+
+def _sweep_realisation_folders(tmp: str) -> None:
+    """Remove the realisation folders of campaigns that were killed (SIGKILL: no clean-up).
+
+    A folder is ``twin-realisations-<pid>-<random>``; it is removed when it is this user's
+    and process ``pid`` no longer exists (a live or foreign process's folder is left alone).
+    """
+    import shutil
+
+    try:
+        entries = list(os.scandir(tmp))
+    except OSError:
+        return
+    for e in entries:
+        if not e.name.startswith(_FOLDER_PREFIX):
+            continue
+        pid_text = e.name[len(_FOLDER_PREFIX):].split("-", 1)[0]
+        try:
+            pid = int(pid_text)
+            if hasattr(os, "getuid") and e.stat(follow_symlinks=False).st_uid != os.getuid():
+                continue
+            if not e.is_dir(follow_symlinks=False) or _alive(pid):
+                continue
+        except (ValueError, OSError):
+            continue
+        shutil.rmtree(e.path, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. PermissionError: it exists
+        return True
+    return True
+
+
+def _shared_name(item: Any) -> str | None:
+    """:func:`task_realisation` of a campaign task; None for any other item."""
+    if isinstance(item, tuple) and item and all(isinstance(r, RunSpec) for r in item):
+        return task_realisation(item)
+    return None
 
 
 def _ready() -> None:
