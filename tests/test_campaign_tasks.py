@@ -44,6 +44,19 @@ def test_every_run_is_in_exactly_one_task_with_one_realisation(runs):
     # runs with different realisations never share a task (4 realisations: 2 dist x 2 seeds)
     assert len(tasks(runs, size=100, workers=1)) == 4
 
+    def keys(work):
+        return [(_realisation_key(t[0]), t[0].engine) for t in work]
+
+    def contiguous(seq):  # each key in one block
+        blocks = [k for i, k in enumerate(seq) if i == 0 or seq[i - 1] != k]
+        return len(blocks) == len(set(blocks))
+
+    # workers that share realisations start on different ones; others (Dask) and one worker
+    # get the groups one after the other (each worker's own cache of two keeps hitting)
+    assert not contiguous(keys(tasks(runs, size=3, workers=2)))
+    assert contiguous(keys(tasks(runs, size=3, workers=2, shared=False)))
+    assert contiguous(keys(tasks(runs, size=3, workers=1)))
+
 
 def test_task_rows_are_identical_to_single_runs(runs):
     """Compiled together with one shared σ2 or one by one: the same rows, bit for bit."""

@@ -280,8 +280,8 @@ def _read_trace(path: Path, key_text: str):
 _REALISATIONS = _Realisations()
 
 
-def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1
-          ) -> list[tuple[RunSpec, ...]]:
+def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1, *,
+          shared: bool = True) -> list[tuple[RunSpec, ...]]:
     """Group ``runs`` into tasks for :func:`execute_task`.
 
     Runs with the same σ2 realisation (disturbance, seed, grid) and engine go together, at
@@ -289,9 +289,12 @@ def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1
     two tasks (so the pool stays busy to the end). Every run is in exactly one task; the
     order inside a task follows ``runs``.
 
-    The groups come one after the other, and with several workers ``workers`` groups at a
-    time, their tasks taken in turn: the workers start on different realisations, each made
-    once and shared (:class:`_SharedRealisations`), instead of all making the first at once.
+    The groups come one after the other. With several workers that share realisations
+    (``shared``: a :class:`LocalExecutor` pool, :class:`_SharedRealisations`), ``workers``
+    groups at a time, their tasks taken in turn: the workers start on different
+    realisations, each made once, instead of all making the first at once. Workers that do
+    not share them (Dask) get the groups one after the other, so that each worker's own
+    cache of two realisations keeps hitting.
     """
     groups: dict[tuple, list[RunSpec]] = {}
     for r in runs:
@@ -299,7 +302,7 @@ def tasks(runs: Sequence[RunSpec], size: int = TASK_SIZE, workers: int = 1
     per_task = max(1, min(int(size), math.ceil(len(runs) / max(1, 2 * int(workers)))))
     split = [[tuple(members[i:i + per_task]) for i in range(0, len(members), per_task)]
              for members in groups.values()]
-    step = max(1, int(workers))
+    step = max(1, int(workers)) if shared else 1
     out: list[tuple[RunSpec, ...]] = []
     for b in range(0, len(split), step):
         block = split[b:b + step]
@@ -533,6 +536,8 @@ class LocalExecutor:
     """
 
     name = "local"
+    #: The pool's workers share σ2 realisations (:class:`_SharedRealisations`).
+    shares_realisations = True
 
     def __init__(self, workers: int | None = None):
         self.workers = int(workers) if workers else (os.cpu_count() or 1)
@@ -758,6 +763,8 @@ class DaskExecutor:
     """
 
     name = "dask"
+    #: Each worker keeps its own realisations (workers may be on other hosts).
+    shares_realisations = False
 
     def __init__(self, address: str | None = None, workers: int | None = None, *,
                  security=None, insecure: bool = False, dashboard: bool = False):

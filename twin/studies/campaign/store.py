@@ -225,7 +225,8 @@ def run_campaign(spec: CampaignSpec, out: str | Path, *, executor=None,
     if progress is not None:
         progress(finished / total)
     # Runs sharing a σ2 realisation go to one task (realised once, compiled together).
-    work = tasks(pending, workers=getattr(executor, "workers", 1))
+    work = tasks(pending, workers=getattr(executor, "workers", 1),
+                 shared=getattr(executor, "shares_realisations", False))
     rows_iter = executor.imap_unordered(execute_task, work)
     written = 0
     try:
