@@ -44,8 +44,10 @@ handler).
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import errno
+import os
 import signal
 import sys
 import threading
@@ -78,7 +80,7 @@ from twin.cli.common import (
 from twin.cli.reproduce import README_END, README_START
 from twin.errors import Terminated, TwinError
 
-__all__ = ["EXIT_CHECK_FAILED", "README_END", "README_START", "build_parser", "main"]
+__all__ = ["EXIT_CHECK_FAILED", "README_END", "README_START", "build_parser", "main", "run"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,6 +160,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         return _internal(e)
+
+
+def run() -> None:
+    """The ``twin`` command (and ``python -m twin.cli``): :func:`main`, then the process ends.
+
+    The end is a normal exit (other threads joined, every ``atexit`` handler run, output
+    flushed) without the interpreter's teardown of its modules: with the compiled kernels
+    loaded that teardown took ~0.35 s after the work was done and every output written
+    (numba's and LLVM's objects freed one by one), a sixth of a ``twin replay``. Where the
+    interpreter lacks ``atexit._run_exitfuncs`` the exit is the ordinary one. :func:`main`
+    itself (called by tests and other programs) returns as before.
+    """
+    code = main()
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if run_exitfuncs is None:  # pragma: no cover - CPython has it (3.11-3.13)
+        sys.exit(code)
+    for t in threading.enumerate():
+        if t is not threading.current_thread() and not t.daemon:
+            t.join()
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 def _internal(e: BaseException) -> int:
