@@ -280,3 +280,27 @@ def test_a_killed_campaigns_realisation_folder_is_swept_and_a_live_ones_kept(tmp
     assert not dead.exists()
     assert live.is_dir()
     assert other.is_dir()
+
+
+def test_the_dask_preload_loads_the_reference_kernels_and_the_run_path():
+    """``dask worker --preload twin.studies.campaign.preload`` calls dask_setup at the
+    worker's start: afterwards, in a fresh interpreter, the run path is imported and both
+    reference kernels are loaded (a fresh worker's first task no longer waits for them);
+    without it, nothing is."""
+    import json
+    import subprocess
+    import sys
+
+    pytest.importorskip("numba")
+    probe = ("import json, sys; from twin.studies.campaign import preload; {call}"
+             "from twin.sim import fast; print(json.dumps([sorted(fast.jit_seconds()), "
+             "'scipy.integrate' in sys.modules, 'twin.sim.kernels' in sys.modules]))")
+
+    def state(call: str):
+        done = subprocess.run([sys.executable, "-c", probe.format(call=call)],
+                              capture_output=True, text=True, timeout=600, check=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    assert state("preload.dask_setup(None); ") == \
+        [["reference", "reference, sensors on"], True, True]
+    assert state("") == [[], False, False]

@@ -5,7 +5,7 @@ speak TLS with certificates written to files (the way a cluster on other hosts i
 docs/cluster.md); ``twin campaign --executor dask --address tls://...`` runs on them. The
 rows must equal the local executor's, and when one worker is killed mid-campaign the
 campaign still completes with every row exactly once (Dask reschedules the dead worker's
-tasks on the other).
+tasks on the other, which was started with ``--preload twin.studies.campaign.preload``).
 """
 
 from __future__ import annotations
@@ -58,6 +58,10 @@ random = 1
 magnitude = 0.2
 """
 
+#: The second worker (the one that survives the kill) starts with twin's preload, the way
+#: docs/cluster.md runs workers; the first without, as a plain ``dask worker``.
+PRELOAD = ([], ["--preload", "twin.studies.campaign.preload"])
+
 #: How long the cluster may take to come up on a loaded 2-core machine. [s]
 START_TIMEOUT = 120.0
 
@@ -98,7 +102,8 @@ def _cluster(tmp: Path, cert: Path, key: Path):
         workers = [subprocess.Popen(
             [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1",
              "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard", "--name", f"w{i}",
-             *_tls(cert, key)], stdout=log, stderr=log, env=env) for i in range(2)]
+             *_tls(cert, key), *PRELOAD[i]], stdout=log, stderr=log, env=env)
+            for i in range(2)]
         procs.extend(workers)
         sec = distributed.security.Security(tls_ca_file=str(cert), tls_client_cert=str(cert),
                                             tls_client_key=str(key), require_encryption=True)

@@ -45,6 +45,7 @@ __all__ = [
     "controller_for",
     "execute_run",
     "execute_task",
+    "import_for_runs",
     "one_thread_numerics",
     "tasks",
     "tls_security",
@@ -447,13 +448,14 @@ def _worker_init(parent: int, shared: str | None = None) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent)
     atexit.register(_exit_without_teardown)
-    _import_for_runs()
+    import_for_runs()
 
 
-def _import_for_runs() -> None:
+def import_for_runs() -> None:
     """Import what the first run would import (the compiled paths, scipy's ODE solvers for
-    σ2, the metrics): a worker started early does it while its parent loads the campaign.
-    The kernels themselves load on first use (a campaign may need none of them)."""
+    σ2, the metrics): a pool worker started early does it while its parent loads the
+    campaign (a Dask worker with :mod:`twin.studies.campaign.preload` at its start). The
+    kernels themselves load on first use in a pool (a campaign may need none of them)."""
     import scipy.integrate  # noqa: F401
 
     import twin.plant.disturbance
