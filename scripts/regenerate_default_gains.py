@@ -9,7 +9,13 @@ varpi4 1e3, printed varpi1..3, ramp column, gain bounds 100) on the scenario pap
 (consistent plant with gravity, x0 and eps0 as printed), verified with numpy and analysed.
 tests/test_synthesis.py checks that a regeneration matches the shipped files.
 
-    cd <repo> && python scripts/regenerate_default_gains.py
+    cd <repo> && OPENBLAS_CORETYPE=SkylakeX python scripts/regenerate_default_gains.py
+
+The numbers depend on the dependency set (constraints.txt) and on OpenBLAS's kernels, which
+OpenBLAS picks by CPU: the shipped files were made with its SkylakeX kernels (an AVX-512
+CPU; OPENBLAS_CORETYPE=SkylakeX selects them on any AVX-512 CPU, e.g. an AMD Zen 5, where
+OpenBLAS 0.3.31 would otherwise use its Haswell kernels and move the gains by up to 2e-2
+relative). The bitwise test runs with the same setting.
 """
 
 from __future__ import annotations

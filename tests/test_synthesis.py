@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -275,13 +276,56 @@ def test_regeneration_keeps_what_the_shipped_gains_promise(cli_gains, case):
     assert got["settling_time"] == pytest.approx(promised["settling_time"], abs=SETTLING_ATOL)
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_regeneration_is_bitwise_on_the_pinned_set(cli_gains, case):
-    """On the pinned set of constraints.txt the regeneration is exact (CI runs that set)."""
+#: OpenBLAS's kernels that made the shipped gains. OpenBLAS picks its kernels by CPU, and
+#: the LMI's solution moves with them within its non-unique optimal face: on an AMD EPYC
+#: (Zen 5), where OpenBLAS 0.3.31 falls back to its Haswell kernels, the pinned set gave the
+#: AH gains up to 2.1e-2 relative off the shipped ones; with OPENBLAS_CORETYPE=SkylakeX the
+#: same machine gives them bit for bit (measured 2026-12-24).
+SHIPPED_BLAS_CORETYPE = "SkylakeX"
+#: The CPU flags OpenBLAS's SkylakeX kernels need (AVX-512 foundation and its extensions).
+SKYLAKEX_FLAGS = {"avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl"}
+
+
+def _cpu_flags() -> set[str] | None:
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return None
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return set(line.partition(":")[2].split())
+    return None
+
+
+@pytest.fixture(scope="module")
+def shipped_blas_gains(tmp_path_factory):
+    """`twin synthesize` for each case in a fresh interpreter on the shipped gains' BLAS
+    kernels (OpenBLAS reads OPENBLAS_CORETYPE when it loads)."""
     why = _pinned_mismatch()
     if why is not None:
         pytest.skip(f"bitwise regeneration is checked on the pinned set only: {why}")
-    shipped, new = resolve_gains("default", case), cli_gains[case]
+    flags = _cpu_flags()
+    if flags is None or not SKYLAKEX_FLAGS.issubset(flags):
+        pytest.skip(f"bitwise regeneration needs OpenBLAS's {SHIPPED_BLAS_CORETYPE} kernels, "
+                    f"which made the shipped gains; this CPU lacks AVX-512 "
+                    f"({sorted(SKYLAKEX_FLAGS - (flags or set()))} missing)")
+    folder = tmp_path_factory.mktemp("synth-blas")
+    env = {**os.environ, "OPENBLAS_CORETYPE": SHIPPED_BLAS_CORETYPE}
+    out = {}
+    for case in CASES:
+        path = folder / f"gains-{case}.json"
+        subprocess.run([sys.executable, "-m", "twin.cli", "synthesize", "--disturbance", case,
+                        "--out", str(path), "--quiet"], env=env, cwd=REPO, check=True,
+                       timeout=600, capture_output=True)
+        out[case] = load_gains(path)
+    return out
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_regeneration_is_bitwise_on_the_pinned_set(shipped_blas_gains, case):
+    """On the pinned set of constraints.txt, with the BLAS kernels that made them, the
+    regeneration is exact (CI runs that set)."""
+    shipped, new = resolve_gains("default", case), shipped_blas_gains[case]
     np.testing.assert_array_equal(_numbers(new), _numbers(shipped))
 
 
