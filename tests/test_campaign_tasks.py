@@ -236,6 +236,13 @@ def test_a_realisation_shared_through_the_pool_folder_is_the_one_made_here(runs,
         (tmp_path / f"{realisation_name(key)}.npz").read_bytes())
     remade = reader.shared.get(other, lambda: fresh)
     assert remade is fresh
+    # a damaged file is not taken either: the realisation is made again and the file replaced
+    path = tmp_path / f"{realisation_name(key)}.npz"
+    path.write_bytes(b"not an npz")
+    assert reader.shared.get(key, lambda: fresh) is fresh
+    again = _SharedRealisations(str(tmp_path)).get(key, lambda: calls.append(2))
+    assert calls == []
+    assert np.array_equal(again.sigma, fresh.sigma)
 
 
 def test_pool_tasks_start_on_different_realisations_and_the_folder_is_emptied(runs):

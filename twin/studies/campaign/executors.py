@@ -262,7 +262,11 @@ def _write_trace(path: Path, dist, key_text: str) -> None:
 
 
 def _read_trace(path: Path, key_text: str):
-    """The realisation in ``path``, or None when there is none for ``key_text``."""
+    """The realisation in ``path``, or None when there is none for ``key_text``: no file, a
+    file of another key, or one that is not such a file (then it is made again here and the
+    file replaced; nothing in the folder is taken on trust)."""
+    import zipfile
+
     from twin.plant.disturbance import DisturbanceTrace
 
     try:
@@ -273,7 +277,7 @@ def _read_trace(path: Path, key_text: str):
                                     channel=str(z["channel"]),
                                     torque=z["torque"] if "torque" in z.files else None,
                                     payload=None, payload_step=int(z["payload_step"]))
-    except FileNotFoundError:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None
 
 
