@@ -141,6 +141,45 @@ def test_voltage_on_the_true_state_takes_the_batch_and_matches_single_envs(kwarg
         np.testing.assert_array_equal(trunc, rtrunc)
 
 
+def _same_info(got: dict, want: dict) -> None:
+    """Equal batched infos: the same keys and masks, the state to 1e-12 (the batch's einsum),
+    every other value exactly where its mask is set."""
+    assert set(got) == set(want)
+    for key in want:
+        if key.startswith("_"):
+            np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+            continue
+        assert got[key].dtype == want[key].dtype, key
+        mask = want[f"_{key}"]
+        if key in ("state", "applied_mean"):
+            np.testing.assert_allclose(got[key][mask], want[key][mask], rtol=1e-12, atol=1e-12,
+                                       err_msg=key)
+        else:
+            assert list(got[key][mask]) == list(want[key][mask]), key
+
+
+def test_the_batched_path_returns_the_single_envs_infos_batched_as_gymnasium_does():
+    """reset and step infos (keys, masks, values) equal SyncVectorEnv's over two autoresets,
+    with randomised plants: a sub-environment reset in a step reports its reset info."""
+    kwargs = {**SHORT, "observe": "state", "parameter_errors": ParameterErrors(magnitude=0.2)}
+    venv = FlexJointVectorEnv(num_envs=3, **kwargs)
+    assert venv.batched
+    oracle = _oracle(3, kwargs)
+    _, info = venv.reset(seed=5)
+    _, ref = oracle.reset(seed=5)
+    _same_info(info, ref)
+    rng = np.random.default_rng(1)
+    resets = 0
+    for _ in range(45):
+        actions = rng.uniform(-0.2, 0.2, size=(3, 1))
+        *_, info = venv.step(actions)
+        *_, ref = oracle.step(actions)
+        _same_info(info, ref)
+        resets += 3 - int(ref.get("_applied_mean", np.zeros(3, dtype=bool)).sum())
+    assert resets == 2 * 3  # the reset steps were compared too
+    assert len({repr(p) for p in info["plant"]}) == 3  # three randomised plants
+
+
 @pytest.mark.parametrize("mode", ["voltage+state", *PER_ENV_MODES])
 def test_gymnasiums_checks_pass_for_every_mode_without_warnings(mode):
     """Gymnasium 1.4 has no vector-env checker: its passive checks that apply to a batch

@@ -32,8 +32,10 @@ each reset (so without ``parameter_errors`` every sub-environment measures with 
 Autoreset: Gymnasium's ``NEXT_STEP`` mode — the step after a sub-environment ends resets
 it (its action is ignored, reward 0, not terminated, not truncated).
 
-Info: the per-sub-environment path returns the single envs' infos batched as gymnasium
-does (each key an array, with its ``_key`` mask); the batched path returns ``t`` [s].
+Info: both paths return the single envs' infos batched as gymnasium does (each key an
+array, with its ``_key`` mask): ``state``, ``t``, ``reference``, ``sigma2``, ``plant`` and,
+after a step, ``applied_mean`` and ``diverged``; the batched path builds them from its
+arrays (its state to 1e-12, as its observations).
 
 Cost (``scripts/bench_interfaces.py``, ``vector_modes``: N = 8, steps of 1 ms = ten control
 ticks, scenario ``paper-ah``, numba installed, best of three 1 s rates; three runs on
@@ -147,8 +149,7 @@ class FlexJointVectorEnv(VectorEnv):
         obs = np.zeros((self.num_envs, 5))
         for i, si in enumerate(seeds):
             obs[i], info = self._reset_one(i, si)
-            if not self.batched:
-                infos = self._add_info(infos, info, i)
+            infos = self._add_info(infos, info, i)
         return obs, infos
 
     def step(self, actions):
@@ -204,7 +205,29 @@ class FlexJointVectorEnv(VectorEnv):
         # as the single env: a diverged state is observed clipped to the observation box
         bound = sim.divergence_limit
         obs = np.clip(np.nan_to_num(X, nan=0.0), -bound, bound)
-        return obs, reward, terminated, truncated, {"t": self._k * sim.dt}
+        return obs, reward, terminated, truncated, self._batch_info(active, v_mean, diverged)
+
+    def _batch_info(self, active: np.ndarray, v_mean: np.ndarray, diverged: np.ndarray) -> dict:
+        """The single envs' step infos as gymnasium batches them (each key an array with its
+        ``_key`` mask), built from the batch's arrays: a sub-environment reset in this step
+        reports its reset info, without ``applied_mean`` and ``diverged`` (NEXT_STEP)."""
+        p = self._proto
+        n = self.num_envs
+        every = np.ones(n, dtype=bool)
+        plants = np.full(n, None, dtype=object)
+        for i, env in enumerate(self._envs):
+            plants[i] = env._plant_params
+        k = np.minimum(self._k, p._n_steps)
+        info = {"state": self._X.copy(), "_state": every,
+                "t": self._k * p.scenario.simulation.dt, "_t": every.copy(),
+                "reference": np.full(n, float(p._y_d)), "_reference": every.copy(),
+                "sigma2": np.asarray(p._sigma, dtype=float)[k], "_sigma2": every.copy(),
+                "plant": plants, "_plant": every.copy()}
+        if active.any():  # keys only a step's info has (none when every sub-env resets)
+            info.update({"applied_mean": np.where(active, v_mean, 0.0),
+                         "_applied_mean": active.copy(),
+                         "diverged": diverged & active, "_diverged": active.copy()})
+        return info
 
     def _step_each(self, actions):
         """Each sub-environment's own step (sensors and DOBC sample at every control tick)."""
