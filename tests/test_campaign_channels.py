@@ -167,3 +167,24 @@ def test_ramped_set_point_changes_keep_the_dobc_within_the_band_under_a_payload(
     assert ramp["tail_max_abs_tracking_error"] <= band
     assert ramp["tail_max_abs_tracking_error"] < jump["tail_max_abs_tracking_error"]
     assert ramp["saturated_fraction"] < jump["saturated_fraction"]
+
+
+def test_a_label_equal_to_an_expanded_one_keeps_its_own_design(tmp_path):
+    """The expansion serialises each design once, found by its position, not its label: a
+    user's own "step@link_torque" (on link_torque, another amplitude) beside "step" on
+    channels voltage and link_torque shares the expanded label and channel of "step" there,
+    and is still its own design with its own id."""
+    spec = load_campaign(_write(tmp_path, 'channels = ["voltage", "link_torque"]\n'
+                                          '[disturbances.step]\nkind = "step"\n'
+                                          'amplitude = 0.1\n'
+                                          '[disturbances."step@link_torque"]\nkind = "step"\n'
+                                          'amplitude = 0.3\nchannel = "link_torque"\n'))
+    runs = expand(spec)
+    got = [(r.disturbance, r.design.disturbance.channel, r.design.disturbance.amplitude)
+           for r in runs]
+    assert got == [("step", "voltage", 0.1), ("step@link_torque", "link_torque", 0.1),
+                   ("step@link_torque@voltage", "voltage", 0.3),
+                   ("step@link_torque", "link_torque", 0.3)]
+    assert len({r.run_id for r in runs}) == 4
+    for r in runs:
+        assert r.run_id == run_id(r.controller, r.design, r.error_set, spec.gains)

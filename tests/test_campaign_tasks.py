@@ -311,3 +311,45 @@ def test_the_dask_preload_loads_the_reference_kernels_and_the_run_path():
     assert state("preload.dask_setup(None); ") == \
         [["reference", "reference, sensors on"], True, True]
     assert state("") == [[], False, False]
+
+
+def test_an_unusable_realisation_folder_falls_back_to_making_it_here(runs, tmp_path):
+    """The shared folder only saves time: gone or unwritable, a worker makes the realisation
+    itself (before: the campaign ended with an OSError)."""
+    import numpy as np
+
+    from twin.sim.trajectory import realize_disturbance
+    from twin.studies.campaign.executors import _Realisations, _SharedRealisations
+
+    run = runs[0]
+    fresh = realize_disturbance(run.simulated)
+    gone = _Realisations()
+    gone.shared = _SharedRealisations(str(tmp_path / "removed"))  # no such folder
+    assert np.array_equal(gone.get(run).sigma, fresh.sigma)
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        ro = _Realisations()
+        ro.shared = _SharedRealisations(str(folder))
+        assert np.array_equal(ro.get(run).sigma, fresh.sigma)
+    finally:
+        folder.chmod(0o700)
+
+
+def test_start_spawns_no_more_workers_than_asked_for():
+    """twin campaign starts the pool once it knows the campaign's runs: no more workers than
+    runs, and none for a single run (it runs in this process)."""
+    from twin.studies.campaign import LocalExecutor
+
+    one = LocalExecutor(2).start(at_most=1)
+    assert one._pool is None
+    one.close()
+    with LocalExecutor(2) as ex:
+        assert ex._pool is not None
+    two = LocalExecutor(4).start(at_most=2)
+    try:
+        assert len(_pool_children()) == 2
+    finally:
+        two.close()
+    assert _pool_children() == []

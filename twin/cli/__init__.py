@@ -165,20 +165,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run() -> None:
     """The ``twin`` command (and ``python -m twin.cli``): :func:`main`, then the process ends.
 
-    The end is a normal exit (other threads joined, every ``atexit`` handler run, output
-    flushed) without the interpreter's teardown of its modules: with the compiled kernels
-    loaded that teardown took ~0.35 s after the work was done and every output written
-    (numba's and LLVM's objects freed one by one), a sixth of a ``twin replay``. Where the
-    interpreter lacks ``atexit._run_exitfuncs`` the exit is the ordinary one. :func:`main`
-    itself (called by tests and other programs) returns as before.
+    When no other thread is left, the end is a normal exit (every ``atexit`` handler run,
+    output flushed) without the interpreter's teardown of its modules: with the compiled
+    kernels loaded that teardown took ~0.35 s after the work was done and every output
+    written (numba's and LLVM's objects freed one by one), a sixth of a ``twin replay``.
+    Otherwise, or where the interpreter lacks ``atexit._run_exitfuncs``, the exit is the
+    ordinary one. :func:`main` itself (called by tests and other programs) returns as before.
     """
     code = main()
     run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
-    if run_exitfuncs is None:  # pragma: no cover - CPython has it (3.11-3.13)
+    others = [t for t in threading.enumerate()
+              if t is not threading.current_thread() and not t.daemon and t.is_alive()]
+    if run_exitfuncs is None or others:
+        # the ordinary exit: it also runs the thread pools' own exit hooks, which a thread
+        # still alive here may wait for
         sys.exit(code)
-    for t in threading.enumerate():
-        if t is not threading.current_thread() and not t.daemon:
-            t.join()
     run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):

@@ -48,10 +48,15 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                                 insecure=args.insecure, dashboard=args.dashboard)
     else:
         executor = LocalExecutor(args.workers)
-    # a local pool's workers start now and import while the campaign loads; they end with
-    # the block, also on an error (before any run) or an interrupt
-    with executor:
-        return _load_and_run(args, executor)
+    # a local pool's workers start once the campaign is read (no more than it has runs) and
+    # end here, at once on an error or an interrupt
+    try:
+        code = _load_and_run(args, executor)
+    except BaseException:
+        executor.close(now=True)
+        raise
+    executor.close()
+    return code
 
 
 def _load_and_run(args: argparse.Namespace, executor) -> int:
@@ -60,6 +65,7 @@ def _load_and_run(args: argparse.Namespace, executor) -> int:
     from twin.io.progress import Progress
     from twin.studies.campaign import (
         acceptance_failures,
+        expand,
         load_campaign,
         run_campaign,
         success_by_error,
@@ -69,6 +75,8 @@ def _load_and_run(args: argparse.Namespace, executor) -> int:
 
     spec = load_campaign(args.config, gains=args.gains, unverified=args.unverified,
                          limits=limits_from_args(args))
+    # the workers import while this process checks the folder and expands the campaign
+    executor.start(at_most=len(expand(spec)))
     out = prepare_out(Path(args.out))
     # one campaign at a time in a folder: a second one is refused (exit 2) naming the holder
     with folder_lock(out):

@@ -231,14 +231,24 @@ class _SharedRealisations:
         self.folder = Path(folder)
 
     def get(self, key: tuple, make: Callable[[], Any]):
+        """The realisation of ``key``: read from the folder, or made (``make()``) and stored.
+
+        The folder only saves time: when it cannot be used (full, removed, not writable), the
+        realisation is made here, as a worker without the folder would.
+        """
         name = realisation_name(key)
         path = self.folder / f"{name}.npz"
-        with open(self.folder / f"{name}.lock", "a+b") as lock:
+        try:
+            lock = open(self.folder / f"{name}.lock", "a+b")  # noqa: SIM115 - closed below
+        except OSError:
+            return make()
+        with lock:
             _lock(lock)
             dist = _read_trace(path, repr(key))
             if dist is None:
                 dist = make()
-                _write_trace(path, dist, repr(key))
+                with contextlib.suppress(OSError):
+                    _write_trace(path, dist, repr(key))
             return dist
 
 
@@ -247,7 +257,8 @@ def _lock(f) -> None:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX: no lock, at worst made twice
         return
-    fcntl.flock(f.fileno(), fcntl.LOCK_EX)  # released when the file is closed
+    with contextlib.suppress(OSError):  # no locks here (e.g. some network filesystems)
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)  # released when the file is closed
 
 
 def _write_trace(path: Path, dist, key_text: str) -> None:
@@ -256,9 +267,14 @@ def _write_trace(path: Path, dist, key_text: str) -> None:
     if dist.torque is not None:
         arrays["torque"] = dist.torque
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _read_trace(path: Path, key_text: str):
@@ -531,9 +547,9 @@ class LocalExecutor:
 
     The pool is made for each :meth:`imap_unordered` call, or once by :meth:`start` (also
     ``with executor:``), which spawns the workers at once: they import what a run needs while
-    this process is still loading the campaign, instead of after it (the ``twin campaign``
-    command starts them before it reads the campaign file). :meth:`close` (the end of the
-    ``with``) ends them.
+    this process is still preparing the campaign, instead of after it (the ``twin campaign``
+    command starts them as soon as it has read the campaign, no more than it has runs).
+    :meth:`close` (the end of the ``with``) ends them.
 
     Parameters
     ----------
@@ -587,10 +603,12 @@ class LocalExecutor:
         pool.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(folder, ignore_errors=True)
 
-    def start(self) -> LocalExecutor:
-        """Spawn the workers now (no pool with one worker); :meth:`close` ends them."""
-        if self.workers > 1 and self._pool is None:
-            self._pool = self._new_pool(self.workers)
+    def start(self, at_most: int | None = None) -> LocalExecutor:
+        """Spawn the workers now, at most ``at_most`` (e.g. the campaign's runs; no pool with
+        one worker); :meth:`close` ends them."""
+        workers = self.workers if at_most is None else min(self.workers, max(1, at_most))
+        if workers > 1 and self._pool is None:
+            self._pool = self._new_pool(workers)
         return self
 
     def close(self, *, now: bool = False) -> None:
@@ -681,6 +699,10 @@ def _sweep_realisation_folders(tmp: str) -> None:
 
 
 def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists; True where that cannot be probed safely (on Windows
+    ``os.kill`` terminates the process, so nothing is swept there)."""
+    if os.name != "posix":
+        return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -800,7 +822,7 @@ class DaskExecutor:
             return f"the Dask cluster at {self.address} ({how})"
         return f"a Dask LocalCluster of {self.workers} workers (TLS)"
 
-    def start(self) -> DaskExecutor:
+    def start(self, at_most: int | None = None) -> DaskExecutor:
         """Nothing to start ahead: the cluster is reached (or made) by :meth:`imap_unordered`."""
         return self
 

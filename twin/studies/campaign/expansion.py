@@ -212,10 +212,11 @@ def expand(spec: CampaignSpec) -> tuple[RunSpec, ...]:
         except ParameterError as e:
             plant, rejection = None, f"perturbed plant rejected: {e}"
         references = spec.references or (("base", base.reference),)
-        for (dlabel, dclass, dparams, channel), (rlabel, ref), controller, engine, seed in \
-                itertools.product(_on_channels(spec), references, spec.controllers,
-                                  spec.engines, spec.seeds):
-            key = (dlabel, channel, rlabel, engine, seed)
+        for (di, (dlabel, dclass, dparams, channel)), (ri, (rlabel, ref)), controller, \
+                engine, seed in itertools.product(enumerate(_on_channels(spec)),
+                                                  enumerate(references), spec.controllers,
+                                                  spec.engines, spec.seeds):
+            key = (di, ri, engine, seed)  # positions: labels may coincide (a@b and "a@b")
             if key not in designs:
                 design = dataclasses.replace(
                     base, disturbance=dparams, reference=ref,
