@@ -810,7 +810,9 @@ def simulate_batch(scenarios: Sequence[Scenario], *, gains: Gains | Sequence[Gai
 
     Returns
     -------
-    list of Trajectory (or SimulationError with ``errors="return"``), in input order.
+    list of Trajectory (or SimulationError with ``errors="return"``), in input order. The
+    reference engine's trajectories of one batch view one record array (no copy per run),
+    so keeping one of them keeps the records of the whole batch.
     """
     if errors not in ("raise", "return"):
         raise ConfigError(f"errors must be 'raise' or 'return'; got {errors!r}")
