@@ -3,7 +3,7 @@
 The design (the same for every command that writes a folder):
 
 - **One folder per run by default.** Without ``--out`` a run gets a new folder
-  ``twin-runs/<command>/<name>/<run id>/`` (run id ``YYYYMMDDTHHMMSS-xxxxxx``) and the link
+  ``twin-runs/<command>/<name>/<run id>/`` (run id ``YYYYMMDDTHHMMSS.mmm-xxxxxx``) and the link
   ``twin-runs/<command>/<name>/latest`` is moved to it; earlier runs stay as they were.
 - **Committed as a set.** A run writes into a temporary sibling folder
   ``.<folder>.<random>.staging`` and only a finished run is renamed into place, with the
@@ -57,9 +57,11 @@ MANIFEST_FORMAT = "twin-outputs 1"
 
 
 def new_run_id() -> str:
-    """``YYYYMMDDTHHMMSS-xxxxxx`` (UTC time, 6 random hex digits): sorts by time, unique."""
-    now = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-    return f"{now}-{secrets.token_hex(3)}"
+    """``YYYYMMDDTHHMMSS.mmm-xxxxxx`` (UTC time to the millisecond, 6 random hex digits):
+    sorts by time, unique. (With whole seconds, two runs within one second sorted by their
+    random digits.)"""
+    now = _dt.datetime.now(_dt.UTC)
+    return f"{now:%Y%m%dT%H%M%S}.{now.microsecond // 1000:03d}-{secrets.token_hex(3)}"
 
 
 def _command() -> str:
