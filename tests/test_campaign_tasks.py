@@ -157,6 +157,19 @@ def _pool_children() -> list:
             and "resource_tracker" not in " ".join(p.cmdline())]
 
 
+def _wait_children(n: int, timeout: float = 60.0) -> list:
+    """The pool's workers once ``n`` are visible: a child that is still between fork and
+    exec shows its parent's command line, not multiprocessing.spawn's."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    kids = _pool_children()
+    while len(kids) < n and time.monotonic() < deadline:
+        time.sleep(0.05)
+        kids = _pool_children()
+    return kids
+
+
 def _gone(procs, timeout: float = 20.0) -> bool:
     import time
 
@@ -175,7 +188,7 @@ def test_a_started_pool_has_its_workers_before_any_run_and_ends_them_on_close():
 
     assert _pool_children() == []
     with LocalExecutor(2) as ex:
-        kids = _pool_children()
+        kids = _wait_children(2)
         assert len(kids) == 2
         out = list(ex.imap_unordered(_numerics_threads, [0, 1, 2, 3]))
         assert {pid for _, _, pid in out} <= {k.pid for k in kids}
@@ -193,7 +206,7 @@ def test_an_error_inside_a_started_pool_ends_its_workers_at_once():
 
     def fail_inside() -> None:
         with ex:
-            seen.extend(_pool_children())
+            seen.extend(_wait_children(2))
             raise RuntimeError("stop here")
 
     with pytest.raises(RuntimeError, match="stop here"):
@@ -349,7 +362,8 @@ def test_start_spawns_no_more_workers_than_asked_for():
         assert ex._pool is not None
     two = LocalExecutor(4).start(at_most=2)
     try:
-        assert len(_pool_children()) == 2
+        assert len(_wait_children(2)) == 2
+        assert len(_wait_children(3, timeout=1.0)) == 2  # and no third comes
     finally:
         two.close()
     assert _pool_children() == []
