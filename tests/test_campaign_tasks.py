@@ -326,7 +326,8 @@ def test_the_dask_preload_loads_the_reference_kernels_and_the_run_path():
     assert state("") == [[], False, False]
 
 
-def test_an_unusable_realisation_folder_falls_back_to_making_it_here(runs, tmp_path):
+def test_an_unusable_realisation_folder_falls_back_to_making_it_here(runs, tmp_path,
+                                                                     monkeypatch):
     """The shared folder only saves time: gone or unwritable, a worker makes the realisation
     itself (before: the campaign ended with an OSError)."""
     import numpy as np
@@ -339,15 +340,19 @@ def test_an_unusable_realisation_folder_falls_back_to_making_it_here(runs, tmp_p
     gone = _Realisations()
     gone.shared = _SharedRealisations(str(tmp_path / "removed"))  # no such folder
     assert np.array_equal(gone.get(run).sigma, fresh.sigma)
-    folder = tmp_path / "read-only"
+    # a folder where the file cannot be written (a file-size limit, a full disk): the
+    # realisation is still returned, and no partial file is left behind
+    folder = tmp_path / "full"
     folder.mkdir()
-    folder.chmod(0o500)
-    try:
-        ro = _Realisations()
-        ro.shared = _SharedRealisations(str(folder))
-        assert np.array_equal(ro.get(run).sigma, fresh.sigma)
-    finally:
-        folder.chmod(0o700)
+    full = _Realisations()
+    full.shared = _SharedRealisations(str(folder))
+    def no_space(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", no_space)
+    assert np.array_equal(full.get(run).sigma, fresh.sigma)
+    monkeypatch.undo()
+    assert [p.name for p in folder.iterdir() if not p.name.endswith(".lock")] == []
 
 
 def test_start_spawns_no_more_workers_than_asked_for():
