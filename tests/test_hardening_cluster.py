@@ -8,10 +8,12 @@ credentials or an explicit ``--insecure``.
 
 from __future__ import annotations
 
+import gc
 import subprocess
 import sys
 import urllib.error
 import urllib.request
+import warnings
 
 import pytest
 
@@ -42,6 +44,12 @@ def _double(x: int) -> int:
 def cluster():
     with dask.config.set(_NO_HTTP_ROUTES), DaskExecutor(workers=1).local_cluster() as c:
         yield c
+    # collect what the refused and closed clients left, here rather than in the next module's
+    # first test (CI once failed there on a socket of this module's); a fixture's teardown
+    # is outside the marks above, hence the explicit filter
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResourceWarning)
+        gc.collect()
 
 
 def test_the_local_cluster_listens_on_loopback_with_tls(cluster):
@@ -86,6 +94,7 @@ def test_no_dashboard_or_info_page_is_served(cluster):
     for route in ("/status", "/info/main/workers.html", "/json/counts.json", "/health"):
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(f"http://127.0.0.1:{http.port}{route}", timeout=10).close()
+        e.value.close()  # an HTTPError holds the response's socket open until it is collected
         assert e.value.code == 404, route
 
 
