@@ -83,24 +83,68 @@ def test_cli_export_fmu_writes_the_fmu_and_refuses_a_bad_name(tmp_path, capsys):
     assert not (tmp_path / "twin.zip").exists()
 
 
-def _rewritten(path, out, *, flip: bool):
-    """A copy of the FMU, its gains' K_P sign-flipped (an unstable K) when ``flip``."""
-    import pickle
+def _rewritten(path, out, *, flip: bool = False, scenario_edit=None):
+    """A copy of the FMU, its gains' K_P sign-flipped (an unstable K) when ``flip``, its
+    scenario's text passed through ``scenario_edit``."""
+    import json
 
-    from twin.fmu.flexjoint_slave import CONFIG_FILE
+    from twin.fmu.flexjoint_slave import CONFIG_FILE, GAINS_FILE, SCENARIO_FILE
 
     with zipfile.ZipFile(path) as src, zipfile.ZipFile(out, "w") as dst:
         for item in src.infolist():
             data = src.read(item.filename)
             if item.filename.endswith(CONFIG_FILE):
-                config = pickle.loads(data)  # the test's own export
-                assert config["gains_verified"] is True
-                if flip:  # claimed as the verified design
-                    config["gains"] = dataclasses.replace(
-                        config["gains"], K_P=tuple(-k for k in config["gains"].K_P))
-                data = pickle.dumps(config)
+                assert json.loads(data)["gains_verified"] is True
+            if item.filename.endswith(GAINS_FILE) and flip:  # claimed as the verified design
+                gains = json.loads(data)
+                gains["K_P"] = [-k for k in gains["K_P"]]
+                data = json.dumps(gains).encode()
+            if item.filename.endswith(SCENARIO_FILE) and scenario_edit is not None:
+                data = scenario_edit(data.decode()).encode()
             dst.writestr(item, data)
     return out
+
+
+def test_the_fmu_carries_its_scenario_and_gains_as_text_not_pickle(exported):
+    import json
+    import tomllib
+
+    from twin.config.loading import scenario_from_mapping
+    from twin.control.gains import gains_from_dict, gains_to_dict
+    from twin.fmu.flexjoint_slave import CONFIG_FILE, GAINS_FILE, SCENARIO_FILE
+
+    s, g, path = exported
+    with zipfile.ZipFile(path) as z:
+        names = {n.rsplit("/", 1)[-1]: n for n in z.namelist() if n.startswith("resources/")}
+        assert not [n for n in names if n.endswith((".pkl", ".pickle"))]
+        config = json.loads(z.read(names[CONFIG_FILE]))
+        scenario = scenario_from_mapping(tomllib.loads(z.read(names[SCENARIO_FILE]).decode()))
+        gains = gains_from_dict(json.loads(z.read(names[GAINS_FILE])))
+    assert config["dobc"] is True
+    assert config["gains_verified"] is True
+    assert scenario == s  # the exported scenario, read back by the schema's reader
+    assert gains_to_dict(gains) == gains_to_dict(g)  # every number, exactly
+
+
+def test_an_fmu_whose_scenario_was_broken_refuses_to_load(exported, tmp_path):
+    from twin.errors import ConfigError
+    from twin.fmu.flexjoint_slave import SCENARIO_FILE, _load_resources
+
+    _, _, path = exported
+
+    def edit(text):
+        assert "\ndt = 0.0001" in text
+        return text.replace("\ndt = 0.0001", "\ndt = -1.0", 1)
+
+    broken = _rewritten(path, tmp_path / "broken.fmu", scenario_edit=edit)
+    with pytest.raises(Exception):  # noqa: B017, PT011 - FMPy wraps the slave's refusal
+        fmpy.simulate_fmu(str(broken), stop_time=0.01, step_size=1e-3, output=STATE)
+    # the refusal names the field, as twin's own loaders do
+    with zipfile.ZipFile(broken) as z:
+        z.extractall(tmp_path / "x", [n for n in z.namelist() if n.startswith("resources/")])
+    with pytest.raises(ConfigError, match=r"dt.*-1\.0") as e:
+        _load_resources(tmp_path / "x" / "resources")
+    assert SCENARIO_FILE in str(e.value)
 
 
 def test_an_fmu_whose_gains_were_changed_after_export_refuses_to_load(exported, tmp_path):

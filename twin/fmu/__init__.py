@@ -15,7 +15,7 @@ Layer 6 (with :mod:`twin.studies`); pythonfmu is imported inside the functions.
 
 from __future__ import annotations
 
-import pickle
+import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -51,18 +51,26 @@ def build_fmu(scenario: Scenario, gains: Gains, out: str | Path, *, dobc: bool =
         raise ConfigError(f"--out must name a .fmu file; got {str(out)!r}")
     with tempfile.TemporaryDirectory(prefix="twin-fmu-") as tmp:
         tmp = Path(tmp)
-        config = tmp / flexjoint_slave.CONFIG_FILE
+        from twin.config.dumping import scenario_toml
+        from twin.control.gains import gains_to_dict
         from twin.control.integrity import integrity_report
 
+        # plain text a person can read in the FMU's resources/ and the slave checks on load
+        # (the schema's reader, the gains' parser and re-check), never unpickled code
+        scenario_file = tmp / flexjoint_slave.SCENARIO_FILE
+        scenario_file.write_text(scenario_toml(scenario), encoding="utf-8")
+        gains_file = tmp / flexjoint_slave.GAINS_FILE
+        gains_file.write_text(json.dumps(gains_to_dict(gains), indent=1), encoding="utf-8")
         # what the gains passed at export: the FMU re-checks them when it loads
         checked = integrity_report(gains, scenario.plant)
-        with open(config, "wb") as f:
-            pickle.dump({"twin_version": twin.__version__, "scenario": scenario,
-                         "gains": gains, "dobc": bool(dobc),
-                         "gains_verified": bool(checked["passed"])}, f)
+        config = tmp / flexjoint_slave.CONFIG_FILE
+        config.write_text(json.dumps({
+            "format": flexjoint_slave.CONFIG_FORMAT, "twin_version": twin.__version__,
+            "dobc": bool(dobc), "gains_verified": bool(checked["passed"])}, indent=1),
+            encoding="utf-8")
         script = tmp / "flexjoint_slave.py"
         shutil.copyfile(flexjoint_slave.__file__, script)
         built = FmuBuilder.build_FMU(script, dest=tmp / f"{MODEL_NAME}.fmu",
-                                     project_files=[config])
+                                     project_files=[config, scenario_file, gains_file])
         write_with(out, lambda p: shutil.copyfile(built, p))
     return out

@@ -6,8 +6,13 @@ Access: plant (4), disturbance (5), DOBC (10).
 
 This file is copied into the FMU's ``resources/`` and runs inside the importing tool's
 process through pythonfmu's binary: it needs a Python with ``twin`` (and pythonfmu)
-installed there. The exported scenario and gains travel in ``resources/twin_fmu_config.pkl``
-(a pickle of twin values, loaded only by the same twin version that wrote it).
+installed there. The exported scenario and gains travel as text in ``resources/``:
+``twin_fmu_scenario.toml`` (the resolved scenario, as ``twin scenario show`` prints it),
+``twin_fmu_gains.json`` (a gains file, as ``twin synthesize`` writes it) and
+``twin_fmu.json`` (the exporting twin version, the DOBC's start value, whether the gains
+passed their check at export). Nothing is unpickled: the scenario goes through the schema's
+reader, the gains through their parser and their re-check, and a file that fails is refused
+with the field it names.
 
 Each ``do_step`` runs the loop contract of :mod:`twin.sim.loop` for step_size/dt physics
 steps (step_size must be a whole number of physics steps): at every control tick the
@@ -22,15 +27,19 @@ units; the DOBC keeps the scenario's nominal design (as a campaign's perturbed r
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-import pickle
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-CONFIG_FILE = "twin_fmu_config.pkl"
+#: The FMU's files in resources/ (module docstring) and the format of the first.
+CONFIG_FILE = "twin_fmu.json"
+SCENARIO_FILE = "twin_fmu_scenario.toml"
+GAINS_FILE = "twin_fmu_gains.json"
+CONFIG_FORMAT = "twin-fmu/1"
 
 #: FMI parameters: PlantParams field -> (FMI unit, description).
 PARAMETERS = {
@@ -66,6 +75,48 @@ OUTPUTS = {
 STATE = ("q", "q_dot", "q_m", "q_m_dot", "i_q")
 
 
+def _load_resources(folder: Path):
+    """The FMU's (config, scenario, gains), each checked as twin checks its own files."""
+    import tomllib
+
+    import twin
+    from twin.config.limits import read_config_text
+    from twin.config.loading import scenario_from_mapping
+    from twin.control.gains import load_gains
+    from twin.errors import ConfigError, TwinError
+
+    path = folder / CONFIG_FILE
+    try:
+        config = json.loads(read_config_text(path, label="FMU config"))
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{path} must be valid JSON; {e}") from e
+    if not isinstance(config, dict) or config.get("format") != CONFIG_FORMAT:
+        got = config.get("format") if isinstance(config, dict) else type(config).__name__
+        raise ConfigError(f"{path}: format must be {CONFIG_FORMAT!r}; got {got!r}")
+    if config.get("twin_version") != twin.__version__:
+        raise ConfigError(f"twin version must be {config.get('twin_version')} (the one that "
+                           f"exported this FMU); got {twin.__version__}")
+    for key in ("dobc", "gains_verified"):
+        if not isinstance(config.get(key), bool):
+            raise ConfigError(f"{path}: {key} must be true or false; got {config.get(key)!r}")
+    path = folder / SCENARIO_FILE
+    try:
+        data = tomllib.loads(read_config_text(path, label="FMU scenario"))
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path} must be valid TOML; {e}") from e
+    # each message names the field; the file is said here
+    try:
+        scenario = scenario_from_mapping(data, label=str(path))
+    except TwinError as e:
+        raise ConfigError(f"{path}: {e}") from e
+    path = folder / GAINS_FILE
+    try:
+        gains = load_gains(path)
+    except TwinError as e:
+        raise ConfigError(f"{path}: {e}") from e
+    return config, scenario, gains
+
+
 class _UnitReal(Real):
     """pythonfmu's Real with the FMI ``unit`` attribute (declared in UnitDefinitions)."""
 
@@ -88,21 +139,13 @@ class TwinFlexJoint(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        with open(Path(self.resources) / CONFIG_FILE, "rb") as f:
-            config = pickle.load(f)
-        import twin
-
-        if config["twin_version"] != twin.__version__:
-            raise RuntimeError(f"twin version must be {config['twin_version']} (the one that "
-                               f"exported this FMU); got {twin.__version__}")
-        self._scenario = config["scenario"]
-        self._gains = config["gains"]
+        config, self._scenario, self._gains = _load_resources(Path(self.resources))
         # Nothing is trusted because the file says so: the gains are re-checked (eigenvalues,
         # LMI residuals, shapes) and must pass as they did at export
         from twin.control.integrity import integrity_report
 
         checked = integrity_report(self._gains, self._scenario.plant)
-        if config.get("gains_verified", False) and not checked["passed"]:
+        if config["gains_verified"] and not checked["passed"]:
             raise RuntimeError(f"gains {self._gains.name!r} must pass the re-check on load, as "
                                f"they did at export; got a failed {checked['failed']!r} check "
                                "(a changed FMU)")
