@@ -64,12 +64,13 @@ def test_a_log_cut_to_start_in_motion_replays_at_the_noise_level(logs, cut):
     log = Log(**{c: getattr(nominal, c)[k:] for c in nominal.columns}, dt=nominal.dt)
     assert abs(log.q_dot[0]) > 0.5  # negative control: the cut log starts in motion
     r = replay(log, _scenario(), gains=GAINS)
-    # the start fitted from the first rows: residuals near the noise level (measured J 0.40
-    # and 1.26; the first row's positions with its lagging velocity estimates gave J 103 and
-    # 974 over the first 0.2 s); half the threshold leaves room for the fit's velocity error
-    assert r.info["initial_state_from"].startswith("fit")
+    # a start fitted to the first rows: residuals at the noise level (measured J 0.34 and
+    # 0.33 with the least-squares start, 0.40 and 1.26 with the parabolas alone; the first
+    # row's positions with its lagging velocity estimates gave J 103 and 1425 over the first
+    # 0.2 s); J ≈ 1 is the current's noise alone
+    assert r.info["initial_state_from"] != "first row"
     assert r.info["initial_state_scores"]["first row"] > 10 * CONSISTENCY_THRESHOLD
-    assert r.statistic <= 0.5 * CONSISTENCY_THRESHOLD
+    assert r.statistic <= 1.0
     assert r.consistent
     assert r.alarm is None
     # within a count and a half over the whole log (measured: one count, the quantisation)
@@ -86,6 +87,34 @@ def test_a_log_from_rest_keeps_its_first_row_as_the_start(logs):
     assert r.info["initial_state"] == [float(getattr(nominal, c)[0]) for c in
                                        ("q", "q_dot", "q_m", "q_m_dot")] + [r.info[
                                            "initial_state"][4]]
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_start_in_strong_acceleration_is_fitted_through_the_open_loop(fast):
+    """paper-ah as shipped: a 5 rad spring deflection released at t = 0 (x0 = [2, -2, -3,
+    0, 0]), logged by the default drive. The parabolas through the first counts miss the
+    velocities (their best start score J 39 over the first 0.2 s; the whole log J 91); the
+    least-squares start through the twin's open loop finds the state."""
+    sc = load_scenario("paper-ah")
+    sc = dataclasses.replace(sc, sensors=SensorParams(enabled=True), simulation=dataclasses.replace(
+        sc.simulation, duration=2.0, record_period=1e-4))
+    log = log_from_trajectory(simulate(sc, gains=GAINS))
+    r = replay(log, sc, gains=GAINS, fast=fast)
+    scores = r.info["initial_state_scores"]
+    assert r.info["initial_state_from"] == "least squares"
+    # negative control: no parabola explains this start
+    assert min(v for k, v in scores.items() if k.startswith("fit")) > CONSISTENCY_THRESHOLD
+    assert scores["least squares"] <= 1.0  # measured 0.36
+    x0 = np.array(r.info["initial_state"])
+    true = np.array(sc.simulation.x0)
+    # positions within a count, velocities within 0.01 rad/s (measured 5e-4), the current
+    # within two of the sensor's 10 mA noise (its first sample is one draw of it)
+    assert np.all(np.abs(x0[[0, 2]] - true[[0, 2]]) <= 2 * np.pi / 4096)
+    assert np.all(np.abs(x0[[1, 3]] - true[[1, 3]]) <= 0.01)
+    assert abs(x0[4] - true[4]) <= 0.02
+    assert r.consistent
+    assert r.statistic <= 1.0  # measured 0.36
+    assert r.alarm is None
 
 
 def test_a_ten_percent_stiffer_spring_fails_the_check_and_moves_sigma_hat(logs):

@@ -8,9 +8,10 @@ Given a log (:class:`twin.io.logs.Log`, uniform period T) and a scenario (the tw
 plant, its ``[sensors]`` describing the drive that measured, its gains for the observer):
 
 1. the **open-loop twin** runs on the logged v from the state at the first sample
-   (:func:`initial_state`: the first row, or a fit of the first rows for a log that starts in
-   motion, whichever explains the first 0.2 s best) and predicts the measurement ŷ (the
-   sensor model without noise);
+   (:func:`initial_state`: the first row, a fit of the first rows for a log that starts in
+   motion, or the state fitted in least squares through the twin's own open loop, whichever
+   explains the first 0.2 s best) and predicts the measurement ŷ (the sensor model without
+   noise);
 2. per channel c present (q, q_m, i_q, q_dot, q_m_dot) the **residual** r_c = y_c - ŷ_c:
    max |r|, RMS, NRMSE = RMS / (max y_c - min y_c);
 3. the **noise level** σ_c the residual of a perfect model would have (:func:`noise_levels`):
@@ -53,6 +54,7 @@ __all__ = [
     "NOISE_FLOOR",
     "ReplayResult",
     "initial_state",
+    "least_squares_start",
     "noise_levels",
     "replay",
     "start_candidates",
@@ -82,6 +84,10 @@ _UNIFORM = 1e-6
 START_WINDOWS = (0.02, 0.04, 0.08)
 #: Length of the log's start over which the candidates are compared (:func:`initial_state`). [s]
 START_HORIZON = 0.2
+#: Name of the start fitted through the twin's open loop (:func:`least_squares_start`).
+LEAST_SQUARES = "least squares"
+#: Most open-loop runs of the horizon that fit may take (it needs 3-4 on a drive log).
+LEAST_SQUARES_MAX_NFEV = 200
 
 
 def noise_levels(scenario: Scenario, period: float) -> dict[str, float]:
@@ -179,28 +185,89 @@ def start_candidates(log, scenario: Scenario, period: float) -> dict[str, list[f
 
 def initial_state(log, scenario: Scenario, period: float, *, rco, mco,
                   fast: bool) -> tuple[list[float], str, dict[str, float]]:
-    """x̂_0 for the open-loop twin: of :func:`start_candidates`, the one whose open-loop run
-    over the log's first :data:`START_HORIZON` has the least consistency statistic J (module
-    docstring) there; returns it, its name and every candidate's J.
+    """x̂_0 for the open-loop twin: of :func:`start_candidates` and their refinement by
+    :func:`least_squares_start`, the one whose open-loop run over the log's first
+    :data:`START_HORIZON` has the least consistency statistic J (module docstring) there;
+    returns it, its name and every candidate's J.
 
     ``rco``, ``mco`` the twin's step and sensor coefficients (``mco`` None without sensors),
     ``fast`` compiled passes. A velocity error δ shows as a position error δ·t, a count of
     Δ = 1.5e-3 rad within 0.2 s for δ ≈ 0.01 rad/s, which is what selects between them.
+    Every candidate is judged by that same score, so the refinement is kept only where it
+    explains the start better.
     """
     from twin.sim.replay import run_open_loop
 
     m = min(len(log), max(2, round(START_HORIZON / period)))
     levels = noise_levels(scenario, period)
     checked = [c for c in CHECKED if getattr(log, c) is not None]
-    candidates = start_candidates(log, scenario, period)
-    scores: dict[str, float] = {}
-    for name, x0 in candidates.items():
+
+    def score(x0) -> float:
         _, y_hat = run_open_loop(log.v[:m], x0, rco, mco, fast=fast)
-        scores[name] = float(np.mean([
+        return float(np.mean([
             _normalised_energy(getattr(log, c)[:m] - y_hat[:, CHANNELS[c][0]], levels[c])
             for c in checked]))
+
+    candidates = start_candidates(log, scenario, period)
+    scores = {name: score(x0) for name, x0 in candidates.items()}
     best = min(scores, key=lambda k: (scores[k], k != "first row"))
+    refined = least_squares_start(log, scenario, period, candidates[best], rco=rco, fast=fast)
+    if refined is not None:
+        candidates[LEAST_SQUARES], scores[LEAST_SQUARES] = refined, score(refined)
+        best = min(scores, key=lambda k: (scores[k], k != "first row"))
     return candidates[best], best, scores
+
+
+def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
+                        fast: bool) -> list[float] | None:
+    """x̂_0 fitted through the twin's own open loop: the state at the first sample whose
+    open-loop run best explains the log's first :data:`START_HORIZON`, in least squares
+    (scipy's ``least_squares`` from ``guess``); None where the log is too short or the fit
+    fails.
+
+    The residuals are those of J's channels (q, q_m, i_q, as logged), each over its noise
+    level, against the twin's *unquantised* state: with a latency of L periods row k + L
+    holds the sample of t_k; a floor-quantising encoder reads Δ/2 below the shaft on average
+    (added back, as :func:`start_candidates` does); the current sensor's declared offset is
+    taken off. The model is nearly linear in x̂_0 over 0.2 s, so the fit takes a few
+    open-loop runs of the horizon (measured: 3-4, a few milliseconds compiled).
+
+    This is what a start in strong acceleration needs: paper-ah as shipped releases a 5 rad
+    spring deflection at t = 0, and a parabola through the first 20 ms of encoder counts
+    missed the velocities by 0.04-0.16 rad/s (J 91 over the whole log); this fit finds them
+    within 1e-3 rad/s (J 0.35).
+    """
+    from scipy.optimize import least_squares
+
+    from twin.sim.replay import run_open_loop
+
+    sensors = scenario.sensors
+    lat = sensors.latency_periods if sensors.enabled else 0
+    m = min(round(START_HORIZON / period), len(log) - lat)
+    checked = [c for c in CHECKED if getattr(log, c) is not None]
+    if m < 3 or not checked:
+        return None
+    levels = noise_levels(scenario, period)
+    shift = {"i_q": -sensors.current_offset if sensors.enabled else 0.0}
+    for pos, counts in (("q", sensors.link_counts), ("q_m", sensors.rotor_counts)):
+        floor = sensors.enabled and sensors.quantisation == "floor"
+        shift[pos] = 0.5 * sensors.resolution(counts) if floor else 0.0
+    targets = [(CHANNELS[c][0], (np.asarray(getattr(log, c)[lat:lat + m], dtype=float)
+                                 + shift[c]) / levels[c], levels[c]) for c in checked]
+    v = log.v[:m]
+
+    def residuals(x0: np.ndarray) -> np.ndarray:
+        x_hat, _ = run_open_loop(v, x0, rco, None, fast=fast)
+        return np.concatenate([y - x_hat[:, i] / level for i, y, level in targets])
+
+    try:
+        fit = least_squares(residuals, np.asarray(guess, dtype=float), x_scale="jac",
+                            max_nfev=LEAST_SQUARES_MAX_NFEV)
+    except ValueError:  # residuals not finite at the guess (a diverging open loop)
+        return None
+    if not np.all(np.isfinite(fit.x)):
+        return None
+    return [float(a) for a in fit.x]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
