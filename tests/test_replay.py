@@ -65,7 +65,7 @@ def test_a_log_cut_to_start_in_motion_replays_at_the_noise_level(logs, cut):
     assert abs(log.q_dot[0]) > 0.5  # negative control: the cut log starts in motion
     r = replay(log, _scenario(), gains=GAINS)
     # a start fitted to the first rows: residuals at the noise level (measured J 0.34 and
-    # 0.33 with the least-squares start, 0.40 and 1.26 with the parabolas alone; the first
+    # 0.33 with the least-squares start, 0.40 and 1.61 with the parabolas alone; the first
     # row's positions with its lagging velocity estimates gave J 103 and 1425 over the first
     # 0.2 s); J ≈ 1 is the current's noise alone
     assert r.info["initial_state_from"] != "first row"
@@ -92,9 +92,9 @@ def test_a_log_from_rest_keeps_its_first_row_as_the_start(logs):
 @pytest.mark.parametrize("fast", [True, False])
 def test_a_start_in_strong_acceleration_is_fitted_through_the_open_loop(fast):
     """paper-ah as shipped: a 5 rad spring deflection released at t = 0 (x0 = [2, -2, -3,
-    0, 0]), logged by the default drive. The parabolas through the first counts miss the
-    velocities (their best start score J 39 over the first 0.2 s; the whole log J 91); the
-    least-squares start through the twin's open loop finds the state."""
+    0, 0]), logged by the default drive at 10 kHz. The parabolas through the first counts
+    miss the velocities (their best start score J 39 over the first 0.2 s; this 2 s log J 165
+    with them alone); the least-squares start through the twin's open loop finds the state."""
     sc = load_scenario("paper-ah")
     sc = dataclasses.replace(sc, sensors=SensorParams(enabled=True), simulation=dataclasses.replace(
         sc.simulation, duration=2.0, record_period=1e-4))
@@ -115,6 +115,17 @@ def test_a_start_in_strong_acceleration_is_fitted_through_the_open_loop(fast):
     assert r.consistent
     assert r.statistic <= 1.0  # measured 0.36
     assert r.alarm is None
+
+
+def test_a_log_shorter_than_twice_the_start_horizon_gets_no_least_squares_start(logs):
+    """Its J would mostly score the rows the start was fitted to."""
+    nominal, _ = logs
+    k = round(1.0 / 1e-4)
+    for rows, fitted in ((3000, False), (4002, True)):
+        log = Log(**{c: getattr(nominal, c)[k:k + rows] for c in nominal.columns},
+                  dt=nominal.dt)
+        r = replay(log, _scenario(), gains=GAINS)
+        assert ("least squares" in r.info["initial_state_scores"]) is fitted
 
 
 def test_a_ten_percent_stiffer_spring_fails_the_check_and_moves_sigma_hat(logs):

@@ -7,12 +7,15 @@ Access: plant (4), disturbance (5), DOBC (10).
 This file is copied into the FMU's ``resources/`` and runs inside the importing tool's
 process through pythonfmu's binary: it needs a Python with ``twin`` (and pythonfmu)
 installed there. The exported scenario and gains travel as text in ``resources/``:
-``twin_fmu_scenario.toml`` (the resolved scenario, as ``twin scenario show`` prints it),
-``twin_fmu_gains.json`` (a gains file, as ``twin synthesize`` writes it) and
-``twin_fmu.json`` (the exporting twin version, the DOBC's start value, whether the gains
-passed their check at export). Nothing is unpickled: the scenario goes through the schema's
-reader, the gains through their parser and their re-check, and a file that fails is refused
-with the field it names.
+``twin_fmu_scenario.toml`` (the resolved scenario, as ``twin scenario show`` prints it;
+with ``twin_fmu_disturbance.csv`` or ``twin_fmu_trajectory.csv``, the samples of a CSV
+disturbance or a trajectory reference), ``twin_fmu_gains.json`` (a gains file, as ``twin
+synthesize`` writes it) and ``twin_fmu.json`` (the exporting twin version, the DOBC's start
+value, whether the gains passed their check at export, the SHA-256 of each file). Nothing is
+unpickled: each file must be the one exported (its digest), the scenario goes through the
+schema's reader, the gains through their parser and their re-check, and a file that fails
+is refused with the field it names. The digests catch a file changed on its own; whoever
+edits the FMU can edit them too, so they are a consistency check, not a signature.
 
 Each ``do_step`` runs the loop contract of :mod:`twin.sim.loop` for step_size/dt physics
 steps (step_size must be a whole number of physics steps): at every control tick the
@@ -39,7 +42,18 @@ from pythonfmu.default_experiment import DefaultExperiment
 CONFIG_FILE = "twin_fmu.json"
 SCENARIO_FILE = "twin_fmu_scenario.toml"
 GAINS_FILE = "twin_fmu_gains.json"
+DISTURBANCE_FILE = "twin_fmu_disturbance.csv"
+TRAJECTORY_FILE = "twin_fmu_trajectory.csv"
 CONFIG_FORMAT = "twin-fmu/1"
+#: The resource of FMUs exported before the text files (a pickle, never read now).
+OLD_CONFIG_FILE = "twin_fmu_config.pkl"
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes, hex."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 #: FMI parameters: PlantParams field -> (FMI unit, description).
 PARAMETERS = {
@@ -86,35 +100,51 @@ def _load_resources(folder: Path):
     from twin.errors import ConfigError, TwinError
 
     path = folder / CONFIG_FILE
+    if not path.exists() and (folder / OLD_CONFIG_FILE).exists():
+        raise ConfigError(f"{folder}: this FMU was exported by an earlier twin (its scenario "
+                          f"and gains in a pickle, which twin no longer reads); got "
+                          f"{OLD_CONFIG_FILE} without {CONFIG_FILE}: export it again")
     try:
         config = json.loads(read_config_text(path, label="FMU config"))
     except json.JSONDecodeError as e:
         raise ConfigError(f"{path} must be valid JSON; {e}") from e
+    except RecursionError as e:  # json recurses per nesting level
+        raise ConfigError(f"{path} must nest at most a few hundred levels deep; got "
+                          "deeper nesting") from e
     if not isinstance(config, dict) or config.get("format") != CONFIG_FORMAT:
         got = config.get("format") if isinstance(config, dict) else type(config).__name__
         raise ConfigError(f"{path}: format must be {CONFIG_FORMAT!r}; got {got!r}")
     if config.get("twin_version") != twin.__version__:
         raise ConfigError(f"twin version must be {config.get('twin_version')} (the one that "
-                           f"exported this FMU); got {twin.__version__}")
+                          f"exported this FMU); got {twin.__version__}")
     for key in ("dobc", "gains_verified"):
         if not isinstance(config.get(key), bool):
             raise ConfigError(f"{path}: {key} must be true or false; got {config.get(key)!r}")
+    # the files were exported together: each must still be the one the config names
+    digests = config.get("sha256")
+    if not isinstance(digests, dict) or not {SCENARIO_FILE, GAINS_FILE} <= set(digests):
+        raise ConfigError(f"{path}: sha256 must give the digest of {SCENARIO_FILE} and "
+                          f"{GAINS_FILE}; got {digests!r}")
+    for name, digest in digests.items():
+        if name not in (SCENARIO_FILE, GAINS_FILE, DISTURBANCE_FILE, TRAJECTORY_FILE):
+            raise ConfigError(f"{path}: sha256 must name the FMU's own files; got {name!r}")
+        if not (folder / name).is_file() or file_digest(folder / name) != digest:
+            raise ConfigError(f"{folder / name} must be the file exported with this FMU "
+                              f"(sha256 {digest}); got a changed or missing file")
     path = folder / SCENARIO_FILE
     try:
         data = tomllib.loads(read_config_text(path, label="FMU scenario"))
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path} must be valid TOML; {e}") from e
-    # each message names the field; the file is said here
+    except RecursionError as e:
+        raise ConfigError(f"{path} must nest at most a few hundred levels deep; got "
+                          "deeper nesting") from e
+    # each message names the field; the file is said here unless it already is
     try:
         scenario = scenario_from_mapping(data, label=str(path))
     except TwinError as e:
-        raise ConfigError(f"{path}: {e}") from e
-    path = folder / GAINS_FILE
-    try:
-        gains = load_gains(path)
-    except TwinError as e:
-        raise ConfigError(f"{path}: {e}") from e
-    return config, scenario, gains
+        raise ConfigError(str(e) if str(path) in str(e) else f"{path}: {e}") from e
+    return config, scenario, load_gains(folder / GAINS_FILE)
 
 
 class _UnitReal(Real):

@@ -86,7 +86,8 @@ START_WINDOWS = (0.02, 0.04, 0.08)
 START_HORIZON = 0.2
 #: Name of the start fitted through the twin's open loop (:func:`least_squares_start`).
 LEAST_SQUARES = "least squares"
-#: Most open-loop runs of the horizon that fit may take (it needs 3-4 on a drive log).
+#: Most evaluations of the residuals that fit may take (scipy's ``max_nfev``; each
+#: finite-difference Jacobian costs five open-loop runs more). Measured: 3-9 on drive logs.
 LEAST_SQUARES_MAX_NFEV = 200
 
 
@@ -229,13 +230,18 @@ def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
     level, against the twin's *unquantised* state: with a latency of L periods row k + L
     holds the sample of t_k; a floor-quantising encoder reads Δ/2 below the shaft on average
     (added back, as :func:`start_candidates` does); the current sensor's declared offset is
-    taken off. The model is nearly linear in x̂_0 over 0.2 s, so the fit takes a few
-    open-loop runs of the horizon (measured: 3-4, a few milliseconds compiled).
+    taken off. The model is nearly linear in x̂_0 over 0.2 s: the fit takes 3-9 of scipy's
+    iterations, 24-60 open-loop runs of the horizon with the finite-difference Jacobians
+    (measured: ~0.02 s compiled, 0.4-0.8 s on the Python path).
+
+    A log shorter than twice the horizon gets no such fit (None): most of the rows J then
+    scores would be the rows the five numbers were fitted to, and a wrong plant could pass
+    (a 30 % stiffer spring did, on logs of 20-200 rows).
 
     This is what a start in strong acceleration needs: paper-ah as shipped releases a 5 rad
     spring deflection at t = 0, and a parabola through the first 20 ms of encoder counts
-    missed the velocities by 0.04-0.16 rad/s (J 91 over the whole log); this fit finds them
-    within 1e-3 rad/s (J 0.35).
+    missed the velocities by 0.04-0.16 rad/s (J 91 over a 10 s log at 10 kHz); this fit
+    finds them within 1e-3 rad/s (J 0.35).
     """
     from scipy.optimize import least_squares
 
@@ -243,9 +249,9 @@ def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
 
     sensors = scenario.sensors
     lat = sensors.latency_periods if sensors.enabled else 0
-    m = min(round(START_HORIZON / period), len(log) - lat)
+    m = round(START_HORIZON / period)
     checked = [c for c in CHECKED if getattr(log, c) is not None]
-    if m < 3 or not checked:
+    if m < 3 or len(log) < lat + 2 * m or not checked:
         return None
     levels = noise_levels(scenario, period)
     shift = {"i_q": -sensors.current_offset if sensors.enabled else 0.0}
