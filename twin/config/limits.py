@@ -29,6 +29,7 @@ Layer: config.
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from pathlib import Path
 
 from twin.errors import ConfigError
 
-__all__ = ["DEFAULT_LIMITS", "Limits", "read_config_text"]
+__all__ = ["DEFAULT_LIMITS", "Limits", "read_config_json", "read_config_text"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -92,3 +93,22 @@ def read_config_text(path: str | Path, *, label: str = "config file",
     except UnicodeDecodeError as e:
         raise ConfigError(f"{label} must be UTF-8 text; got {str(path)!r} (byte {e.start}: "
                           f"{e.reason})") from e
+
+
+def read_config_json(path: str | Path, *, label: str = "config file",
+                     max_bytes: int = DEFAULT_LIMITS.config_bytes):
+    """The parsed JSON of the regular file ``path`` (:func:`read_config_text`'s checks).
+
+    Raises
+    ------
+    ConfigError
+        As :func:`read_config_text`; not valid JSON; nested deeper than the parser recurses.
+    """
+    text = read_config_text(path, label=label, max_bytes=max_bytes)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{label} {path} must be valid JSON; {e}") from e
+    except RecursionError as e:  # json recurses per nesting level
+        raise ConfigError(f"{label} {path} must nest at most a few hundred levels deep; got "
+                          "deeper nesting") from e

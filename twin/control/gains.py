@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from twin.config import PAPER_PRESETS, ExogenousParams, paper_exogenous
-from twin.config.limits import DEFAULT_LIMITS, read_config_text
+from twin.config.limits import DEFAULT_LIMITS, read_config_json
 from twin.errors import ConfigError
 
 __all__ = [
@@ -229,14 +229,7 @@ def gains_from_dict(d: Mapping[str, Any], *, label: str = "gains") -> Gains:
 def load_gains(path: str | Path, *, max_bytes: int = DEFAULT_LIMITS.config_bytes) -> Gains:
     """Read gains from a JSON file written by ``twin synthesize`` (a regular file, capped)."""
     path = Path(path)
-    text = read_config_text(path, label="gains file", max_bytes=max_bytes)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"gains file {path} must be valid JSON; {e}") from e
-    except RecursionError as e:  # json recurses per nesting level
-        raise ConfigError(f"gains file {path} must nest at most a few hundred levels "
-                          "deep; got deeper nesting") from e
+    data = read_config_json(path, label="gains file", max_bytes=max_bytes)
     return gains_from_dict(data, label=str(path))
 
 

@@ -30,7 +30,6 @@ units; the DOBC keeps the scenario's nominal design (as a campaign's perturbed r
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
@@ -91,11 +90,9 @@ STATE = ("q", "q_dot", "q_m", "q_m_dot", "i_q")
 
 def _load_resources(folder: Path):
     """The FMU's (config, scenario, gains), each checked as twin checks its own files."""
-    import tomllib
-
     import twin
-    from twin.config.limits import read_config_text
-    from twin.config.loading import scenario_from_mapping
+    from twin.config.limits import read_config_json, read_config_text
+    from twin.config.loading import _parse, scenario_from_mapping
     from twin.control.gains import load_gains
     from twin.errors import ConfigError, TwinError
 
@@ -104,13 +101,7 @@ def _load_resources(folder: Path):
         raise ConfigError(f"{folder}: this FMU was exported by an earlier twin (its scenario "
                           f"and gains in a pickle, which twin no longer reads); got "
                           f"{OLD_CONFIG_FILE} without {CONFIG_FILE}: export it again")
-    try:
-        config = json.loads(read_config_text(path, label="FMU config"))
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{path} must be valid JSON; {e}") from e
-    except RecursionError as e:  # json recurses per nesting level
-        raise ConfigError(f"{path} must nest at most a few hundred levels deep; got "
-                          "deeper nesting") from e
+    config = read_config_json(path, label="FMU config")
     if not isinstance(config, dict) or config.get("format") != CONFIG_FORMAT:
         got = config.get("format") if isinstance(config, dict) else type(config).__name__
         raise ConfigError(f"{path}: format must be {CONFIG_FORMAT!r}; got {got!r}")
@@ -132,13 +123,7 @@ def _load_resources(folder: Path):
             raise ConfigError(f"{folder / name} must be the file exported with this FMU "
                               f"(sha256 {digest}); got a changed or missing file")
     path = folder / SCENARIO_FILE
-    try:
-        data = tomllib.loads(read_config_text(path, label="FMU scenario"))
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path} must be valid TOML; {e}") from e
-    except RecursionError as e:
-        raise ConfigError(f"{path} must nest at most a few hundred levels deep; got "
-                          "deeper nesting") from e
+    data = _parse(read_config_text(path, label="FMU scenario"), str(path))
     # each message names the field; the file is said here unless it already is
     try:
         scenario = scenario_from_mapping(data, label=str(path))

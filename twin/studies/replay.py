@@ -126,6 +126,16 @@ def _normalised_energy(residual: np.ndarray, level: float) -> float:
     return float(np.mean(residual**2)) / level**2
 
 
+def _floor_bias(sensors, counts: int, y: np.ndarray) -> float:
+    """What to add to quantised positions ``y`` for the shaft's mean position: Δ/2 for a
+    floor-quantising encoder once ``y`` passes two counts (it reads Δ/2 below a moving shaft
+    on average), else 0."""
+    if not sensors.enabled or sensors.quantisation != "floor":
+        return 0.0
+    delta = sensors.resolution(counts)
+    return 0.5 * delta if delta and float(np.ptp(y)) >= 2.0 * delta else 0.0
+
+
 def start_candidates(log, scenario: Scenario, period: float) -> dict[str, list[float]]:
     """Candidates for x̂_0 = x(t_0), the state at the first row's sample; :func:`initial_state`
     keeps the one that explains the log's start best.
@@ -170,9 +180,7 @@ def start_candidates(log, scenario: Scenario, period: float) -> dict[str, list[f
             _, slope, value = np.polyfit(s, y, 2)
             delta = sensors.resolution(counts) if sensors.enabled else 0.0
             if delta:  # quantised positions: the fit's
-                if sensors.quantisation == "floor" and float(np.ptp(y)) >= 2.0 * delta:
-                    value += 0.5 * delta  # the floor reads Δ/2 below a moving shaft on average
-                x0[i] = float(value)
+                x0[i] = float(value + _floor_bias(sensors, counts, y))
             else:
                 x0[i] = float(y[0])
             logged_vel = getattr(log, vel)
@@ -229,10 +237,12 @@ def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
     The residuals are those of J's channels (q, q_m, i_q, as logged), each over its noise
     level, against the twin's *unquantised* state: with a latency of L periods row k + L
     holds the sample of t_k; a floor-quantising encoder reads Δ/2 below the shaft on average
-    (added back, as :func:`start_candidates` does); the current sensor's declared offset is
-    taken off. The model is nearly linear in x̂_0 over 0.2 s: the fit takes 3-9 of scipy's
-    iterations, 24-60 open-loop runs of the horizon with the finite-difference Jacobians
-    (measured: ~0.02 s compiled, 0.4-0.8 s on the Python path).
+    once it moves (added back, :func:`_floor_bias`, as in :func:`start_candidates`); the
+    current sensor's declared offset is taken off. The open loop is the reference engine's
+    exact-ZOH step of the plant (4) on the logged v. The model is nearly linear in x̂_0 over
+    0.2 s: the fit takes 3-9 of scipy's iterations, 24-60 open-loop runs of the horizon with
+    the finite-difference Jacobians (measured: ~0.02 s compiled, 0.4-0.8 s on the Python
+    path).
 
     A log shorter than twice the horizon gets no such fit (None): most of the rows J then
     scores would be the rows the five numbers were fitted to, and a wrong plant could pass
@@ -254,12 +264,12 @@ def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
     if m < 3 or len(log) < lat + 2 * m or not checked:
         return None
     levels = noise_levels(scenario, period)
+    rows = {c: np.asarray(getattr(log, c)[lat:lat + m], dtype=float) for c in checked}
     shift = {"i_q": -sensors.current_offset if sensors.enabled else 0.0}
     for pos, counts in (("q", sensors.link_counts), ("q_m", sensors.rotor_counts)):
-        floor = sensors.enabled and sensors.quantisation == "floor"
-        shift[pos] = 0.5 * sensors.resolution(counts) if floor else 0.0
-    targets = [(CHANNELS[c][0], (np.asarray(getattr(log, c)[lat:lat + m], dtype=float)
-                                 + shift[c]) / levels[c], levels[c]) for c in checked]
+        if pos in rows:
+            shift[pos] = _floor_bias(sensors, counts, rows[pos])
+    targets = [(CHANNELS[c][0], (rows[c] + shift[c]) / levels[c], levels[c]) for c in checked]
     v = log.v[:m]
 
     def residuals(x0: np.ndarray) -> np.ndarray:
@@ -269,7 +279,7 @@ def least_squares_start(log, scenario: Scenario, period: float, guess, *, rco,
     try:
         fit = least_squares(residuals, np.asarray(guess, dtype=float), x_scale="jac",
                             max_nfev=LEAST_SQUARES_MAX_NFEV)
-    except ValueError:  # residuals not finite at the guess (a diverging open loop)
+    except (ValueError, OverflowError):  # not finite at the guess (a diverging open loop)
         return None
     if not np.all(np.isfinite(fit.x)):
         return None
